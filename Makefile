@@ -1,0 +1,61 @@
+# s2h — every routine task is a target. `make help` lists them.
+PY      ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed-$(shell cat requirements.lock pyproject.toml | sha1sum | cut -c1-12)
+TRAIN_STAMP := $(VENV)/.train-$(shell cat requirements.lock pyproject.toml | sha1sum | cut -c1-12)
+HOST    ?= 127.0.0.1
+PORT    ?= 8000
+
+.DEFAULT_GOAL := help
+.PHONY: help venv venv-train serve test lint typecheck pytest fmt bench bench-geometry lock clean
+
+help: ## list the targets
+	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-16s %s\n", $$1, $$2}'
+
+$(STAMP):
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip==25.3
+	$(BIN)/pip install -q -c requirements.lock -e '.[dev,embree]'
+	rm -f $(VENV)/.installed-*; touch $(STAMP)
+
+$(TRAIN_STAMP): $(STAMP)
+	$(BIN)/pip install -q -c requirements.lock -e '.[dev,embree,train]'
+	rm -f $(VENV)/.train-*; touch $(TRAIN_STAMP)
+
+venv: $(STAMP) ## create .venv and install the service + dev tools (pinned by requirements.lock)
+
+venv-train: $(TRAIN_STAMP) ## add the [train] extra (PyTorch) to .venv
+
+serve: $(STAMP) ## start the service on $(HOST):$(PORT) with embedded defaults
+	$(BIN)/python -m service serve --host $(HOST) --port $(PORT)
+
+test: $(TRAIN_STAMP) lint typecheck pytest ## install everything and run lint, type checks and the whole test suite
+
+lint: $(STAMP) ## ruff + import rules
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/lint-imports
+
+typecheck: $(STAMP) ## mypy (strict for service/geometry)
+	$(BIN)/mypy
+
+pytest: $(STAMP) ## the test suite alone
+	$(BIN)/pytest
+
+fmt: $(STAMP) ## format the code
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+bench: bench-geometry ## all benchmarks
+
+bench-geometry: $(STAMP) ## frames/s of FK + TBS + ASM for one hand, T = 1000
+	$(BIN)/python bench/geometry.py
+
+lock: ## re-pin requirements.lock from a fresh resolve of pyproject.toml (all extras)
+	rm -rf /tmp/s2h-lock && $(PY) -m venv /tmp/s2h-lock
+	/tmp/s2h-lock/bin/pip install -q '.[dev,embree,train]'
+	/tmp/s2h-lock/bin/pip freeze --exclude-editable | grep -v '^s2h' > requirements.lock
+
+clean: ## remove the virtual environment and caches
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis
