@@ -1,0 +1,190 @@
+"""The in-memory rig every reader produces (docs/architecture.md, ``service.rigs``).
+
+All arrays are float64 (indices int64), in the file's own units and axes; ``unit_to_metres`` and ``up_axis``
+say how to normalise. Quaternions are (x, y, z, w). Node indices are positions in ``names``; they are the
+reader's own numbering (for FBX, after the converter's pivot nodes were collapsed), not necessarily the
+source file's — ``source_node`` maps back.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from service.rigs._transforms import quat_to_matrix
+
+RigFormat = Literal["glb", "gltf", "vrm", "fbx"]
+
+
+@dataclass
+class SkinnedMesh:
+    """One triangle primitive bound to a skin, brought to the world rest pose.
+
+    ``vertices (V, 3)`` world rest positions; ``faces (F, 3)`` int64 into ``vertices``; ``joints (V, 4)``
+    int64 **scene node** indices (not skin-joint slots); ``weights (V, 4)`` summing to 1 per vertex;
+    ``normals (V, 3)`` world rest unit normals, or None.
+    """
+
+    name: str
+    node: int
+    vertices: NDArray[np.float64]
+    faces: NDArray[np.int64]
+    joints: NDArray[np.int64]
+    weights: NDArray[np.float64]
+    normals: NDArray[np.float64] | None = None
+    skin: int | None = None
+
+
+@dataclass
+class Skin:
+    """A glTF skin: ``joints (J,)`` scene node indices and ``inverse_bind (J, 4, 4)``."""
+
+    name: str
+    joints: NDArray[np.int64]
+    inverse_bind: NDArray[np.float64]
+
+
+@dataclass
+class Track:
+    """Keys of one animated node property: ``times (K,)`` seconds and ``values (K, 4)`` xyzw or ``(K, 3)``.
+
+    CUBICSPLINE samplers keep only their value keys (tangents dropped); ``interpolation`` tells what it was.
+    """
+
+    times: NDArray[np.float64]
+    values: NDArray[np.float64]
+    interpolation: str = "LINEAR"
+
+
+@dataclass
+class Animation:
+    """One animation: per-node tracks keyed by scene node index."""
+
+    name: str
+    rotations: dict[int, Track] = field(default_factory=dict)
+    translations: dict[int, Track] = field(default_factory=dict)
+    scales: dict[int, Track] = field(default_factory=dict)
+
+    @property
+    def duration(self) -> float:
+        ends = [
+            float(t.times[-1]) for d in (self.rotations, self.translations, self.scales) for t in d.values()
+        ]
+        return max(ends, default=0.0)
+
+
+@dataclass
+class Scene:
+    """Nodes with rest TRS (node-local, file units), skinned meshes, skins, animations, VRM humanoid map."""
+
+    format: RigFormat
+    names: list[str]
+    parents: NDArray[np.int64]  # (N,), -1 for roots
+    rest_translation: NDArray[np.float64]  # (N, 3)
+    rest_rotation: NDArray[np.float64]  # (N, 4) xyzw
+    rest_scale: NDArray[np.float64]  # (N, 3)
+    world_rest: NDArray[np.float64]  # (N, 4, 4), column vectors
+    meshes: list[SkinnedMesh] = field(default_factory=list)
+    skins: list[Skin] = field(default_factory=list)
+    animations: dict[str, Animation] = field(default_factory=dict)
+    vrm_humanoid: dict[str, int] = field(default_factory=dict)
+    vrm_version: str | None = None  # "0.x" | "1.0"
+    unit_to_metres: float = 1.0
+    up_axis: Literal["y", "z"] = "y"
+    warnings: list[str] = field(default_factory=list)
+    source_node: NDArray[np.int64] | None = None  # (N,) node index in the (converted) glTF
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def node_index(self, name: str) -> int:
+        """Index of the node called ``name``; KeyError naming it when absent."""
+        try:
+            return self._name_index()[name]
+        except KeyError:
+            raise KeyError(f"no node named {name!r}") from None
+
+    def _name_index(self) -> dict[str, int]:
+        cache: dict[str, int] | None = self.__dict__.get("_names_cache")
+        if cache is None or len(cache) != len(self.names):
+            cache = {n: i for i, n in enumerate(self.names)}
+            self.__dict__["_names_cache"] = cache
+        return cache
+
+    def children(self, node: int) -> list[int]:
+        """Direct children of ``node``, in index order."""
+        return [int(i) for i in np.flatnonzero(self.parents == node)]
+
+    def topological_order(self) -> list[int]:
+        """Every node after its parent (depth-first from the roots, children in index order)."""
+        kids: dict[int, list[int]] = {}
+        for i, p in enumerate(self.parents.tolist()):
+            kids.setdefault(p, []).append(i)
+        out: list[int] = []
+        stack = list(reversed(kids.get(-1, [])))
+        while stack:
+            n = stack.pop()
+            out.append(n)
+            stack.extend(reversed(kids.get(n, [])))
+        return out
+
+    def descendants(self, node: int) -> Iterator[int]:
+        """All nodes below ``node`` (depth-first)."""
+        stack = self.children(node)[::-1]
+        while stack:
+            n = stack.pop()
+            yield n
+            stack.extend(self.children(n)[::-1])
+
+    @property
+    def world_positions(self) -> NDArray[np.float64]:
+        """(N, 3) rest world positions of the nodes."""
+        return self.world_rest[:, :3, 3].copy()
+
+    def local_matrices(self) -> NDArray[np.float64]:
+        """(N, 4, 4) node-local rest matrices from the TRS arrays."""
+        m = np.zeros((len(self.names), 4, 4))
+        m[:, :3, :3] = quat_to_matrix(self.rest_rotation) * self.rest_scale[:, None, :]
+        m[:, :3, 3] = self.rest_translation
+        m[:, 3, 3] = 1.0
+        return m
+
+
+def compute_world(
+    parents: NDArray[np.int64], local: NDArray[np.float64], order: list[int]
+) -> NDArray[np.float64]:
+    """(N, 4, 4) world matrices from local ones, visiting ``order`` (parents first)."""
+    world = np.zeros_like(local)
+    for i in order:
+        p = int(parents[i])
+        world[i] = local[i] if p < 0 else world[p] @ local[i]
+    return world
+
+
+def unique_names(raw: list[str | None], warnings: list[str]) -> list[str]:
+    """Artist names kept; unnamed → ``node{i}``; duplicates get ``.1``, ``.2``... and a warning."""
+    names = [n if isinstance(n, str) and n != "" else f"node{i}" for i, n in enumerate(raw)]
+    seen: set[str] = set(names)
+    count: dict[str, int] = {}
+    out: list[str] = []
+    used: set[str] = set()
+    for n in names:
+        if n not in used:
+            out.append(n)
+            used.add(n)
+            continue
+        k = count.get(n, 0)
+        while True:
+            k += 1
+            cand = f"{n}.{k}"
+            if cand not in seen and cand not in used:
+                break
+        count[n] = k
+        out.append(cand)
+        used.add(cand)
+        warnings.append(f"duplicate node name {n!r}: renamed one copy to {cand!r}")
+    return out
