@@ -1,0 +1,1 @@
+"""Tests of service.geometry (pure numpy core)."""
