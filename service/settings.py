@@ -2,9 +2,21 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
+from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
+
+#: The model shipped in the repository (``models/asrn.onnx`` + ``models/manifest.json``).
+DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "asrn.onnx"
+
+LOOPBACK_HOSTS = frozenset({"127.0.0.1", "localhost", "::1"})
+
+
+def _default_workers() -> int:
+    """One worker per two cores (one on the 2-core dev/CI boxes), at least one."""
+    return max(1, (os.cpu_count() or 2) // 2)
 
 
 class Settings(BaseSettings):
@@ -12,11 +24,65 @@ class Settings(BaseSettings):
 
     model_config = SettingsConfigDict(env_prefix="S2H_", extra="ignore")
 
-    host: str = "127.0.0.1"
-    port: int = 8000
-    data_dir: Path = Path("./var")
-    workers: int = 1
-    max_upload_mb: int = 64
-    sync_max_frames: int = 3000
-    api_keys: str = ""
-    model: Path | None = None
+    host: str = Field(
+        default="127.0.0.1", description="bind address; open mode (no API keys) only binds loopback"
+    )
+    port: int = Field(default=8000, ge=0, le=65535)
+    data_dir: Path = Field(default=Path("./var"), description="SQLite registry and job results live here")
+    workers: int = Field(default_factory=_default_workers, ge=1, le=64, description="worker processes")
+    intra_op_threads: int = Field(
+        default=1, ge=1, le=64, description="onnxruntime intra-op threads per worker"
+    )
+    queue_size: int = Field(default=8, ge=0, le=10_000, description="tasks waiting for a worker before 503")
+    max_upload_mb: float = Field(
+        default=64, gt=0, description="largest request body, checked while streaming"
+    )
+    sync_max_frames: int = Field(default=3000, ge=1, description="longest clip POST /v1/retarget accepts")
+    job_max_frames: int = Field(default=200_000, ge=1, description="longest clip POST /v1/jobs accepts")
+    max_nodes_per_motion: int = Field(default=2000, ge=1, description="most animated nodes in one motion")
+    request_timeout_s: float = Field(
+        default=120.0, gt=0, description="a synchronous task running longer is killed"
+    )
+    job_timeout_s: float = Field(default=1800.0, gt=0, description="a job task running longer is killed")
+    max_queued_jobs: int = Field(
+        default=256, ge=1, description="jobs queued or running per service before 503"
+    )
+    api_keys: SecretStr = Field(
+        default=SecretStr(""), description='"tenant:key,tenant:key"; empty = open mode'
+    )
+    model: Path = Field(default=DEFAULT_MODEL, description="ONNX ASRN; manifest.json must sit next to it")
+    cors_origins: str = Field(default="", description="comma-separated allowed origins; empty = CORS off")
+
+    @field_validator("api_keys", mode="after")
+    @classmethod
+    def _check_keys(cls, value: SecretStr) -> SecretStr:
+        parse_api_keys(value.get_secret_value())
+        return value
+
+    def tenant_keys(self) -> dict[str, str]:
+        """``{key: tenant}``; empty in open mode."""
+        return parse_api_keys(self.api_keys.get_secret_value())
+
+    @property
+    def open_mode(self) -> bool:
+        return not self.tenant_keys()
+
+    @property
+    def max_upload_bytes(self) -> int:
+        return int(self.max_upload_mb * 1024 * 1024)
+
+
+def parse_api_keys(raw: str) -> dict[str, str]:
+    """Parse ``"tenant:key,tenant:key"`` into ``{key: tenant}``; the error never echoes a key."""
+    out: dict[str, str] = {}
+    for n, item in enumerate(part.strip() for part in raw.split(",")):
+        if not item:
+            continue
+        tenant, sep, key = item.partition(":")
+        tenant, key = tenant.strip(), key.strip()
+        if not sep or not tenant or not key:
+            raise ValueError(f"S2H_API_KEYS entry {n} is not 'tenant:key'")
+        if key in out and out[key] != tenant:
+            raise ValueError(f"S2H_API_KEYS entry {n} reuses another tenant's key")
+        out[key] = tenant
+    return out

@@ -1,0 +1,106 @@
+"""The storage interface the API talks to; :class:`service.store.sqlite.SQLiteStore` implements it.
+
+Every method takes the tenant first: rows of one tenant are invisible to every other tenant (a lookup of
+another tenant's id returns ``None``, which the API answers with 404). Methods are synchronous and short; the
+API calls them from a thread (never on the event loop).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal, Protocol
+
+JobStatus = Literal["queued", "running", "succeeded", "failed"]
+
+
+@dataclass(frozen=True)
+class RigRow:
+    """One registered rig, without its original upload (see :meth:`Store.get_rig_file`)."""
+
+    tenant: str
+    id: str
+    name: str
+    format: str
+    created_at: str  # RFC 3339, UTC
+    content_sha256: str
+    size: int
+    filename: str | None
+    media_type: str
+    record: dict[str, Any]  # RigRecord.to_json()
+    etag: str  # quoted strong entity tag; changes whenever the record changes
+
+
+@dataclass(frozen=True)
+class JobRow:
+    tenant: str
+    id: str
+    status: JobStatus
+    created_at: str
+    updated_at: str
+    request: dict[str, Any]
+    error: dict[str, Any] | None  # a problem body when failed
+    frames: int | None
+    has_glb: bool
+
+
+class Store(Protocol):
+    def rig_id(self, tenant: str, content: bytes) -> str:
+        """The id ``content`` gets for ``tenant``: a keyed hash, unguessable without the store's secret."""
+        ...
+
+    def ping(self) -> bool: ...
+
+    def integrity_check(self) -> bool: ...
+
+    def close(self) -> None: ...
+
+    # rigs
+    def put_rig(
+        self,
+        tenant: str,
+        rig_id: str,
+        *,
+        name: str,
+        format: str,
+        content: bytes,
+        filename: str | None,
+        media_type: str,
+        record: dict[str, Any],
+    ) -> tuple[RigRow, bool]:
+        """Insert a rig atomically; ``(row, created)``; an existing id returns the stored row, ``False``."""
+        ...
+
+    def get_rig(self, tenant: str, rig_id: str) -> RigRow | None: ...
+
+    def get_rig_file(self, tenant: str, rig_id: str) -> tuple[bytes, str, str | None] | None:
+        """``(original bytes, media type, filename)``."""
+        ...
+
+    def list_rigs(self, tenant: str) -> list[RigRow]: ...
+
+    def update_rig_record(self, tenant: str, rig_id: str, record: dict[str, Any]) -> RigRow | None: ...
+
+    def delete_rig(self, tenant: str, rig_id: str) -> bool: ...
+
+    # jobs
+    def create_job(self, tenant: str, request: dict[str, Any], *, max_active: int) -> JobRow | None:
+        """A new queued job, or ``None`` when ``max_active`` jobs are already queued or running."""
+        ...
+
+    def get_job(self, tenant: str, job_id: str) -> JobRow | None: ...
+
+    def claim_next_job(self) -> JobRow | None:
+        """Mark the oldest queued job (any tenant) running and return it."""
+        ...
+
+    def finish_job(
+        self, tenant: str, job_id: str, *, frames: int, result_json: bytes, result_glb: bytes | None
+    ) -> None: ...
+
+    def fail_job(self, tenant: str, job_id: str, error: dict[str, Any]) -> None: ...
+
+    def get_job_result(self, tenant: str, job_id: str, kind: Literal["json", "glb"]) -> bytes | None: ...
+
+    def requeue_running_jobs(self) -> int:
+        """At start-up: jobs left ``running`` by a previous process go back to ``queued``."""
+        ...

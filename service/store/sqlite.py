@@ -1,0 +1,376 @@
+"""SQLite implementation of :class:`service.store.base.Store` (one file, ``<data_dir>/s2h.sqlite3``).
+
+Durability: WAL journal with ``synchronous=FULL``; every write is one transaction, so a crash (even SIGKILL
+mid-registration) leaves each rig either fully present — row, record and original upload, which is stored in
+the same row as a BLOB — or absent. Disk-full and read-only errors become :class:`StoreUnavailable` (503).
+
+Ids: ``rig id = HMAC-SHA256(store secret, tenant || 0x00 || sha256(content))`` in hex. The 32-byte secret is
+generated when the database is created and kept in its ``meta`` table, so the same bytes uploaded twice by
+one tenant give the same id (idempotent re-upload), while another tenant — even one who has the same file —
+cannot compute or guess it. ``content_sha256`` is stored alongside for clients that want the plain digest.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import secrets
+import sqlite3
+import threading
+import uuid
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, Literal, TypeVar, cast
+
+import orjson
+
+from service.errors import StoreUnavailable
+from service.store.base import JobRow, JobStatus, RigRow
+
+T = TypeVar("T")
+
+SCHEMA_VERSION = 1
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value BLOB NOT NULL);
+CREATE TABLE IF NOT EXISTS rigs (
+    tenant TEXT NOT NULL,
+    id TEXT NOT NULL,
+    name TEXT NOT NULL,
+    format TEXT NOT NULL,
+    created_at TEXT NOT NULL,
+    content_sha256 TEXT NOT NULL,
+    size INTEGER NOT NULL,
+    filename TEXT,
+    media_type TEXT NOT NULL,
+    record TEXT NOT NULL,
+    etag TEXT NOT NULL,
+    original BLOB NOT NULL,
+    PRIMARY KEY (tenant, id)
+);
+CREATE TABLE IF NOT EXISTS jobs (
+    tenant TEXT NOT NULL,
+    id TEXT NOT NULL,
+    status TEXT NOT NULL CHECK (status IN ('queued', 'running', 'succeeded', 'failed')),
+    created_at TEXT NOT NULL,
+    updated_at TEXT NOT NULL,
+    request TEXT NOT NULL,
+    error TEXT,
+    frames INTEGER,
+    result_json BLOB,
+    result_glb BLOB,
+    PRIMARY KEY (tenant, id)
+);
+CREATE INDEX IF NOT EXISTS jobs_by_status ON jobs (status, created_at);
+"""
+
+_RIG_COLUMNS = (
+    "tenant, id, name, format, created_at, content_sha256, size, filename, media_type, record, etag"
+)
+_JOB_COLUMNS = "tenant, id, status, created_at, updated_at, request, error, frames, result_glb IS NOT NULL"
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+def record_etag(name: str, record: dict[str, Any]) -> str:
+    digest = hashlib.sha256(orjson.dumps({"name": name, "record": record}, option=orjson.OPT_SORT_KEYS))
+    return f'"{digest.hexdigest()[:32]}"'
+
+
+class SQLiteStore:
+    """Thread-safe (one connection behind a lock); every public method is one short transaction."""
+
+    def __init__(self, data_dir: Path) -> None:
+        data_dir.mkdir(parents=True, exist_ok=True)
+        self.path = data_dir / "s2h.sqlite3"
+        self._lock = threading.Lock()
+        try:
+            self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None, timeout=30)
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute("PRAGMA synchronous=FULL")
+            self._db.execute("PRAGMA foreign_keys=ON")
+            with self._tx() as db:
+                for statement in filter(None, (s.strip() for s in _SCHEMA.split(";"))):
+                    db.execute(statement)
+                row = db.execute("SELECT value FROM meta WHERE key = 'secret'").fetchone()
+                if row is None:
+                    db.execute("INSERT INTO meta VALUES ('secret', ?)", (secrets.token_bytes(32),))
+                    db.execute("INSERT INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
+                    row = db.execute("SELECT value FROM meta WHERE key = 'secret'").fetchone()
+                self._secret = bytes(row[0])
+        except sqlite3.Error as exc:
+            raise StoreUnavailable(f"the registry cannot be opened ({_reason(exc)})") from exc
+
+    # -- plumbing ---------------------------------------------------------------------------------------
+    @contextmanager
+    def _tx(self) -> Iterator[sqlite3.Connection]:
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                yield self._db
+            except BaseException:
+                self._db.execute("ROLLBACK")
+                raise
+            else:
+                self._db.execute("COMMIT")
+
+    def _run(self, fn: Callable[[sqlite3.Connection], T]) -> T:
+        try:
+            with self._tx() as db:
+                return fn(db)
+        except sqlite3.Error as exc:
+            raise StoreUnavailable(f"the registry cannot be written right now ({_reason(exc)})") from exc
+
+    def _read(self, fn: Callable[[sqlite3.Connection], T]) -> T:
+        try:
+            with self._lock:
+                return fn(self._db)
+        except sqlite3.Error as exc:
+            raise StoreUnavailable(f"the registry cannot be read right now ({_reason(exc)})") from exc
+
+    def close(self) -> None:
+        with self._lock:
+            self._db.close()
+
+    def ping(self) -> bool:
+        try:
+            return bool(self._read(lambda db: db.execute("SELECT 1").fetchone() == (1,)))
+        except StoreUnavailable:
+            return False
+
+    def integrity_check(self) -> bool:
+        rows = self._read(lambda db: db.execute("PRAGMA integrity_check").fetchall())
+        return rows == [("ok",)]
+
+    # -- rigs -------------------------------------------------------------------------------------------
+    def rig_id(self, tenant: str, content: bytes) -> str:
+        message = tenant.encode() + b"\x00" + hashlib.sha256(content).digest()
+        return hmac.new(self._secret, message, hashlib.sha256).hexdigest()
+
+    def put_rig(
+        self,
+        tenant: str,
+        rig_id: str,
+        *,
+        name: str,
+        format: str,
+        content: bytes,
+        filename: str | None,
+        media_type: str,
+        record: dict[str, Any],
+    ) -> tuple[RigRow, bool]:
+        record_text = orjson.dumps(record).decode()
+        etag = record_etag(name, record)
+        digest = hashlib.sha256(content).hexdigest()
+
+        def insert(db: sqlite3.Connection) -> tuple[RigRow, bool]:
+            cur = db.execute(
+                f"INSERT OR IGNORE INTO rigs ({_RIG_COLUMNS}, original) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
+                (
+                    tenant,
+                    rig_id,
+                    name,
+                    format,
+                    _now(),
+                    digest,
+                    len(content),
+                    filename,
+                    media_type,
+                    record_text,
+                    etag,
+                    sqlite3.Binary(content),
+                ),
+            )
+            row = self._rig_row(db, tenant, rig_id)
+            assert row is not None
+            return row, cur.rowcount == 1
+
+        return self._run(insert)
+
+    @staticmethod
+    def _rig_row(db: sqlite3.Connection, tenant: str, rig_id: str) -> RigRow | None:
+        row = db.execute(
+            f"SELECT {_RIG_COLUMNS} FROM rigs WHERE tenant = ? AND id = ?", (tenant, rig_id)
+        ).fetchone()
+        return None if row is None else _to_rig(row)
+
+    def get_rig(self, tenant: str, rig_id: str) -> RigRow | None:
+        return self._read(lambda db: self._rig_row(db, tenant, rig_id))
+
+    def get_rig_file(self, tenant: str, rig_id: str) -> tuple[bytes, str, str | None] | None:
+        row = self._read(
+            lambda db: db.execute(
+                "SELECT original, media_type, filename FROM rigs WHERE tenant = ? AND id = ?",
+                (tenant, rig_id),
+            ).fetchone()
+        )
+        return None if row is None else (bytes(row[0]), str(row[1]), row[2])
+
+    def list_rigs(self, tenant: str) -> list[RigRow]:
+        rows = self._read(
+            lambda db: db.execute(
+                f"SELECT {_RIG_COLUMNS} FROM rigs WHERE tenant = ? ORDER BY rowid", (tenant,)
+            ).fetchall()
+        )
+        return [_to_rig(r) for r in rows]
+
+    def update_rig_record(self, tenant: str, rig_id: str, record: dict[str, Any]) -> RigRow | None:
+        def update(db: sqlite3.Connection) -> RigRow | None:
+            current = self._rig_row(db, tenant, rig_id)
+            if current is None:
+                return None
+            db.execute(
+                "UPDATE rigs SET record = ?, etag = ? WHERE tenant = ? AND id = ?",
+                (orjson.dumps(record).decode(), record_etag(current.name, record), tenant, rig_id),
+            )
+            return self._rig_row(db, tenant, rig_id)
+
+        return self._run(update)
+
+    def delete_rig(self, tenant: str, rig_id: str) -> bool:
+        return self._run(
+            lambda db: (
+                db.execute("DELETE FROM rigs WHERE tenant = ? AND id = ?", (tenant, rig_id)).rowcount == 1
+            )
+        )
+
+    # -- jobs -------------------------------------------------------------------------------------------
+    def create_job(self, tenant: str, request: dict[str, Any], *, max_active: int) -> JobRow | None:
+        def create(db: sqlite3.Connection) -> JobRow | None:
+            (active,) = db.execute(
+                "SELECT COUNT(*) FROM jobs WHERE status IN ('queued', 'running')"
+            ).fetchone()
+            if active >= max_active:
+                return None
+            job_id = uuid.uuid4().hex
+            now = _now()
+            db.execute(
+                "INSERT INTO jobs (tenant, id, status, created_at, updated_at, request) VALUES (?,?,?,?,?,?)",
+                (tenant, job_id, "queued", now, now, orjson.dumps(request).decode()),
+            )
+            return self._job_row(db, tenant, job_id)
+
+        return self._run(create)
+
+    @staticmethod
+    def _job_row(db: sqlite3.Connection, tenant: str, job_id: str) -> JobRow | None:
+        row = db.execute(
+            f"SELECT {_JOB_COLUMNS} FROM jobs WHERE tenant = ? AND id = ?", (tenant, job_id)
+        ).fetchone()
+        return None if row is None else _to_job(row)
+
+    def get_job(self, tenant: str, job_id: str) -> JobRow | None:
+        return self._read(lambda db: self._job_row(db, tenant, job_id))
+
+    def claim_next_job(self) -> JobRow | None:
+        def claim(db: sqlite3.Connection) -> JobRow | None:
+            row = db.execute(
+                "SELECT tenant, id FROM jobs WHERE status = 'queued' ORDER BY rowid LIMIT 1"
+            ).fetchone()
+            if row is None:
+                return None
+            db.execute(
+                "UPDATE jobs SET status = 'running', updated_at = ? WHERE tenant = ? AND id = ?",
+                (_now(), row[0], row[1]),
+            )
+            return self._job_row(db, row[0], row[1])
+
+        return self._run(claim)
+
+    def finish_job(
+        self, tenant: str, job_id: str, *, frames: int, result_json: bytes, result_glb: bytes | None
+    ) -> None:
+        self._run(
+            lambda db: db.execute(
+                "UPDATE jobs SET status = 'succeeded', updated_at = ?, frames = ?, result_json = ?,"
+                " result_glb = ? WHERE tenant = ? AND id = ?",
+                (
+                    _now(),
+                    frames,
+                    sqlite3.Binary(result_json),
+                    None if result_glb is None else sqlite3.Binary(result_glb),
+                    tenant,
+                    job_id,
+                ),
+            )
+        )
+
+    def fail_job(self, tenant: str, job_id: str, error: dict[str, Any]) -> None:
+        self._run(
+            lambda db: db.execute(
+                "UPDATE jobs SET status = 'failed', updated_at = ?, error = ? WHERE tenant = ? AND id = ?",
+                (_now(), orjson.dumps(error).decode(), tenant, job_id),
+            )
+        )
+
+    def get_job_result(self, tenant: str, job_id: str, kind: Literal["json", "glb"]) -> bytes | None:
+        column = "result_json" if kind == "json" else "result_glb"
+        row = self._read(
+            lambda db: db.execute(
+                f"SELECT {column} FROM jobs WHERE tenant = ? AND id = ? AND status = 'succeeded'",
+                (tenant, job_id),
+            ).fetchone()
+        )
+        return None if row is None or row[0] is None else bytes(row[0])
+
+    def requeue_running_jobs(self) -> int:
+        return self._run(
+            lambda db: (
+                db.execute(
+                    "UPDATE jobs SET status = 'queued', updated_at = ? WHERE status = 'running'", (_now(),)
+                ).rowcount
+            )
+        )
+
+
+def _to_rig(row: tuple[Any, ...]) -> RigRow:
+    tenant, rig_id, name, fmt, created_at, digest, size, filename, media_type, record, etag = row
+    return RigRow(
+        tenant=tenant,
+        id=rig_id,
+        name=name,
+        format=fmt,
+        created_at=created_at,
+        content_sha256=digest,
+        size=int(size),
+        filename=filename,
+        media_type=media_type,
+        record=orjson.loads(record),
+        etag=etag,
+    )
+
+
+def _to_job(row: tuple[Any, ...]) -> JobRow:
+    tenant, job_id, status, created_at, updated_at, request, error, frames, has_glb = row
+    return JobRow(
+        tenant=tenant,
+        id=job_id,
+        status=cast(JobStatus, status),
+        created_at=created_at,
+        updated_at=updated_at,
+        request=orjson.loads(request),
+        error=None if error is None else orjson.loads(error),
+        frames=None if frames is None else int(frames),
+        has_glb=bool(has_glb),
+    )
+
+
+def _reason(exc: sqlite3.Error) -> str:
+    """A short reason without paths: 'database or disk is full', 'readonly database', ..."""
+    text = str(exc).lower()
+    for needle, reason in (
+        ("full", "disk full"),
+        ("readonly", "read-only data directory"),
+        ("read-only", "read-only data directory"),
+        ("locked", "database busy"),
+        ("unable to open", "data directory unavailable"),
+        ("disk i/o", "disk I/O error"),
+        ("malformed", "database corrupt"),
+    ):
+        if needle in text:
+            return reason
+    return type(exc).__name__

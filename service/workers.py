@@ -1,0 +1,375 @@
+"""A bounded pool of worker processes for every piece of CPU work (registration, retargeting, GLB writing).
+
+Design (one slot per worker)::
+
+    event loop ──submit()──► queue.Queue ──► slot thread k ──Pipe──► worker process k (spawned)
+         ▲  asyncio.wrap_future          (one per worker)            holds the ONNX session once
+         └──────────── concurrent.futures.Future ◄── result / problem dict / crash / timeout
+
+* Workers are *spawned* (no fork of a threaded server); each runs ``initializer(*args)`` once — for the
+  service that loads the ASRN and warms it — and then serves one task at a time. A task is a dotted name
+  ``"package.module:function"`` called as ``function(state, *args)`` where ``state`` is what the initializer
+  returned.
+* Bounded: at most ``size`` tasks run and ``queue_size`` wait; one more raises :class:`Overloaded` at once
+  (503 + ``Retry-After``), never unbounded latency.
+* A worker that dies mid-task (killed, segfault, OOM) fails exactly that task with :class:`WorkerCrashed`
+  (503); a task past its timeout has its worker killed and fails with :class:`TaskTimeout` (504). Either way
+  the slot spawns a fresh worker before taking the next task.
+* Errors a task raises never cross the pipe as pickled exceptions: the worker turns anything with integer
+  ``status`` + ``title`` into a problem dict (4xx, re-raised in the server as :class:`TaskError`) and
+  anything else into a logged 500 with no traceback in the reply.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import importlib
+import logging
+import math
+import multiprocessing
+import os
+import queue
+import signal
+import sys
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection, wait
+from typing import Any
+
+from service.errors import Overloaded, S2HError, TaskTimeout, WorkerCrashed
+
+log = logging.getLogger("s2h.workers")
+
+_CTX = multiprocessing.get_context("spawn")
+_START_TIMEOUT_S = 120.0
+
+
+class TaskError(S2HError):
+    """A typed error raised inside a worker, carried back as a problem dict."""
+
+    def __init__(self, problem: dict[str, Any]) -> None:
+        self.status = int(problem.get("status", 500))
+        self.title = str(problem.get("title", "Error"))
+        self.slug = str(problem.get("type", "error")).rsplit(":", 1)[-1]
+        extensions = {k: v for k, v in problem.items() if k not in ("type", "title", "status", "detail")}
+        super().__init__(str(problem.get("detail", self.title)), **extensions)
+
+
+def _resolve(dotted: str) -> Callable[..., Any]:
+    module, _, name = dotted.partition(":")
+    fn = getattr(importlib.import_module(module), name)
+    if not callable(fn):
+        raise TypeError(f"{dotted} is not callable")
+    return fn  # type: ignore[no-any-return]
+
+
+def _problem(exc: BaseException) -> dict[str, Any]:
+    from service.errors import problem_from_exception
+
+    rendered = problem_from_exception(exc)
+    if rendered is not None:
+        return rendered[0]
+    traceback.print_exception(exc, file=sys.stderr)
+    return {
+        "type": "urn:s2h:problem:internal",
+        "title": "Internal error",
+        "status": 500,
+        "detail": "the worker failed to handle this request; the incident has been logged",
+    }
+
+
+def _worker_main(conn: Connection, initializer: str | None, init_args: tuple[Any, ...]) -> None:
+    """Entry point of a worker process: init once, then serve ``(task, args)`` messages until EOF/None."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server handles Ctrl-C and stops us
+    try:
+        state = _resolve(initializer)(*init_args) if initializer else None
+        info: dict[str, Any] = getattr(state, "info", dict)()
+        conn.send(("ready", info))
+    except BaseException as exc:
+        conn.send(("init-failed", _problem(exc)))
+        return
+    while True:
+        try:
+            message = conn.recv()
+        except (EOFError, OSError):
+            return
+        if message is None:
+            return
+        dotted, args = message
+        try:
+            result = _resolve(dotted)(state, *args)
+        except BaseException as exc:
+            try:
+                conn.send(("error", _problem(exc)))
+            except (OSError, ValueError):
+                return
+            continue
+        try:
+            conn.send(("ok", result))
+        except (OSError, ValueError) as exc:  # unpicklable or pipe closed
+            conn.send(("error", _problem(exc)))
+
+
+@dataclass
+class _Task:
+    future: concurrent.futures.Future[Any]
+    dotted: str
+    args: tuple[Any, ...]
+    timeout_s: float
+
+
+@dataclass
+class _Worker:
+    process: Any  # multiprocessing.context.SpawnProcess
+    conn: Connection
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+class WorkerPool:
+    """``size`` spawned workers behind a queue of at most ``queue_size`` waiting tasks."""
+
+    def __init__(
+        self,
+        size: int,
+        *,
+        queue_size: int,
+        initializer: str | None = None,
+        init_args: tuple[Any, ...] = (),
+        default_timeout_s: float = 120.0,
+    ) -> None:
+        self.size = size
+        self.queue_size = queue_size
+        self.initializer = initializer
+        self.init_args = init_args
+        self.default_timeout_s = default_timeout_s
+        self._queue: queue.Queue[_Task | None] = queue.Queue()
+        self._lock = threading.Lock()
+        self._outstanding = 0  # waiting + running
+        self._running = 0
+        self._workers: list[_Worker | None] = [None] * size
+        self._threads: list[threading.Thread] = []
+        self._ready = [threading.Event() for _ in range(size)]
+        self._stopping = threading.Event()
+        self._avg_task_s = 1.0
+        self.restarts = 0
+        self.completed = 0
+        self.worker_info: dict[str, Any] = {}
+        self.init_error: dict[str, Any] | None = None
+        self.on_restart: Callable[[], None] | None = None
+
+    # -- lifecycle --------------------------------------------------------------------------------------
+    def start(self) -> None:
+        """Start every slot (non-blocking); :meth:`wait_ready` waits for the workers' first ``ready``."""
+        for k in range(self.size):
+            thread = threading.Thread(target=self._slot, args=(k,), name=f"s2h-worker-slot-{k}", daemon=True)
+            thread.start()
+            self._threads.append(thread)
+
+    def wait_ready(self, timeout_s: float = _START_TIMEOUT_S) -> bool:
+        deadline = time.monotonic() + timeout_s
+        return all(ev.wait(max(0.0, deadline - time.monotonic())) for ev in self._ready)
+
+    @property
+    def warm(self) -> bool:
+        return all(ev.is_set() for ev in self._ready)
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        self._stopping.set()
+        for _ in self._threads:
+            self._queue.put(None)
+        for thread in self._threads:
+            thread.join(timeout_s)
+        for k, worker in enumerate(self._workers):
+            if worker is not None:
+                self._kill(worker)
+                self._workers[k] = None
+        # fail whatever is still queued
+        while True:
+            try:
+                task = self._queue.get_nowait()
+            except queue.Empty:
+                break
+            if task is not None and task.future.set_running_or_notify_cancel():
+                task.future.set_exception(WorkerCrashed("the service is shutting down"))
+
+    def pids(self) -> list[int]:
+        return [w.process.pid for w in self._workers if w is not None and w.process.pid is not None]
+
+    # -- submission -------------------------------------------------------------------------------------
+    @property
+    def queue_depth(self) -> int:
+        """Tasks accepted but not yet running."""
+        with self._lock:
+            return max(0, self._outstanding - self._running)
+
+    @property
+    def busy(self) -> int:
+        with self._lock:
+            return self._running
+
+    def retry_after_s(self) -> int:
+        with self._lock:
+            waiting = max(1, self._outstanding - self._running + 1)
+        return max(1, min(60, math.ceil(self._avg_task_s * waiting / self.size)))
+
+    def submit_nowait(
+        self, dotted: str, *args: Any, timeout_s: float | None = None
+    ) -> concurrent.futures.Future[Any]:
+        """Queue a task or raise :class:`Overloaded`; returns a concurrent future."""
+        if self._stopping.is_set():
+            raise WorkerCrashed("the service is shutting down")
+        with self._lock:
+            if self._outstanding >= self.size + self.queue_size:
+                full = True
+            else:
+                full = False
+                self._outstanding += 1
+        if full:
+            raise Overloaded(retry_after=self.retry_after_s())
+        future: concurrent.futures.Future[Any] = concurrent.futures.Future()
+        self._queue.put(_Task(future, dotted, args, timeout_s or self.default_timeout_s))
+        return future
+
+    async def run(self, dotted: str, *args: Any, timeout_s: float | None = None) -> Any:
+        """Run ``dotted(state, *args)`` in a worker and await its result (raises the task's error)."""
+        return await asyncio.wrap_future(self.submit_nowait(dotted, *args, timeout_s=timeout_s))
+
+    # -- slots ------------------------------------------------------------------------------------------
+    def _spawn(self, k: int) -> _Worker | None:
+        parent, child = _CTX.Pipe(duplex=True)
+        process = _CTX.Process(
+            target=_worker_main,
+            args=(child, self.initializer, self.init_args),
+            name=f"s2h-worker-{k}",
+            daemon=True,
+        )
+        process.start()
+        child.close()
+        worker = _Worker(process, parent)
+        ready = wait([parent, process.sentinel], timeout=_START_TIMEOUT_S)
+        if parent in ready:
+            try:
+                kind, payload = parent.recv()
+            except (EOFError, OSError):
+                kind, payload = "died", None
+            if kind == "ready":
+                worker.info = dict(payload or {})
+                self.worker_info = worker.info
+                return worker
+            if kind == "init-failed":
+                self.init_error = payload
+                log.error("worker %d failed to initialise: %s", k, (payload or {}).get("detail"))
+        self._kill(worker)
+        return None
+
+    @staticmethod
+    def _kill(worker: _Worker) -> None:
+        try:
+            if worker.process.is_alive():
+                worker.conn.send(None)
+                worker.process.join(0.5)
+        except (OSError, ValueError):
+            pass
+        if worker.process.is_alive():
+            worker.process.kill()
+        worker.process.join(5)
+        worker.conn.close()
+
+    def _slot(self, k: int) -> None:
+        backoff = 0.5
+        while not self._stopping.is_set():
+            if self._workers[k] is None:
+                worker = self._spawn(k)
+                if worker is None:
+                    if self._stopping.wait(backoff):
+                        return
+                    backoff = min(backoff * 2, 10.0)
+                    continue
+                backoff = 0.5
+                self._workers[k] = worker
+                self._ready[k].set()
+            task = self._queue.get()
+            if task is None:
+                return
+            if not task.future.set_running_or_notify_cancel():
+                with self._lock:
+                    self._outstanding -= 1
+                continue
+            with self._lock:
+                self._running += 1
+            current = self._workers[k]
+            if current is not None and not current.process.is_alive():  # died while idle: replace first
+                log.warning(
+                    "worker %d died while idle (exit code %s); replacing it", k, current.process.exitcode
+                )
+                self._replace(k, current)
+                self._workers[k] = self._spawn(k)
+                if self._workers[k] is not None:
+                    self._ready[k].set()
+            if self._workers[k] is None:
+                task.future.set_exception(WorkerCrashed("no worker could be started for this request"))
+                with self._lock:
+                    self._running -= 1
+                    self._outstanding -= 1
+                continue
+            started = time.monotonic()
+            try:
+                self._execute(k, task)
+            finally:
+                elapsed = time.monotonic() - started
+                self._avg_task_s = 0.8 * self._avg_task_s + 0.2 * elapsed
+                with self._lock:
+                    self._running -= 1
+                    self._outstanding -= 1
+                    self.completed += 1
+
+    def _execute(self, k: int, task: _Task) -> None:
+        worker = self._workers[k]
+        assert worker is not None
+        try:
+            worker.conn.send((task.dotted, task.args))
+            ready = wait([worker.conn, worker.process.sentinel], timeout=task.timeout_s)
+            if worker.conn in ready:
+                kind, payload = worker.conn.recv()
+                if kind == "ok":
+                    task.future.set_result(payload)
+                else:
+                    task.future.set_exception(TaskError(payload))
+                return
+            if not ready:
+                log.warning("task %s ran past %.1f s; replacing worker %d", task.dotted, task.timeout_s, k)
+                task.future.set_exception(TaskTimeout(f"the task ran longer than {task.timeout_s:g} s"))
+            else:
+                log.warning("worker %d died (exit code %s); replacing it", k, worker.process.exitcode)
+                task.future.set_exception(WorkerCrashed())
+        except (EOFError, OSError, ValueError) as exc:
+            log.warning("worker %d pipe failed (%s); replacing it", k, type(exc).__name__)
+            if not task.future.done():
+                task.future.set_exception(WorkerCrashed())
+        except BaseException as exc:  # unpicklable arguments and the like: the task's fault, not the worker's
+            if not task.future.done():
+                task.future.set_exception(exc)
+            if worker.process.is_alive() and not isinstance(exc, (KeyboardInterrupt, SystemExit)):
+                return
+        self._replace(k, worker)
+
+    def _replace(self, k: int, worker: _Worker) -> None:
+        self._ready[k].clear()
+        self._kill(worker)
+        self._workers[k] = None
+        self.restarts += 1
+        if self.on_restart is not None:
+            self.on_restart()
+
+
+def current_rss_mb() -> float:
+    """This process's resident set size in MiB (Linux), for the metrics and the memory test."""
+    try:
+        with open(f"/proc/{os.getpid()}/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return 0.0

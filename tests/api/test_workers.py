@@ -1,0 +1,95 @@
+"""The worker pool: bounded queue, crash replacement, timeouts, typed errors across the process boundary."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import signal
+from collections.abc import Iterator
+
+import pytest
+
+from service.errors import Overloaded, TaskTimeout, WorkerCrashed
+from service.workers import TaskError, WorkerPool
+
+pytestmark = pytest.mark.anyio
+
+
+@pytest.fixture(scope="module")
+def pool() -> Iterator[WorkerPool]:
+    pool = WorkerPool(
+        1, queue_size=1, initializer="api_support:init_state", init_args=("t",), default_timeout_s=20
+    )
+    pool.start()
+    assert pool.wait_ready(120)
+    yield pool
+    pool.stop()
+
+
+async def test_runs_tasks_in_another_process(pool: WorkerPool) -> None:
+    result = await pool.run("api_support:echo", [1, 2])
+    assert result["value"] == [1, 2] and result["tag"] == "t" and result["pid"] != os.getpid()
+    assert pool.worker_info["tag"] == "t"
+
+
+async def test_overload_is_immediate_503(pool: WorkerPool) -> None:
+    running = asyncio.ensure_future(pool.run("api_support:sleep", 1.0))
+    await asyncio.sleep(0.2)
+    waiting = asyncio.ensure_future(pool.run("api_support:echo", 1))
+    await asyncio.sleep(0)  # let it submit
+    with pytest.raises(Overloaded) as err:
+        await pool.run("api_support:echo", 2)
+    assert err.value.status == 503 and int(err.value.headers["Retry-After"]) >= 1
+    await running
+    assert (await waiting)["value"] == 1
+    assert (await pool.run("api_support:echo", 3))["value"] == 3  # recovered
+
+
+async def test_typed_and_untyped_errors(pool: WorkerPool) -> None:
+    with pytest.raises(TaskError) as err:
+        await pool.run("api_support:typed_error")
+    assert (err.value.status, err.value.title, err.value.detail) == (
+        422,
+        "Typed failure",
+        "it says what is wrong",
+    )
+    assert err.value.type == "urn:s2h:problem:typed-failure"
+    with pytest.raises(TaskError) as err:
+        await pool.run("api_support:untyped_error")
+    assert err.value.status == 500 and "secret" not in err.value.detail
+
+
+async def test_crash_fails_that_task_and_worker_is_replaced(pool: WorkerPool) -> None:
+    restarts = pool.restarts
+    with pytest.raises(WorkerCrashed) as err:
+        await pool.run("api_support:crash")
+    assert err.value.status == 503
+    assert (await pool.run("api_support:echo", "after"))["value"] == "after"
+    assert pool.restarts == restarts + 1
+
+
+async def test_killed_mid_task_and_idle(pool: WorkerPool) -> None:
+    (pid,) = pool.pids()
+    task = asyncio.ensure_future(pool.run("api_support:sleep", 10.0))
+    await asyncio.sleep(0.5)
+    os.kill(pid, signal.SIGKILL)
+    with pytest.raises(WorkerCrashed):
+        await task
+    assert (await pool.run("api_support:echo", 1))["pid"] != pid
+    (idle_pid,) = pool.pids()
+    os.kill(idle_pid, signal.SIGKILL)
+    await asyncio.sleep(0.3)
+    assert (await pool.run("api_support:echo", 2))["pid"] != idle_pid  # replaced before use, no failure
+
+
+async def test_timeout_kills_the_worker(pool: WorkerPool) -> None:
+    (pid,) = pool.pids()
+    with pytest.raises(TaskTimeout) as err:
+        await pool.run("api_support:sleep", 30.0, timeout_s=0.5)
+    assert err.value.status == 504
+    assert (await pool.run("api_support:echo", 1))["pid"] != pid
+
+
+@pytest.fixture
+def anyio_backend() -> str:
+    return "asyncio"
