@@ -1,0 +1,246 @@
+"""Evaluation metrics (method-spec §7) and the anatomical Euler decomposition and limits (§6.3).
+
+* :func:`s_finger` / :func:`s_palm` — mean cosine similarity of ASM vectors, unweighted (§7.1). The code
+  counts the 20 zero diagonal entries of D^F as cosine 0 (ceiling 380/400 = 0.95); both that value and the
+  off-diagonal mean are returned.
+* :func:`mse_positions` — §7.2, mean over all 21 joints (wrist included) of the squared position error.
+* :func:`tbs_euler` — Euler XYZ ``Q = Rx(twist) Ry(bend) Rz(splay)`` (§0.2, §6.3), correct asin clamp by
+  default, ``compat_asin_bug=True`` reproduces the released clamp (bend saturates at 0.690 rad).
+* :func:`limit_excess`, :func:`anatomical_loss`, :func:`limit_violations`, :func:`violation_rate` — the code's
+  limits (§6.3, §10.1 #8), configurable through :class:`AnatomicalLimits`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from service.geometry.conventions import TOL, BoolArray, FloatArray, ShapeError, check_shape
+
+__all__ = [
+    "CODE_LIMITS",
+    "COMPAT_ASIN_HIGH",
+    "COMPAT_ASIN_LOW",
+    "AnatomicalLimits",
+    "anatomical_loss",
+    "cosine_similarity",
+    "limit_excess",
+    "limit_violations",
+    "mse_positions",
+    "s_finger",
+    "s_palm",
+    "tbs_euler",
+    "violation_rate",
+]
+
+COMPAT_ASIN_LOW = -np.pi / 2 + 1e-7
+"""Lower bound of the released code's asin clamp (should have been −1 + ε), §6.3."""
+COMPAT_ASIN_HIGH = 2 / np.pi - 1e-7
+"""Upper bound of the released code's asin clamp (should have been 1 − ε): bend ≤ asin(0.6366) = 0.690 rad."""
+
+
+def cosine_similarity(a: ArrayLike, b: ArrayLike, eps: float = TOL.normalize_eps) -> FloatArray:
+    """Cosine of vectors along the last axis; a zero vector normalises to zero, so its cosine is 0 (§4.2).
+
+    Args:
+        a: ``(..., D) float64``.
+        b: ``(..., D) float64``, broadcast against ``a``.
+        eps: norm floor (1e-12, as the code's ``F.normalize``).
+
+    Returns:
+        ``(...) float64`` in [−1, 1].
+    """
+    x = np.asarray(a, dtype=np.float64)
+    y = np.asarray(b, dtype=np.float64)
+    xn = x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), eps)
+    yn = y / np.maximum(np.linalg.norm(y, axis=-1, keepdims=True), eps)
+    out: FloatArray = np.sum(xn * yn, axis=-1)
+    return out
+
+
+def s_finger(D_F_a: ArrayLike, D_F_b: ArrayLike) -> tuple[float, float]:
+    """S_finger (§7.1): mean cosine over all frames and (k, m), unweighted.
+
+    Args:
+        D_F_a: ``(..., 20, 20, 3) float64`` source finger ASM.
+        D_F_b: ``(..., 20, 20, 3) float64`` reconstructed target finger ASM (same shape).
+
+    Returns:
+        ``(code, offdiag)``: ``code`` counts the 20 zero diagonal entries as 0 (≤ 0.95, the paper's
+        numbers); ``offdiag`` is the mean over the 380 entries with k ≠ m (``code × 400/380`` when the
+        diagonals are zero).
+    """
+    a = check_shape(D_F_a, "... 20 20 3", "D_F_a")
+    b = check_shape(D_F_b, "... 20 20 3", "D_F_b")
+    if a.shape != b.shape:
+        raise ShapeError("D_F_b", " ".join(map(str, a.shape)), b.shape)
+    c = cosine_similarity(a, b)  # (..., 20, 20)
+    off = ~np.eye(20, dtype=bool)
+    return float(np.mean(c)), float(np.mean(c[..., off]))
+
+
+def s_palm(D_P_a: ArrayLike, D_P_b: ArrayLike) -> float:
+    """S_palm (§7.1): mean cosine over all frames and (k, n) of the palm ASM, unweighted.
+
+    Args:
+        D_P_a: ``(..., 20, 9, 3) float64`` source.
+        D_P_b: ``(..., 20, 9, 3) float64`` target (same shape).
+
+    Returns:
+        the mean cosine, in [−1, 1].
+    """
+    a = check_shape(D_P_a, "... 20 9 3", "D_P_a")
+    b = check_shape(D_P_b, "... 20 9 3", "D_P_b")
+    if a.shape != b.shape:
+        raise ShapeError("D_P_b", " ".join(map(str, a.shape)), b.shape)
+    return float(np.mean(cosine_similarity(a, b)))
+
+
+def mse_positions(pred: ArrayLike, gt: ArrayLike) -> float:
+    """MSE on joint positions (§7.2): ``Σ ‖p̂_h − p_h‖² / (N·T·21)``.
+
+    Args:
+        pred: ``(..., 21, 3) float64`` predicted positions, rig units (unnormalised).
+        gt: ``(..., 21, 3) float64`` ground truth, same shape.
+
+    Returns:
+        mean squared distance per joint, in rig units².
+    """
+    p = check_shape(pred, "... 21 3", "pred")
+    g = check_shape(gt, "... 21 3", "gt")
+    if p.shape != g.shape:
+        raise ShapeError("gt", " ".join(map(str, p.shape)), g.shape)
+    return float(np.mean(np.sum((p - g) ** 2, axis=-1)))
+
+
+def tbs_euler(Q: ArrayLike, compat_asin_bug: bool = False) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Euler XYZ decomposition ``Q = Rx(twist) · Ry(bend) · Rz(splay)`` (§0.2, §6.3).
+
+    ``twist = atan2(−Q12, Q22)``, ``bend = asin(Q02)``, ``splay = atan2(−Q01, Q00)``.
+
+    Args:
+        Q: ``(..., 3, 3) float64`` TBS rotations.
+        compat_asin_bug: clamp ``Q02`` to ``[−π/2 + 1e-7, 2/π − 1e-7]`` as the released code does (bend then
+            saturates at 0.690 rad = 39.5°; a value below −1 gives NaN). Default: clamp to [−1, 1].
+
+    Returns:
+        ``(twist, bend, splay)``, each ``(...) float64`` radians.
+    """
+    q = check_shape(Q, "... 3 3", "Q")
+    twist = np.arctan2(-q[..., 1, 2], q[..., 2, 2])
+    splay = np.arctan2(-q[..., 0, 1], q[..., 0, 0])
+    if compat_asin_bug:
+        with np.errstate(invalid="ignore"):
+            bend = np.arcsin(np.clip(q[..., 0, 2], COMPAT_ASIN_LOW, COMPAT_ASIN_HIGH))
+    else:
+        bend = np.arcsin(np.clip(q[..., 0, 2], -1.0, 1.0))
+    return twist, bend, splay
+
+
+@dataclass(frozen=True)
+class AnatomicalLimits:
+    """Allowed TBS Euler ranges per joint class, radians (§6.3; defaults = the code, §10.1 #8).
+
+    Joint classes: MCP = j 0 of the long fingers (f 0..3), thumb CMC = j 0 of the thumb (f 4), distal =
+    j 1, 2 of every finger (thumb MCP and IP included). Twist is allowed in ``[−twist_max, twist_max]`` for
+    all 15 joints (the code penalises any twist: 0).
+
+    The paper's eq. (5) is stricter: ``mcp_splay_max = π/18`` and every bend minimum 0.
+    """
+
+    twist_max: float = 0.0
+    distal_splay_max: float = 0.0
+    mcp_splay_max: float = np.pi / 6
+    thumb_cmc_splay_max: float = np.pi / 3
+    distal_bend_min: float = 0.0
+    mcp_bend_min: float = -np.pi / 18
+    thumb_cmc_bend_min: float = -np.pi / 3
+    bend_max: float = np.pi / 2
+
+    def bounds(self) -> tuple[FloatArray, FloatArray]:
+        """``(low, high)``, each ``(5, 3, 3) float64`` indexed (finger, joint, component twist/bend/splay)."""
+        high = np.zeros((5, 3, 3))
+        low = np.zeros((5, 3, 3))
+        high[..., 0], low[..., 0] = self.twist_max, -self.twist_max
+        high[..., 1] = self.bend_max
+        low[:, 1:, 1] = self.distal_bend_min
+        low[:4, 0, 1] = self.mcp_bend_min
+        low[4, 0, 1] = self.thumb_cmc_bend_min
+        high[:, 1:, 2], low[:, 1:, 2] = self.distal_splay_max, -self.distal_splay_max
+        high[:4, 0, 2], low[:4, 0, 2] = self.mcp_splay_max, -self.mcp_splay_max
+        high[4, 0, 2], low[4, 0, 2] = self.thumb_cmc_splay_max, -self.thumb_cmc_splay_max
+        return low, high
+
+
+CODE_LIMITS = AnatomicalLimits()
+"""The limits of the released code (§6.3)."""
+
+
+def limit_excess(
+    Q: ArrayLike, limits: AnatomicalLimits = CODE_LIMITS, compat_asin_bug: bool = False
+) -> FloatArray:
+    """How far each TBS Euler angle lies outside its allowed range (§6.3).
+
+    Args:
+        Q: ``(..., 5, 3, 3, 3) float64`` TBS rotations (finger, joint j = 0..2).
+        limits: the allowed ranges.
+        compat_asin_bug: see :func:`tbs_euler`.
+
+    Returns:
+        ``(..., 5, 3, 3) float64`` radians ≥ 0, last axis (twist, bend, splay); 0 inside the range.
+    """
+    q = check_shape(Q, "... 5 3 3 3", "Q")
+    ang = np.stack(tbs_euler(q, compat_asin_bug), axis=-1)  # (..., 5, 3, 3)
+    low, high = limits.bounds()
+    out: FloatArray = np.maximum(ang - high, 0.0) + np.maximum(low - ang, 0.0)
+    return out
+
+
+def anatomical_loss(
+    Q: ArrayLike, limits: AnatomicalLimits = CODE_LIMITS, compat_asin_bug: bool = False
+) -> float:
+    """L_ana (§6.3): squared excess summed over fingers, joints and terms, then averaged over leading dims.
+
+    Args:
+        Q: ``(..., 5, 3, 3, 3) float64``.
+        limits: allowed ranges (code defaults).
+        compat_asin_bug: see :func:`tbs_euler`.
+
+    Returns:
+        the loss (radians²).
+    """
+    e = limit_excess(Q, limits, compat_asin_bug)
+    return float(np.mean(np.sum(e**2, axis=(-3, -2, -1))))
+
+
+def limit_violations(
+    Q: ArrayLike,
+    limits: AnatomicalLimits = CODE_LIMITS,
+    tolerance: float = float(np.deg2rad(5.0)),
+    compat_asin_bug: bool = False,
+) -> BoolArray:
+    """Which joints leave their allowed ranges by more than ``tolerance`` (§6.3).
+
+    Args:
+        Q: ``(..., 5, 3, 3, 3) float64``.
+        limits: allowed ranges (code defaults: twist and distal splay allowed only at 0, hence the tolerance).
+        tolerance: radians of excess ignored (default 5°).
+        compat_asin_bug: see :func:`tbs_euler`.
+
+    Returns:
+        ``(..., 5, 3) bool``: any of twist, bend, splay exceeds its range by more than ``tolerance``.
+    """
+    out: BoolArray = np.any(limit_excess(Q, limits, compat_asin_bug) > tolerance, axis=-1)
+    return out
+
+
+def violation_rate(
+    Q: ArrayLike,
+    limits: AnatomicalLimits = CODE_LIMITS,
+    tolerance: float = float(np.deg2rad(5.0)),
+    compat_asin_bug: bool = False,
+) -> float:
+    """Fraction of (frame, joint) pairs over the 15 rotated joints flagged by :func:`limit_violations`."""
+    return float(np.mean(limit_violations(Q, limits, tolerance, compat_asin_bug)))

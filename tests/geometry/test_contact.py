@@ -1,0 +1,68 @@
+"""Contact distances, sets and precision/recall."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+
+from service.geometry.contact import (
+    CONTACT_PAIRS,
+    N_CONTACT_PAIRS,
+    contact_distances,
+    contact_scores,
+    contact_set,
+    pair_distances,
+    point_segment_distance,
+)
+
+from .hands import random_model, random_pose, random_rotation, seeds
+
+
+def test_pair_labels() -> None:
+    assert N_CONTACT_PAIRS == 115 == len(set(CONTACT_PAIRS))
+    assert CONTACT_PAIRS[0] == "tip:middle-tip:ring"
+    assert "tip:thumb-phalanx:index3" in CONTACT_PAIRS
+    assert not any(p.startswith("tip:index-phalanx:index") for p in CONTACT_PAIRS)
+
+
+def test_point_segment_distance() -> None:
+    a, b = np.zeros(3), np.array([2.0, 0.0, 0.0])
+    pts = np.array([[1.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [3.0, 0.0, 4.0]])
+    np.testing.assert_allclose(point_segment_distance(pts, a, b), [1.0, 1.0, np.sqrt(17.0)])
+    assert point_segment_distance(pts[0], a, a) == pytest.approx(np.sqrt(2.0))
+
+
+@given(seeds)
+def test_distances_invariant_to_rigid_motion_and_scale(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    model = random_model(rng)
+    _, p = model.fk(random_pose(rng, model, (3,)))
+    w = random_rotation(rng)
+    q = rng.uniform(0.1, 10.0) * p @ w.T + rng.normal(size=3)
+    np.testing.assert_allclose(pair_distances(q), pair_distances(p), rtol=1e-9)
+    d = contact_distances(p)
+    assert (
+        d.tip_tip.shape == (3, 5, 5) and d.tip_phalanx.shape == (3, 5, 15) and d.tip_palm.shape == (3, 5, 9)
+    )
+    assert np.all(np.isinf(d.tip_tip[:, range(5), range(5)]))
+    assert np.all(np.isinf(d.tip_phalanx[:, 0, :3]))
+
+
+def test_pinch_contact_and_scores() -> None:
+    model = random_model(np.random.default_rng(3))
+    _, p = model.fk(np.broadcast_to(np.eye(3), (2, 21, 3, 3)))
+    pinch = p.copy()
+    pinch[1, 20] = pinch[1, 16]  # thumb tip on the index tip in frame 1
+    s = contact_set(pinch)
+    assert s.shape == (2, 115)
+    idx = CONTACT_PAIRS.index("tip:index-tip:thumb")
+    assert s[1, idx] and not s[0, idx]
+    assert s[
+        1, CONTACT_PAIRS.index("tip:thumb-phalanx:index3")
+    ]  # the tip is also on the index's last phalanx
+    assert contact_scores(pinch, pinch) == (1.0, 1.0)
+    assert contact_scores(p, p) == (1.0, 1.0)  # no contacts at all
+    assert contact_scores(p, pinch) == (0.0, 1.0)  # the target invents a contact
+    assert contact_scores(pinch, p) == (1.0, 0.0)  # the target loses it
+    assert contact_set(pinch, threshold=1e9).all()

@@ -1,0 +1,113 @@
+"""Metrics (§7) and the anatomical Euler decomposition and limits (§6.3)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+
+from service.geometry.asm import asm_from_local
+from service.geometry.metrics import (
+    CODE_LIMITS,
+    AnatomicalLimits,
+    anatomical_loss,
+    cosine_similarity,
+    limit_excess,
+    limit_violations,
+    mse_positions,
+    s_finger,
+    s_palm,
+    tbs_euler,
+    violation_rate,
+)
+
+from .hands import euler_xyz, random_model, random_pose, seeds
+
+
+@given(seeds)
+def test_scores_of_a_motion_against_itself(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    model = random_model(rng)
+    d_f, d_p = asm_from_local(random_pose(rng, model, (5,)), model)
+    code, offdiag = s_finger(d_f, d_f)
+    assert code == pytest.approx(0.95, abs=1e-12)
+    assert offdiag == pytest.approx(1.0, abs=1e-12)
+    assert s_palm(d_p, d_p) == pytest.approx(1.0, abs=1e-12)
+    assert s_finger(d_f, -d_f)[1] == pytest.approx(-1.0, abs=1e-12)
+
+
+def test_cosine_of_zero_vector_is_zero_and_mse() -> None:
+    assert cosine_similarity(np.zeros(3), np.ones(3)) == 0.0
+    a = np.zeros((2, 21, 3))
+    b = a.copy()
+    b[:, 5] = (3.0, 4.0, 0.0)
+    assert mse_positions(a, b) == pytest.approx(25.0 / 21.0)
+    assert mse_positions(a, a) == 0.0
+
+
+@given(seeds)
+def test_euler_xyz_round_trip(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    tw = rng.uniform(-np.pi, np.pi, 50)
+    bd = rng.uniform(-np.pi / 2 + 1e-3, np.pi / 2 - 1e-3, 50)
+    sp = rng.uniform(-np.pi, np.pi, 50)
+    got = tbs_euler(euler_xyz(tw, bd, sp))
+    np.testing.assert_allclose(np.stack(got), np.stack([tw, bd, sp]), atol=1e-9)
+
+
+def test_compat_asin_bug_saturates_bend() -> None:
+    q = euler_xyz(np.array([0.0, 0.0]), np.array([1.0, -1.2]), np.array([0.0, 0.0]))
+    _, bend, _ = tbs_euler(q)
+    np.testing.assert_allclose(bend, [1.0, -1.2], atol=1e-12)
+    _, bend_bug, _ = tbs_euler(q, compat_asin_bug=True)
+    np.testing.assert_allclose(bend_bug, [np.arcsin(2 / np.pi - 1e-7), -1.2], atol=1e-12)
+    assert bend_bug[0] == pytest.approx(0.690, abs=1e-3)
+
+
+def _loss_reference(q: np.ndarray) -> float:
+    """§6.3 table, term by term."""
+    tw, bd, sp = tbs_euler(q)  # (..., 5, 3)
+    relu = lambda x: np.maximum(x, 0.0)  # noqa: E731
+    total = (tw**2).sum((-2, -1))
+    total += (sp[..., :, 1:] ** 2).sum((-2, -1))
+    total += (relu(np.abs(sp[..., :4, 0]) - np.pi / 6) ** 2).sum(-1)
+    total += relu(np.abs(sp[..., 4, 0]) - np.pi / 3) ** 2
+    total += (np.minimum(bd[..., :, 1:], 0.0) ** 2).sum((-2, -1))
+    total += (np.maximum(bd - np.pi / 2, 0.0) ** 2).sum((-2, -1))
+    total += (np.minimum(bd[..., :4, 0] + np.pi / 18, 0.0) ** 2).sum(-1)
+    total += np.minimum(bd[..., 4, 0] + np.pi / 3, 0.0) ** 2
+    return float(total.mean())
+
+
+@given(seeds)
+def test_anatomical_loss_matches_spec_table(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    shape = (7, 5, 3)
+    q = euler_xyz(
+        rng.uniform(-0.5, 0.5, shape), rng.uniform(-1.2, 1.55, shape), rng.uniform(-1.3, 1.3, shape)
+    )
+    assert anatomical_loss(q) == pytest.approx(_loss_reference(q), rel=1e-12, abs=1e-15)
+
+
+def test_limits_and_violations() -> None:
+    eye = np.broadcast_to(np.eye(3), (2, 5, 3, 3, 3))
+    assert not limit_violations(eye).any()
+    assert violation_rate(eye) == 0.0
+    shape = (2, 5, 3)
+    bd = np.zeros(shape)
+    bd[0, 0, 0] = -0.5  # middle MCP hyper-extended by 0.5 rad (allowed: π/18)
+    bd[1, 4, 0] = -0.5  # thumb CMC: allowed down to −π/3
+    sp = np.zeros(shape)
+    sp[1, 3, 1] = 0.2  # index PIP splay: allowed 0
+    q = euler_xyz(np.zeros(shape), bd, sp)
+    e = limit_excess(q)
+    assert e[0, 0, 0, 1] == pytest.approx(0.5 - np.pi / 18)
+    assert e[1, 4, 0, 1] == 0.0
+    assert e[1, 3, 1, 2] == pytest.approx(0.2)
+    v = limit_violations(q)
+    assert v.sum() == 2 and v[0, 0, 0] and v[1, 3, 1]
+    assert violation_rate(q) == pytest.approx(2 / 30)
+    assert not limit_violations(q, tolerance=0.6).any()
+    paper = AnatomicalLimits(mcp_bend_min=0.0, thumb_cmc_bend_min=0.0, mcp_splay_max=np.pi / 18)
+    assert limit_violations(q, paper).sum() == 3
+    assert CODE_LIMITS.bounds()[0].shape == (5, 3, 3)
