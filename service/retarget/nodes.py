@@ -1,0 +1,156 @@
+"""Conversions between a rig's glTF node-local rotations and the method's hand-local rotations.
+
+The method (spec §0.2, §2.7) works with *hand-local* rotations ``L_h``: the rotation of hand joint ``h``
+relative to its rest pose, in world-aligned (BVH-style) frames, relative to its hand parent, with the wrist
+forced to the identity. A glTF rig stores node-local rotations ``q_n`` whose rest values are arbitrary. With
+``W_n`` the rest world rotation of node ``n`` and ``A_n = G_n W_nᵀ`` its world rotation delta from rest:
+
+    L_h = A_{node(parent(h))}ᵀ A_{node(h)}         (A of the wrist := I)
+    q_n = W_pᵀ A_pᵀ A_n W_n                        (p = the node parent of n)
+
+Nodes that are not hand joints (metacarpals, helper bones) inherit the delta of their parent, so for the long
+fingers' MCP the metacarpal's motion is folded into the MCP, as §1.1 prescribes. Tips never rotate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from service.geometry.hand import HAND_PARENTS, ROTATED
+from service.geometry.quat import matrix_to_quat, quat_to_matrix
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class NodeTree:
+    """A rig's node hierarchy at rest.
+
+    ``names``: (N,) str; ``parents``: (N,) int, −1 for roots (any order, no cycles);
+    ``rest_rotation``: (N, 4) float64 xyzw node-local rest rotations; ``world_rest``: (N, 4, 4) float64 rest
+    world matrices (file units and axes, column vectors).
+    """
+
+    names: tuple[str, ...]
+    parents: NDArray[np.int64]
+    rest_rotation: Array
+    world_rest: Array
+
+    def rest_world_rotations(self) -> Array:
+        """(N, 3, 3) rest world rotations composed from node-local rest rotations (scale ignored)."""
+        local = quat_to_matrix(self.rest_rotation)
+        world = np.zeros_like(local)
+        done = np.zeros(len(self.names), dtype=bool)
+        for n in range(len(self.names)):
+            chain = []
+            m = n
+            while m >= 0 and not done[m]:
+                chain.append(m)
+                m = int(self.parents[m])
+            for c in reversed(chain):
+                p = int(self.parents[c])
+                world[c] = local[c] if p < 0 else world[p] @ local[c]
+                done[c] = True
+        return world
+
+
+@dataclass(frozen=True)
+class HandNodes:
+    """Where the 21 hand-order joints (spec §1.1) of one hand live in the node tree.
+
+    ``joint_nodes``: (21,) int node index per hand joint, −1 for a tip with no node (synthesised);
+    ``flat``: the finger joints are not parented along the finger (WebXR-style), so poses need translations.
+    """
+
+    joint_nodes: NDArray[np.int64]
+    flat: bool = False
+
+
+def _path_nodes(tree: NodeTree, hand: HandNodes) -> list[int]:
+    """Nodes strictly below the wrist on the paths to the hand's joint nodes, parents before children."""
+    wrist = int(hand.joint_nodes[0])
+    paths: dict[int, int] = {}
+    for node in hand.joint_nodes[1:]:
+        chain: list[int] = []
+        m = int(node)
+        while m >= 0 and m != wrist:
+            chain.append(m)
+            m = int(tree.parents[m])
+        if m != wrist and node >= 0:
+            raise ValueError(f"node {tree.names[int(node)]!r} is not below the wrist")
+        for depth, c in enumerate(reversed(chain)):
+            paths.setdefault(c, depth)
+    return sorted(paths, key=lambda c: paths[c])
+
+
+def hand_local_rotations(tree: NodeTree, hand: HandNodes, node_rot: dict[int, Array], frames: int) -> Array:
+    """Hand-local rotations of one hand from node-local rotations.
+
+    ``node_rot``: node index → (T, 4) float64 xyzw node-local rotations (missing nodes stay at rest).
+    Returns ``L``: (T, 21, 3, 3) float64; the wrist and the tips are the identity.
+    """
+    rest_world = tree.rest_world_rotations()
+    wrist = int(hand.joint_nodes[0])
+    world: dict[int, Array] = {wrist: np.broadcast_to(rest_world[wrist], (frames, 3, 3))}
+    delta: dict[int, Array] = {wrist: np.broadcast_to(np.eye(3), (frames, 3, 3))}
+    for n in _path_nodes(tree, hand):
+        p = int(tree.parents[n])
+        local = quat_to_matrix(node_rot[n]) if n in node_rot else quat_to_matrix(tree.rest_rotation[n])
+        world[n] = world[p] @ local  # (T, 3, 3)
+        delta[n] = world[n] @ rest_world[n].T
+    L = np.zeros((frames, 21, 3, 3))
+    L[:] = np.eye(3)
+    for h in ROTATED:
+        node, parent_node = int(hand.joint_nodes[h]), int(hand.joint_nodes[HAND_PARENTS[h]])
+        L[:, h] = np.swapaxes(delta[parent_node], -1, -2) @ delta[node]
+    return L
+
+
+def node_rotations(tree: NodeTree, hand: HandNodes, L: Array) -> dict[int, Array]:
+    """Node-local rotations that pose one hand with hand-local rotations ``L`` (inverse of the above).
+
+    ``L``: (T, 21, 3, 3) float64. Returns node index → (T, 4) float64 xyzw for the 15 rotated finger joints;
+    every other node (wrist, metacarpals, tips) stays at rest.
+    """
+    rest_world = tree.rest_world_rotations()
+    frames = L.shape[0]
+    delta_by_joint = np.zeros_like(L)
+    delta_by_joint[:, 0] = np.eye(3)
+    for h in range(1, 21):
+        delta_by_joint[:, h] = delta_by_joint[:, HAND_PARENTS[h]] @ L[:, h]
+    joint_of_node = {int(n): h for h, n in enumerate(hand.joint_nodes) if n >= 0}
+    out: dict[int, Array] = {}
+    for h in ROTATED:
+        node = int(hand.joint_nodes[h])
+        parent = int(tree.parents[node])
+        ancestor = parent
+        while ancestor not in joint_of_node:  # helper nodes inherit the delta of the nearest joint above
+            ancestor = int(tree.parents[ancestor])
+        parent_delta = delta_by_joint[:, joint_of_node[ancestor]]
+        local = (
+            rest_world[parent].T @ np.swapaxes(parent_delta, -1, -2) @ delta_by_joint[:, h] @ rest_world[node]
+        )
+        out[node] = matrix_to_quat(local.reshape(frames, 3, 3))
+    return out
+
+
+def node_translations(tree: NodeTree, hand: HandNodes, pos: Array) -> dict[int, Array]:
+    """Node-local translations of a flat hand's joint nodes for hand positions ``pos``.
+
+    ``pos``: (T, 21, 3) float64 hand-FK positions relative to the wrist, in the rig's world axes and units.
+    Each joint node's parent must be unanimated (it stays at rest). Returns node → (T, 3) float64.
+    """
+    out: dict[int, Array] = {}
+    wrist = int(hand.joint_nodes[0])
+    wrist_pos = tree.world_rest[wrist, :3, 3]
+    for h in range(1, 21):
+        node = int(hand.joint_nodes[h])
+        if node < 0:
+            continue
+        parent_inv = np.linalg.inv(tree.world_rest[int(tree.parents[node])])
+        world = wrist_pos + pos[:, h]  # (T, 3)
+        out[node] = world @ parent_inv[:3, :3].T + parent_inv[:3, 3]
+    return out

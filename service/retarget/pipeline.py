@@ -1,0 +1,224 @@
+"""Retarget the fingers of one motion from a source rig onto a target rig (spec §12).
+
+Per mapped pair of hands (source side → target side):
+
+1. node-local source rotations → hand-local ``L_A`` (:mod:`service.retarget.nodes`, wrist forced to I);
+2. by mode: ``copy`` (§7.3, ``L_B = L_A``), ``tbs_copy`` (§7.3, copy Q_tbs), or ``asrn`` (§5, §12): source
+   ASM + target static vector → network → 6D → Q_tbs → ``L_B`` (§2.7). The network is a right-hand network;
+   left hands go through the exact mirror map of §10.3;
+3. ``L_B`` → target node-local rotations (and translations for flat hands);
+4. scores between source and result: S_palm, S_finger (both forms, §7.1) and contact precision/recall.
+
+All pairs and all frames go through the network in one batched call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from service.geometry.asm import asm, asm_flat
+from service.geometry.baselines import copy_retarget
+from service.geometry.canonical import CANONICAL_MIRROR, canonical_frame, static_input
+from service.geometry.contact import contact_scores
+from service.geometry.hand import HandModel
+from service.geometry.metrics import s_finger, s_palm
+from service.geometry.mirror import mirror_asm, mirror_asm_flat, mirror_tbs
+from service.geometry.quat import sixd_to_matrix
+from service.geometry.tbs import local_from_tbs, tbs_from_local
+from service.retarget.errors import RetargetInputError
+from service.retarget.motion import Motion
+from service.retarget.nodes import (
+    HandNodes,
+    NodeTree,
+    hand_local_rotations,
+    node_rotations,
+    node_translations,
+)
+
+Array = NDArray[np.float64]
+Mode = Literal["asrn", "tbs_copy", "copy"]
+MODES: tuple[Mode, ...] = ("asrn", "tbs_copy", "copy")
+
+
+class Network(Protocol):
+    """The ASRN contract: ``asm (B, 1740, T)``, ``static (B, 243)`` → ``(B, 90, T)``.
+
+    All arrays float32.
+    """
+
+    def run(self, asm: NDArray[np.float32], static: NDArray[np.float32]) -> NDArray[np.float32]: ...
+
+
+@dataclass(frozen=True)
+class RigHand:
+    """One registered hand: the method's cached model and where its joints are in the rig's nodes."""
+
+    model: HandModel
+    nodes: HandNodes
+
+
+@dataclass(frozen=True)
+class Rig:
+    """What the pipeline needs of a registered rig: its node tree and its hands by side."""
+
+    tree: NodeTree
+    hands: dict[str, RigHand]
+
+
+@dataclass
+class RetargetResult:
+    """Target node-local rotations ((T, 4) float64 xyzw) by node name, translations ((T, 3), flat hands only,
+    target rig units) and scores by target side."""
+
+    mode: str
+    fps: float
+    frames: int
+    rotations: dict[str, Array] = field(default_factory=dict)
+    translations: dict[str, Array] = field(default_factory=dict)
+    scores: dict[str, dict[str, float]] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+
+def hand_pairs(source: Rig, target: Rig, hands: dict[str, str] | None) -> list[tuple[str, str]]:
+    """(source side, target side) pairs. Default: same side where both rigs have it; a one-hand rig maps onto
+    the other rig's single hand (mirrored when the sides differ)."""
+    src_sides, dst_sides = sorted(source.hands), sorted(target.hands)
+    if not src_sides:
+        raise RetargetInputError("the source rig has no registered hand")
+    if not dst_sides:
+        raise RetargetInputError("the target rig has no registered hand")
+    if hands is not None:
+        pairs = []
+        for s, d in hands.items():
+            if s not in source.hands:
+                raise RetargetInputError(f"hands: the source rig has no {s} hand (it has {src_sides})")
+            if d not in target.hands:
+                raise RetargetInputError(f"hands: the target rig has no {d} hand (it has {dst_sides})")
+            pairs.append((s, d))
+        if len({d for _, d in pairs}) != len(pairs):
+            raise RetargetInputError("hands: two source hands map onto the same target hand")
+        return pairs
+    common = [s for s in src_sides if s in dst_sides]
+    if common:
+        return [(s, s) for s in common]
+    if len(src_sides) == 1 and len(dst_sides) == 1:
+        return [(src_sides[0], dst_sides[0])]
+    raise RetargetInputError(f"cannot map hands {src_sides} onto {dst_sides}: pass 'hands' explicitly")
+
+
+def _node_rotations(tree: NodeTree, motion: Motion) -> dict[int, Array]:
+    index = {name: i for i, name in enumerate(tree.names)}
+    unknown = sorted(name for name in motion.rotations if name not in index)
+    if unknown:
+        shown = ", ".join(repr(n) for n in unknown[:10])
+        raise RetargetInputError(f"rotations name nodes the source rig does not have: {shown}")
+    return {index[name]: q for name, q in motion.rotations.items()}
+
+
+def _mirror_world(L: Array, src: HandModel, dst: HandModel) -> Array:
+    """Hand-local rotations of a mirrored hand through the canonical frames (§10.2–§10.3): (T, 21, 3, 3)."""
+    c_src = canonical_frame(src.rest_pos, src.side)
+    c_dst = canonical_frame(dst.rest_pos, dst.side)
+    to_dst = c_dst @ CANONICAL_MIRROR @ c_src.T  # maps source world directions to mirrored target world
+    return to_dst @ L @ to_dst.T
+
+
+def _asrn(pairs: list[tuple[RigHand, RigHand, Array]], network: Network) -> list[Array]:
+    """Run the network once over every pair and frame. Returns one L_B (T, 21, 3, 3) per pair."""
+    asm_in, static_in = [], []
+    for src, dst, L_src in pairs:
+        g, p = src.model.fk(L_src)
+        flat = asm_flat(*asm(g, p, src.model.M))  # (T, 1740)
+        if src.model.side == "left":
+            flat = mirror_asm_flat(flat)
+        asm_in.append(flat.T)  # (1740, T)
+        static_in.append(static_input(dst.model))
+    out = network.run(np.stack(asm_in).astype(np.float32), np.stack(static_in).astype(np.float32))
+    results = []
+    for (_, dst, L_src), rot6d in zip(pairs, out, strict=True):
+        frames = L_src.shape[0]
+        d6 = rot6d.astype(np.float64).T.reshape(frames, 5, 3, 6)  # (T, 5, 3, 6), channel (f·3 + j)·6 + d
+        q = sixd_to_matrix(d6)  # (T, 5, 3, 3, 3)
+        if dst.model.side == "left":
+            q = mirror_tbs(q)
+        results.append(local_from_tbs(q, dst.model.R, dst.model.M))
+    return results
+
+
+def _scores(src: HandModel, L_src: Array, dst: HandModel, L_dst: Array) -> dict[str, float]:
+    g_a, p_a = src.fk(L_src)
+    g_b, p_b = dst.fk(L_dst)
+    df_a, dp_a = asm(g_a, p_a, src.M)
+    if src.side != dst.side:
+        df_a, dp_a = mirror_asm(df_a, dp_a)
+    df_b, dp_b = asm(g_b, p_b, dst.M)
+    code, offdiag = s_finger(df_a, df_b)
+    precision, recall = contact_scores(p_a, p_b)
+    return {
+        "s_palm": s_palm(dp_a, dp_b),
+        "s_finger": code,
+        "s_finger_offdiag": offdiag,
+        "contact_precision": precision,
+        "contact_recall": recall,
+    }
+
+
+def retarget(
+    source: Rig,
+    target: Rig,
+    motion: Motion,
+    *,
+    mode: Mode = "asrn",
+    hands: dict[str, str] | None = None,
+    network: Network | None = None,
+) -> RetargetResult:
+    """Retarget ``motion`` (source node-local rotations) onto ``target``'s fingers.
+
+    Raises :class:`RetargetInputError` for unknown nodes, impossible hand mappings or an unknown mode.
+    """
+    if mode not in MODES:
+        raise RetargetInputError(f"mode must be one of {list(MODES)}, got {mode!r}")
+    if mode == "asrn" and network is None:
+        raise RetargetInputError("mode 'asrn' needs the ASRN model, which is not loaded", status=503)
+    pairs = hand_pairs(source, target, hands)
+    node_rot = _node_rotations(source.tree, motion)
+    frames = motion.frames
+    prepared = []
+    for s, d in pairs:
+        src, dst = source.hands[s], target.hands[d]
+        L_src = hand_local_rotations(source.tree, src.nodes, node_rot, frames)
+        prepared.append((src, dst, L_src))
+
+    if mode == "asrn":
+        assert network is not None
+        outputs = _asrn(prepared, network)
+    elif mode == "tbs_copy":
+        outputs = []
+        for src, dst, L_src in prepared:
+            q = tbs_from_local(L_src, src.model.R, src.model.M)
+            if src.model.side != dst.model.side:
+                q = mirror_tbs(q)
+            outputs.append(local_from_tbs(q, dst.model.R, dst.model.M))
+    else:
+        outputs = [
+            copy_retarget(L if src.model.side == dst.model.side else _mirror_world(L, src.model, dst.model))
+            for src, dst, L in prepared
+        ]
+
+    result = RetargetResult(mode=mode, fps=motion.fps, frames=frames)
+    for (s, d), (src, dst, L_src), L_dst in zip(pairs, prepared, outputs, strict=True):
+        names = target.tree.names
+        for node, q in node_rotations(target.tree, dst.nodes, L_dst).items():
+            result.rotations[names[node]] = q
+        if dst.nodes.flat:
+            _, pos = dst.model.fk(L_dst)
+            for node, t in node_translations(target.tree, dst.nodes, pos).items():
+                result.translations[names[node]] = t
+        result.scores[d] = _scores(src.model, L_src, dst.model, L_dst)
+        if s != d:
+            result.warnings.append(f"the source's {s} hand was mirrored onto the target's {d} hand")
+    return result

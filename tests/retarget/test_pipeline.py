@@ -1,0 +1,91 @@
+import numpy as np
+import pytest
+
+from service.geometry.hand import ROTATED
+from service.retarget import Motion, RetargetInputError, retarget
+from service.retarget.nodes import node_rotations
+from service.retarget.pipeline import hand_pairs
+from tests.geometry.hands import random_pose
+from tests.retarget.rigs import hand_rig
+
+
+def _motion(seed: int, side: str = "right", frames: int = 6) -> tuple:
+    rng = np.random.default_rng(seed)
+    rig, _ = hand_rig(rng, side, metacarpals=True)
+    hand = rig.hands[side]
+    L = random_pose(rng, hand.model, (frames,))
+    rot = node_rotations(rig.tree, hand.nodes, L)
+    motion = Motion.parse(30.0, {rig.tree.names[n]: q for n, q in rot.items()})
+    return rig, motion
+
+
+@pytest.mark.parametrize("mode", ["copy", "tbs_copy"])
+def test_retarget_onto_the_same_rig_is_the_identity(mode: str) -> None:
+    rig, motion = _motion(1)
+    result = retarget(rig, rig, motion, mode=mode)
+    assert result.frames == 6 and result.fps == 30.0
+    assert sorted(result.rotations) == sorted(motion.rotations)
+    for name, q in motion.rotations.items():
+        dots = np.abs(np.sum(result.rotations[name] * q, axis=-1))
+        np.testing.assert_allclose(dots, 1.0, atol=1e-9)
+    scores = result.scores["right"]
+    assert scores["s_finger"] == pytest.approx(0.95)
+    assert scores["s_finger_offdiag"] == pytest.approx(1.0)
+    assert scores["s_palm"] == pytest.approx(1.0)
+    assert scores["contact_precision"] == scores["contact_recall"] == 1.0
+
+
+@pytest.mark.parametrize("mode", ["copy", "tbs_copy"])
+def test_mirrored_rig_gets_the_mirrored_motion(mode: str) -> None:
+    right, motion = _motion(5, "right")
+    left, _ = hand_rig(np.random.default_rng(5), "left", metacarpals=True)
+    result = retarget(right, left, motion, mode=mode)
+    assert list(result.scores) == ["left"]
+    assert result.scores["left"]["s_finger_offdiag"] == pytest.approx(1.0, abs=1e-9)
+    assert any("mirrored" in w for w in result.warnings)
+
+
+def test_other_proportions_lose_some_semantics_under_copy() -> None:
+    src, motion = _motion(2)
+    dst, _ = hand_rig(np.random.default_rng(99), "right")
+    result = retarget(src, dst, motion, mode="tbs_copy")
+    assert len(result.rotations) == len(ROTATED)
+    assert 0.5 < result.scores["right"]["s_finger_offdiag"] < 1.0
+
+
+def test_bad_requests_name_the_problem() -> None:
+    rig, motion = _motion(3)
+    with pytest.raises(RetargetInputError, match="'nope'"):
+        retarget(rig, rig, Motion.parse(30.0, {"nope": [[0, 0, 0, 1]]}), mode="copy")
+    with pytest.raises(RetargetInputError, match="mode"):
+        retarget(rig, rig, motion, mode="magic")  # type: ignore[arg-type]
+    with pytest.raises(RetargetInputError, match="no left hand"):
+        retarget(rig, rig, motion, mode="copy", hands={"left": "right"})
+    with pytest.raises(RetargetInputError) as err:
+        retarget(rig, rig, motion, mode="asrn", network=None)
+    assert err.value.status == 503
+
+
+@pytest.mark.parametrize(
+    ("fps", "rotations", "match"),
+    [
+        (0.0, {"a": [[0, 0, 0, 1]]}, "fps"),
+        (float("nan"), {"a": [[0, 0, 0, 1]]}, "fps"),
+        (30.0, {"a": [[0, 0, 1]]}, r"shape \(T, 4\)"),
+        (30.0, {"a": [[0, 0, 0, 1]], "b": [[0, 0, 0, 1], [0, 0, 0, 1]]}, "same number of frames"),
+        (30.0, {"a": [[0, 0, float("inf"), 1]]}, "NaN or infinite"),
+        (30.0, {"a": [[0, 0, 0, 0]]}, "zero-length"),
+        (30.0, {"a": "xyzw"}, "numeric"),
+    ],
+)
+def test_motion_validation(fps: float, rotations: dict, match: str) -> None:
+    with pytest.raises(RetargetInputError, match=match):
+        Motion.parse(fps, rotations)
+
+
+def test_default_hand_pairs() -> None:
+    right, _ = hand_rig(np.random.default_rng(0), "right")
+    left, _ = hand_rig(np.random.default_rng(0), "left")
+    assert hand_pairs(right, right, None) == [("right", "right")]
+    assert hand_pairs(right, left, None) == [("right", "left")]
+    assert hand_pairs(right, left, {"right": "left"}) == [("right", "left")]
