@@ -174,7 +174,7 @@ def retarget(
     *,
     mode: Mode = "asrn",
     hands: dict[str, str] | None = None,
-    network: Network | None = None,
+    model: Network | None = None,
 ) -> RetargetResult:
     """Retarget ``motion`` (source node-local rotations) onto ``target``'s fingers.
 
@@ -182,7 +182,7 @@ def retarget(
     """
     if mode not in MODES:
         raise RetargetInputError(f"mode must be one of {list(MODES)}, got {mode!r}")
-    if mode == "asrn" and network is None:
+    if mode == "asrn" and model is None:
         raise RetargetInputError("mode 'asrn' needs the ASRN model, which is not loaded", status=503)
     pairs = hand_pairs(source, target, hands)
     node_rot = _node_rotations(source.tree, motion)
@@ -194,8 +194,8 @@ def retarget(
         prepared.append((src, dst, L_src))
 
     if mode == "asrn":
-        assert network is not None
-        outputs = _asrn(prepared, network)
+        assert model is not None
+        outputs = _asrn(prepared, model)
     elif mode == "tbs_copy":
         outputs = []
         for src, dst, L_src in prepared:

@@ -62,7 +62,7 @@ def test_bad_requests_name_the_problem() -> None:
     with pytest.raises(RetargetInputError, match="no left hand"):
         retarget(rig, rig, motion, mode="copy", hands={"left": "right"})
     with pytest.raises(RetargetInputError) as err:
-        retarget(rig, rig, motion, mode="asrn", network=None)
+        retarget(rig, rig, motion, mode="asrn", model=None)
     assert err.value.status == 503
 
 
