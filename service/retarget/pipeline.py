@@ -38,6 +38,14 @@ from service.retarget.nodes import (
     node_rotations,
     node_translations,
 )
+from service.retarget.resample import (
+    FRAME_POLICIES,
+    NETWORK_FPS,
+    FramePolicy,
+    network_times,
+    rotations_to_frames,
+    to_times,
+)
 
 Array = NDArray[np.float64]
 Mode = Literal["asrn", "tbs_copy", "copy"]
@@ -127,22 +135,29 @@ def _mirror_world(L: Array, src: HandModel, dst: HandModel) -> Array:
     return to_dst @ L @ to_dst.T
 
 
-def _asrn(pairs: list[tuple[RigHand, RigHand, Array]], network: Network) -> list[Array]:
+def _asrn(
+    pairs: list[tuple[RigHand, RigHand, Array]], network: Network, fps: float, frame_policy: FramePolicy
+) -> list[Array]:
     """Run the network once over every pair and frame. Returns one L_B (T, 21, 3, 3) per pair."""
+    frames = pairs[0][2].shape[0]
+    times = network_times(frames, fps) if frame_policy == "resample" and fps > NETWORK_FPS else None
     asm_in, static_in = [], []
     for src, dst, L_src in pairs:
         g, p = src.model.fk(L_src)
         flat = asm_flat(*asm(g, p, src.model.M))  # (T, 1740)
         if src.model.side == "left":
             flat = mirror_asm_flat(flat)
+        if times is not None:
+            flat = to_times(flat, fps, times)  # (T', 1740)
         asm_in.append(flat.T)  # (1740, T)
         static_in.append(static_input(dst.model))
     out = network.run(np.stack(asm_in).astype(np.float32), np.stack(static_in).astype(np.float32))
     results = []
-    for (_, dst, L_src), rot6d in zip(pairs, out, strict=True):
-        frames = L_src.shape[0]
-        d6 = rot6d.astype(np.float64).T.reshape(frames, 5, 3, 6)  # (T, 5, 3, 6), channel (f·3 + j)·6 + d
+    for (_, dst, _), rot6d in zip(pairs, out, strict=True):
+        d6 = rot6d.astype(np.float64).T.reshape(-1, 5, 3, 6)  # (T, 5, 3, 6), channel (f·3 + j)·6 + d
         q = sixd_to_matrix(d6)  # (T, 5, 3, 3, 3)
+        if times is not None:
+            q = rotations_to_frames(q, times, frames, fps)
         if dst.model.side == "left":
             q = mirror_tbs(q)
         results.append(local_from_tbs(q, dst.model.R, dst.model.M))
@@ -175,11 +190,16 @@ def retarget(
     mode: Mode = "asrn",
     hands: dict[str, str] | None = None,
     model: Network | None = None,
+    frame_policy: FramePolicy = "native",
 ) -> RetargetResult:
     """Retarget ``motion`` (source node-local rotations) onto ``target``'s fingers.
 
-    Raises :class:`RetargetInputError` for unknown nodes, impossible hand mappings or an unknown mode.
+    ``frame_policy`` (mode ``asrn`` only): run the network on the clip's own frames, or at the training
+    rate and back (:mod:`service.retarget.resample`). Raises :class:`RetargetInputError` for unknown nodes,
+    impossible hand mappings or an unknown mode or policy.
     """
+    if frame_policy not in FRAME_POLICIES:
+        raise RetargetInputError(f"frame_policy must be one of {list(FRAME_POLICIES)}, got {frame_policy!r}")
     if mode not in MODES:
         raise RetargetInputError(f"mode must be one of {list(MODES)}, got {mode!r}")
     if mode == "asrn" and model is None:
@@ -195,7 +215,7 @@ def retarget(
 
     if mode == "asrn":
         assert model is not None
-        outputs = _asrn(prepared, model)
+        outputs = _asrn(prepared, model, motion.fps, frame_policy)
     elif mode == "tbs_copy":
         outputs = []
         for src, dst, L_src in prepared:
