@@ -8,12 +8,13 @@ HOST    ?= 127.0.0.1
 PORT    ?= 8000
 
 .DEFAULT_GOAL := help
-.PHONY: help venv venv-train serve test lint typecheck pytest fmt bench bench-geometry lock clean
+.PHONY: help venv venv-train serve test lint typecheck pytest fmt bench bench-geometry lock clean system-deps node-deps
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-16s %s\n", $$1, $$2}'
 
 $(STAMP):
+	$(MAKE) --no-print-directory system-deps
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip==25.3
 	$(BIN)/pip install -q -c requirements.lock -e '.[dev,embree]'
@@ -40,8 +41,18 @@ lint: $(STAMP) ## ruff + import rules
 typecheck: $(STAMP) ## mypy (strict for service/geometry)
 	$(BIN)/mypy
 
-pytest: $(STAMP) ## the test suite alone
+pytest: $(STAMP) node-deps ## the test suite alone
 	$(BIN)/pytest
+
+system-deps: ## Debian tools the service needs: assimp (FBX → glTF); node/npm for the glTF validator (tests)
+	@command -v assimp >/dev/null || { apt-get update -q && apt-get install -y -q assimp-utils; }
+	@command -v npm >/dev/null || { apt-get update -q && apt-get install -y -q nodejs npm; }
+
+node-deps: tools/gltf-validate/node_modules/.s2h-installed ## the Khronos glTF validator (npm ci, pinned by package-lock)
+
+tools/gltf-validate/node_modules/.s2h-installed: tools/gltf-validate/package.json tools/gltf-validate/package-lock.json
+	cd tools/gltf-validate && npm ci --no-audit --no-fund --loglevel=error
+	touch $@
 
 fmt: $(STAMP) ## format the code
 	$(BIN)/ruff format .

@@ -679,7 +679,7 @@ def _meshes(
                 else:
                     warnings.append(f"{what} NORMAL is unusable (wrong shape or non-finite); it was dropped")
             if skin is not None and "JOINTS_0" in attrs and "WEIGHTS_0" in attrs:
-                joints, weights = _influences(attrs, acc, v, skin, what, warnings)
+                joints, weights = read_influences(attrs, acc, v, skin, what, warnings)
                 verts, nrms = _skin_to_world(pos, normals, joints, weights, skin, world, ni, what, warnings)
                 node_joints = skin.joints[joints]
             else:
@@ -711,7 +711,7 @@ def _meshes(
     return out
 
 
-def _influences(
+def read_influences(
     attrs: dict[str, Any], acc: AccessorReader, v: int, skin: Skin, what: str, warnings: list[str]
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     sets = []
@@ -736,11 +736,10 @@ def _influences(
     if np.any(bad & (weights > 0)):
         raise RigFormatError(f"{what} references skin joint {int(joints[bad].max())}, but the skin has {nj}")
     joints = np.where(bad, 0, joints)
-    if joints.shape[1] > 4:
+    joints, weights = merge_duplicate_influences(joints, weights)
+    if joints.shape[1] > 4 and np.any(weights[:, 4:] > 0):
         warnings.append(f"{what} has {joints.shape[1]} influences per vertex; the 4 largest were kept")
-        top = np.argsort(-weights, axis=1, kind="stable")[:, :4]
-        joints = np.take_along_axis(joints, top, axis=1)
-        weights = np.take_along_axis(weights, top, axis=1)
+    joints, weights = joints[:, :4], weights[:, :4]  # sorted by weight above
     sums = weights.sum(axis=1)
     zero = sums <= 1e-8
     if np.any(zero):
@@ -753,6 +752,27 @@ def _influences(
     if np.any(np.abs(sums - 1.0) > 2e-3):
         warnings.append(f"{what} skin weights did not sum to 1; they were renormalised")
     return joints.astype(np.int64), weights / sums[:, None]
+
+
+def merge_duplicate_influences(
+    joints: NDArray[np.int64], weights: NDArray[np.float64]
+) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """(V, K) influences with a joint repeated in one vertex summed into its first slot; the slots are then
+    sorted by decreasing weight, and slots of zero weight point at joint slot 0."""
+    joints = joints.copy()
+    weights = weights.copy()
+    k = joints.shape[1]
+    for a in range(k):
+        for b in range(a + 1, k):
+            dup = (joints[:, a] == joints[:, b]) & (weights[:, b] > 0)
+            if np.any(dup):
+                weights[dup, a] += weights[dup, b]
+                weights[dup, b] = 0.0
+    order = np.argsort(-weights, axis=1, kind="stable")
+    joints = np.take_along_axis(joints, order, axis=1)
+    weights = np.take_along_axis(weights, order, axis=1)
+    joints[weights <= 0] = 0
+    return joints, weights
 
 
 def _skin_to_world(

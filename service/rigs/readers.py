@@ -7,6 +7,7 @@ from pathlib import PurePosixPath, PureWindowsPath
 from service.rigs.errors import UnsupportedFormatError
 from service.rigs.gltf_reader import GLB_MAGIC, read_gltf
 from service.rigs.limits import DEFAULT_LIMITS, ReadLimits
+from service.rigs.pivots import collapse_assimp_pivots
 from service.rigs.scene import Scene
 
 FBX_BINARY_MAGIC = b"Kaydara FBX Binary  \x00"
@@ -43,8 +44,7 @@ def read_rig(data: bytes, filename: str | None = None, limits: ReadLimits = DEFA
 
         fbx_scene: Scene = read_fbx(data, limits)
         return fbx_scene
-    scene = read_gltf(data, limits, fmt="vrm" if fmt == "vrm" else None)
-    return scene
+    return collapse_assimp_pivots(read_gltf(data, limits, fmt="vrm" if fmt == "vrm" else None))
 
 
 def _extension(filename: str | None) -> str:

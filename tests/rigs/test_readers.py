@@ -22,9 +22,9 @@ GLTF_FIXTURES = {
     "godot-xr-hand/hand_l.gltf": ("gltf", 28, [26], 1764, 0.5),
     "godot-xr-hand/hand_r.gltf": ("gltf", 28, [26], 1764, 0.5),
     "quaternius-superhero-male/Superhero_Male_FullBody.glb": ("glb", 69, [65], 646 + 556 + 7281, 2.5),
-    "rocketbox-male-adult-01/Male_Adult_01.assimp.glb": ("glb", 88, [80], 2599 + 1662 + 427, 250.0),
-    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Left.assimp.glb": ("glb", 67, [25], 549, 50.0),
-    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Right.assimp.glb": ("glb", 67, [25], 549, 50.0),
+    "rocketbox-male-adult-01/Male_Adult_01.assimp.glb": ("glb", 84, [80], 2599 + 1662 + 427, 250.0),
+    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Left.assimp.glb": ("glb", 28, [25], 549, 50.0),
+    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Right.assimp.glb": ("glb", 28, [25], 549, 50.0),
     "webxr-generic-hand/left.glb": ("glb", 30, [25], 1360, 0.5),
     "webxr-generic-hand/right.glb": ("glb", 27, [25], 1360, 0.5),
 }
@@ -198,8 +198,11 @@ def test_interleaved_stride_normalized_weights_and_missing_byte_offset() -> None
     gltf["buffers"][0]["byteLength"] = len(b.data)
     scene = read_rig(pack_glb(gltf, bytes(b.data)))
     mesh = scene.meshes[0]
-    np.testing.assert_allclose(mesh.weights[:, 0], 200 / 255, atol=1e-9)
-    np.testing.assert_allclose(mesh.weights[:, 1], 55 / 255, atol=1e-9)
+    split = mesh.weights[:, 1] > 0  # JOINTS_0 slot 1 is joint 0: vertices bound to joint 0 get it merged
+    assert 0 < split.sum() < len(split)
+    np.testing.assert_allclose(mesh.weights[split, 0], 200 / 255, atol=1e-9)
+    np.testing.assert_allclose(mesh.weights[split, 1], 55 / 255, atol=1e-9)
+    np.testing.assert_allclose(mesh.weights[~split, 0], 1.0, atol=1e-9)
     assert not any("renormalised" in w for w in scene.warnings)  # 200 + 55 = 255: already normalised
     assert mesh.vertices.shape == (10, 3)
 

@@ -1,0 +1,774 @@
+"""GLB out: a rig with one animation, written so that the Khronos glTF validator reports no errors.
+
+Two entry points:
+
+* :func:`write_animated_glb` re-emits an uploaded rig (glTF/GLB/VRM, or the glTF that FBX converts to) as a
+  self-contained GLB whose node ``i`` is the :class:`~service.rigs.scene.Scene`'s node ``i`` (so FBX pivot
+  nodes stay collapsed), with the file's animations removed and one new LINEAR animation added.
+* :func:`write_rig_glb` writes a skinned mesh + joint hierarchy from arrays (the procedural hand generator).
+
+Every geometry accessor is re-encoded from decoded values (float32 attributes, u8/u16 joints, u16/u32
+indices, POSITION min/max), which removes a whole class of validator errors at once (strides, sparse data,
+stale bounds, quantisation). Repairs are reported in the returned warnings: renormalised skin weights,
+merged duplicate joints, normalised normals, dropped external images and the textures that used them,
+removed animations.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import copy
+import json
+import re
+import struct
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from service.rigs._transforms import sign_continuous
+from service.rigs.errors import RigError, RigFormatError
+from service.rigs.gltf_reader import (
+    HARMLESS_REQUIRED,
+    AccessorReader,
+    GltfDocument,
+    merge_duplicate_influences,
+    parse_container,
+    read_influences,
+)
+from service.rigs.limits import DEFAULT_LIMITS, ReadLimits
+from service.rigs.scene import Scene, Skin
+
+F32, U8, U16, U32 = 5126, 5121, 5123, 5125
+ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
+TEXTURE_KEY = re.compile(r".*Texture$")
+FLOAT_ATTRS = re.compile(r"^(POSITION|NORMAL|TANGENT|TEXCOORD_\d+|COLOR_\d+|_[A-Z0-9_]+)$")
+
+
+class _Bin:
+    """One growing binary buffer with its bufferViews and accessors (4-byte aligned)."""
+
+    def __init__(self) -> None:
+        self.data = bytearray()
+        self.views: list[dict[str, Any]] = []
+        self.accessors: list[dict[str, Any]] = []
+
+    def view(self, raw: bytes, target: int | None = None, stride: int | None = None) -> int:
+        self.data += b"\x00" * (-len(self.data) % 4)
+        v: dict[str, Any] = {"buffer": 0, "byteOffset": len(self.data), "byteLength": len(raw)}
+        if target is not None:
+            v["target"] = target
+        if stride is not None:
+            v["byteStride"] = stride
+        self.views.append(v)
+        self.data += raw
+        return len(self.views) - 1
+
+    def accessor(
+        self,
+        arr: NDArray[Any],
+        ctype: int,
+        atype: str,
+        target: int | None = None,
+        minmax: bool = False,
+        normalized: bool = False,
+    ) -> int:
+        dtype = {F32: "<f4", U8: "u1", U16: "<u2", U32: "<u4"}[ctype]
+        a = np.ascontiguousarray(np.asarray(arr).reshape(len(arr), -1).astype(dtype))
+        ncomp = a.shape[1]
+        stride = None
+        if target == ARRAY_BUFFER and (ncomp * a.dtype.itemsize) % 4:
+            # vertex attributes must be 4-byte aligned: pad each element
+            width = ncomp * a.dtype.itemsize
+            stride = width + (-width % 4)
+            padded = np.zeros((len(a), stride), dtype=np.uint8)
+            padded[:, :width] = a.view(np.uint8).reshape(len(a), width)
+            raw = padded.tobytes()
+        else:
+            raw = a.tobytes()
+        acc: dict[str, Any] = {
+            "bufferView": self.view(raw, target, stride),
+            "componentType": ctype,
+            "count": len(a),
+            "type": atype,
+        }
+        if normalized:
+            acc["normalized"] = True
+        if minmax:
+            acc["min"] = (
+                [float(x) for x in a.min(axis=0)] if ctype == F32 else [int(x) for x in a.min(axis=0)]
+            )
+            acc["max"] = (
+                [float(x) for x in a.max(axis=0)] if ctype == F32 else [int(x) for x in a.max(axis=0)]
+            )
+        self.accessors.append(acc)
+        return len(self.accessors) - 1
+
+
+def pack_glb(gltf: dict[str, Any], bin_data: bytes) -> bytes:
+    """GLB container: JSON chunk padded with spaces, BIN chunk padded with zeros."""
+    js = json.dumps(gltf, separators=(",", ":"), allow_nan=False).encode()
+    js += b" " * (-len(js) % 4)
+    body = struct.pack("<II", len(js), 0x4E4F534A) + js
+    if bin_data:
+        b = bytes(bin_data) + b"\x00" * (-len(bin_data) % 4)
+        body += struct.pack("<II", len(b), 0x004E4942) + b
+    return struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body
+
+
+TYPE_OF = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
+
+
+# ---------------------------------------------------------------------------------------------- animation
+
+
+def _animation_json(
+    b: _Bin,
+    rotations: Mapping[int, ArrayLike],
+    translations: Mapping[int, ArrayLike],
+    fps: float,
+    n_nodes: int,
+    name: str,
+    warnings: list[str],
+) -> dict[str, Any] | None:
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive finite number, got {fps!r}")
+    tracks: list[tuple[int, str, NDArray[np.float64]]] = []
+    lengths: set[int] = set()
+    for node, q in sorted(rotations.items()):
+        qa = np.asarray(q, dtype=np.float64)
+        if qa.ndim != 2 or qa.shape[1] != 4 or len(qa) == 0:
+            raise ValueError(f"rotations for node {node} must have shape (T, 4), got {qa.shape}")
+        norm = np.linalg.norm(qa, axis=1, keepdims=True)
+        if not np.all(np.isfinite(qa)) or np.any(norm < 1e-8):
+            raise ValueError(f"rotations for node {node} contain NaN/inf or zero quaternions")
+        tracks.append((int(node), "rotation", sign_continuous(qa / norm)))
+        lengths.add(len(qa))
+    for node, t in sorted(translations.items()):
+        ta = np.asarray(t, dtype=np.float64)
+        if ta.ndim != 2 or ta.shape[1] != 3 or len(ta) == 0:
+            raise ValueError(f"translations for node {node} must have shape (T, 3), got {ta.shape}")
+        if not np.all(np.isfinite(ta)):
+            raise ValueError(f"translations for node {node} contain NaN/inf")
+        tracks.append((int(node), "translation", ta))
+        lengths.add(len(ta))
+    if not tracks:
+        return None
+    if len(lengths) != 1:
+        raise ValueError(f"all tracks must have the same number of frames, got {sorted(lengths)}")
+    for node, _, _ in tracks:
+        if not 0 <= node < n_nodes:
+            raise ValueError(f"animated node {node} is out of range (the rig has {n_nodes} nodes)")
+    frames = lengths.pop()
+    times = (np.arange(frames, dtype=np.float64) / fps).astype(np.float32)
+    if frames > 1 and np.any(np.diff(times) <= 0):
+        raise ValueError("fps is too high for float32 key times to stay strictly increasing")
+    t_acc = b.accessor(times, F32, "SCALAR", minmax=True)
+    samplers: list[dict[str, Any]] = []
+    channels: list[dict[str, Any]] = []
+    for node, path, values in tracks:
+        vals = values.astype(np.float32)
+        if path == "rotation":  # renormalise after the float32 cast so the validator sees unit quaternions
+            vals = (values / np.linalg.norm(values, axis=1, keepdims=True)).astype(np.float32)
+        out_acc = b.accessor(vals, F32, TYPE_OF[vals.shape[1]])
+        samplers.append({"input": t_acc, "output": out_acc, "interpolation": "LINEAR"})
+        channels.append({"sampler": len(samplers) - 1, "target": {"node": node, "path": path}})
+    return {"name": name, "samplers": samplers, "channels": channels}
+
+
+# ---------------------------------------------------------------------------------------------- re-emit
+
+
+def write_animated_glb(
+    original: bytes,
+    fmt: str,
+    scene: Scene,
+    rotations: Mapping[int, ArrayLike],
+    translations: Mapping[int, ArrayLike] | None = None,
+    fps: float = 30.0,
+    name: str = "s2h",
+    limits: ReadLimits = DEFAULT_LIMITS,
+) -> tuple[bytes, list[str]]:
+    """The uploaded rig as a self-contained GLB with one animation.
+
+    ``rotations``: scene node → (T, 4) node-local xyzw quaternions; ``translations``: node → (T, 3) in file
+    units. Times are ``k / fps`` seconds. ``fmt`` is the scene's format (``"fbx"`` re-runs the converter on
+    ``original``). Returns the GLB bytes and the list of repairs made. Raises :class:`ValueError` for bad
+    animation arrays and :class:`RigError` for an unreadable ``original``.
+    """
+    warnings: list[str] = []
+    if fmt == "fbx":
+        from service.rigs.fbx_reader import convert_fbx
+
+        doc = parse_container(convert_fbx(original, limits), limits)
+    else:
+        doc = parse_container(original, limits)
+    try:
+        gltf, b = _reemit(doc, scene, limits, warnings)
+    except RigError:
+        raise
+    except (KeyError, TypeError, IndexError, AttributeError) as exc:
+        raise RigFormatError(f"the rig's glTF structure is malformed ({type(exc).__name__})") from None
+    anim = _animation_json(b, rotations, translations or {}, fps, len(scene.names), name, warnings)
+    if anim is not None:
+        gltf["animations"] = [anim]
+    _finish(gltf, b)
+    return pack_glb(gltf, bytes(b.data)), warnings
+
+
+def _reemit(
+    doc: GltfDocument, scene: Scene, limits: ReadLimits, warnings: list[str]
+) -> tuple[dict[str, Any], _Bin]:
+    src = doc.gltf
+    acc = AccessorReader(doc, limits)
+    b = _Bin()
+    n = len(scene.names)
+    source = scene.source_node if scene.source_node is not None else np.arange(n)
+    src_nodes: list[dict[str, Any]] = src.get("nodes", [])
+    old_to_new = {int(o): i for i, o in enumerate(source.tolist())}
+    if len(src.get("animations", []) or []):
+        warnings.append(f"removed the file's {len(src['animations'])} existing animation(s)")
+
+    # images → textures → materials (drop images we cannot embed, and every reference to them)
+    images, image_map = _images(doc, b, limits, warnings)
+    textures, texture_map = _textures(src, image_map, warnings)
+    materials = [_remap_textures(copy.deepcopy(m), texture_map) for m in src.get("materials", []) or []]
+    samplers = copy.deepcopy(src.get("samplers", []) or [])
+
+    # meshes: every primitive re-encoded; skinned primitives need the skin of the node that uses them
+    mesh_skin: dict[int, Skin | None] = {}
+    for o, nd in enumerate(src_nodes):
+        if isinstance(nd, dict) and "mesh" in nd and o in old_to_new:
+            sk = nd.get("skin")
+            mesh_skin.setdefault(int(nd["mesh"]), scene.skins[int(sk)] if isinstance(sk, int) else None)
+    meshes = []
+    for mi, mesh in enumerate(src.get("meshes", []) or []):
+        meshes.append(_mesh(mesh, mi, acc, b, mesh_skin.get(mi), materials, warnings))
+
+    # skins: joints renumbered to scene nodes, IBMs re-encoded
+    skins = []
+    for si, sk in enumerate(scene.skins):
+        ibm = np.ascontiguousarray(sk.inverse_bind.transpose(0, 2, 1)).reshape(-1, 16)
+        entry: dict[str, Any] = {
+            "joints": [int(j) for j in sk.joints],
+            "inverseBindMatrices": b.accessor(ibm, F32, "MAT4"),
+        }
+        src_skin = (src.get("skins") or [])[si]
+        if isinstance(src_skin, dict) and isinstance(src_skin.get("name"), str):
+            entry["name"] = src_skin["name"]
+        root = _common_root(scene, sk.joints)
+        if root is not None:
+            entry["skeleton"] = root
+        skins.append(entry)
+
+    nodes = []
+    for i in range(n):
+        o = int(source[i])
+        nd = src_nodes[o] if 0 <= o < len(src_nodes) and isinstance(src_nodes[o], dict) else {}
+        out: dict[str, Any] = {"name": scene.names[i]}
+        for key in ("mesh", "skin", "camera", "weights", "extras"):
+            if key in nd:
+                out[key] = copy.deepcopy(nd[key])
+        if "extensions" in nd and isinstance(nd["extensions"], dict):
+            out["extensions"] = copy.deepcopy(nd["extensions"])
+        t, r, s = scene.rest_translation[i], scene.rest_rotation[i], scene.rest_scale[i]
+        if np.any(t != 0):
+            out["translation"] = [float(x) for x in t]
+        if not np.allclose(r, [0, 0, 0, 1]):
+            out["rotation"] = [float(x) for x in r / np.linalg.norm(r)]
+        if np.any(s != 1):
+            out["scale"] = [float(x) for x in s]
+        kids = scene.children(i)
+        if kids:
+            out["children"] = kids
+        if "skin" in out and "mesh" not in out:
+            del out["skin"]
+        nodes.append(out)
+
+    roots = [i for i in range(n) if scene.parents[i] < 0]
+    scenes = []
+    for sc in src.get("scenes", []) or []:
+        if not isinstance(sc, dict):
+            continue
+        mapped = [
+            _kept_below(int(x), old_to_new, src_nodes) for x in sc.get("nodes", []) if isinstance(x, int)
+        ]
+        entry2: dict[str, Any] = {"nodes": sorted({m for m in mapped if m is not None})}
+        if isinstance(sc.get("name"), str):
+            entry2["name"] = sc["name"]
+        scenes.append(entry2)
+    if not scenes:
+        scenes = [{"nodes": roots}]
+    scene_index = src.get("scene", 0)
+    asset: dict[str, Any] = {"version": "2.0", "generator": "s2h writer"}
+    if isinstance(src.get("asset"), dict) and isinstance(src["asset"].get("copyright"), str):
+        asset["copyright"] = src["asset"]["copyright"]
+
+    gltf: dict[str, Any] = {
+        "asset": asset,
+        "scene": scene_index if isinstance(scene_index, int) and 0 <= scene_index < len(scenes) else 0,
+        "scenes": scenes,
+        "nodes": nodes,
+    }
+    for key, val in (
+        ("meshes", meshes),
+        ("skins", skins),
+        ("materials", materials),
+        ("textures", textures),
+        ("images", images),
+        ("samplers", samplers),
+        ("cameras", copy.deepcopy(src.get("cameras") or [])),
+    ):
+        if val:
+            gltf[key] = val
+    root_ext = src.get("extensions")
+    if isinstance(root_ext, dict) and root_ext:
+        if old_to_new == {i: i for i in range(len(src_nodes))}:
+            gltf["extensions"] = copy.deepcopy(root_ext)
+        else:
+            kept = {
+                k: v for k, v in root_ext.items() if k in ("KHR_lights_punctual", "KHR_materials_variants")
+            }
+            if kept:
+                gltf["extensions"] = copy.deepcopy(kept)
+            if set(root_ext) - set(kept):
+                warnings.append("document-level extensions that refer to removed nodes were dropped")
+    if isinstance(src.get("extras"), dict | list | str):
+        gltf["extras"] = copy.deepcopy(src["extras"])
+    required = [e for e in src.get("extensionsRequired", []) or [] if isinstance(e, str)]
+    gltf["extensionsRequired"] = [
+        e for e in required if HARMLESS_REQUIRED.match(e) and e != "KHR_mesh_quantization"
+    ]
+    return gltf, b
+
+
+def _kept_below(old: int, old_to_new: dict[int, int], src_nodes: list[Any]) -> int | None:
+    """The kept node for a scene root: itself, or the node a collapsed pivot chain ends at."""
+    seen = 0
+    while old not in old_to_new and seen < 64:
+        nd = src_nodes[old] if 0 <= old < len(src_nodes) else None
+        kids = nd.get("children", []) if isinstance(nd, dict) else []
+        if len(kids) != 1:
+            return None
+        old = int(kids[0])
+        seen += 1
+    return old_to_new.get(old)
+
+
+def _common_root(scene: Scene, joints: NDArray[np.int64]) -> int | None:
+    """Closest common ancestor (or self) of all joints, or None when they have no common root."""
+
+    def chain(i: int) -> list[int]:
+        out = []
+        while i >= 0:
+            out.append(i)
+            i = int(scene.parents[i])
+        return out[::-1]
+
+    chains = [chain(int(j)) for j in joints]
+    root = None
+    for level in zip(*chains, strict=False):
+        if all(x == level[0] for x in level):
+            root = level[0]
+        else:
+            break
+    return root
+
+
+def _images(
+    doc: GltfDocument, b: _Bin, limits: ReadLimits, warnings: list[str]
+) -> tuple[list[dict[str, Any]], dict[int, int]]:
+    images: list[dict[str, Any]] = []
+    mapping: dict[int, int] = {}
+    dropped: list[int] = []
+    views = doc.gltf.get("bufferViews", []) or []
+    for i, img in enumerate(doc.gltf.get("images", []) or []):
+        if not isinstance(img, dict):
+            continue
+        raw: bytes | None = None
+        uri = img.get("uri")
+        if isinstance(uri, str) and uri.startswith("data:"):
+            head, _, payload = uri.partition(",")
+            if head.endswith(";base64") and len(payload) * 3 // 4 <= limits.max_data_uri_bytes:
+                try:
+                    raw = base64.b64decode(payload)
+                except (binascii.Error, ValueError):
+                    raw = None
+        elif isinstance(img.get("bufferView"), int) and 0 <= img["bufferView"] < len(views):
+            v = views[img["bufferView"]]
+            bi = v.get("buffer", 0)
+            if isinstance(bi, int) and 0 <= bi < len(doc.buffers):
+                off, ln = int(v.get("byteOffset", 0)), int(v.get("byteLength", 0))
+                buf = doc.buffers[bi]
+                raw = buf[off : off + ln] if 0 <= off and off + ln <= len(buf) else None
+        sniffed = _image_mime(raw) if raw is not None else None
+        if raw is None or sniffed is None:
+            dropped.append(i)
+            continue
+        out: dict[str, Any] = {"bufferView": b.view(raw), "mimeType": sniffed}
+        if isinstance(img.get("name"), str):
+            out["name"] = img["name"]
+        mapping[i] = len(images)
+        images.append(out)
+    if dropped:
+        warnings.append(
+            f"dropped {len(dropped)} image(s) that are external files or not embedded PNG/JPEG (images "
+            f"{', '.join(map(str, dropped[:10]))}{'...' if len(dropped) > 10 else ''}), with the textures "
+            "and material slots that used them"
+        )
+    return images, mapping
+
+
+def _image_mime(raw: bytes) -> str | None:
+    if raw.startswith(b"\x89PNG\r\n\x1a\n"):
+        return "image/png"
+    if raw.startswith(b"\xff\xd8\xff"):
+        return "image/jpeg"
+    return None  # webp/ktx2 would need their extensions declared; not worth keeping for retargeting output
+
+
+def _textures(
+    src: dict[str, Any], image_map: dict[int, int], warnings: list[str]
+) -> tuple[list[dict[str, Any]], dict[int, int]]:
+    textures: list[dict[str, Any]] = []
+    mapping: dict[int, int] = {}
+    n_samplers = len(src.get("samplers", []) or [])
+    for i, tex in enumerate(src.get("textures", []) or []):
+        if not isinstance(tex, dict):
+            continue
+        s = tex.get("source")
+        if not isinstance(s, int) or s not in image_map:
+            continue
+        out: dict[str, Any] = {"source": image_map[s]}
+        if isinstance(tex.get("sampler"), int) and 0 <= tex["sampler"] < n_samplers:
+            out["sampler"] = tex["sampler"]
+        if isinstance(tex.get("name"), str):
+            out["name"] = tex["name"]
+        mapping[i] = len(textures)
+        textures.append(out)
+    dropped = len(src.get("textures", []) or []) - len(textures)
+    if dropped:
+        warnings.append(f"{dropped} texture(s) without a usable image were dropped")
+    return textures, mapping
+
+
+def _remap_textures(obj: Any, texture_map: dict[int, int]) -> Any:
+    """Texture references ``{"index": i}`` under keys ending in ``Texture``: renumbered, or removed."""
+    if isinstance(obj, dict):
+        for key in list(obj):
+            val = obj[key]
+            if TEXTURE_KEY.match(key) and isinstance(val, dict) and "index" in val:
+                idx = val.get("index")
+                if isinstance(idx, int) and idx in texture_map:
+                    val["index"] = texture_map[idx]
+                else:
+                    del obj[key]
+                    continue
+            _remap_textures(val, texture_map)
+    elif isinstance(obj, list):
+        for item in obj:
+            _remap_textures(item, texture_map)
+    return obj
+
+
+def _texcoords_needed(obj: Any) -> set[int]:
+    """TEXCOORD set indices that a material's texture bindings use (``texCoord``, default 0)."""
+    out: set[int] = set()
+    if isinstance(obj, dict):
+        for key, val in obj.items():
+            if TEXTURE_KEY.match(key) and isinstance(val, dict) and "index" in val:
+                tc = val.get("texCoord", 0)
+                out.add(tc if isinstance(tc, int) else 0)
+            out |= _texcoords_needed(val)
+    elif isinstance(obj, list):
+        for item in obj:
+            out |= _texcoords_needed(item)
+    return out
+
+
+def _unit_rows(v: NDArray[np.float64], fallback: Sequence[float]) -> tuple[NDArray[np.float64], int]:
+    n = np.linalg.norm(v, axis=1, keepdims=True)
+    bad = ~np.isfinite(n[:, 0]) | (n[:, 0] < 1e-12)
+    out = np.where(
+        bad[:, None],
+        np.asarray(fallback, dtype=np.float64)[None, :],
+        v / np.where(bad, 1.0, n[:, 0])[:, None],
+    )
+    return out, int((np.abs(n[:, 0] - 1) > 1e-4).sum())
+
+
+def _mesh(
+    mesh: Any,
+    mi: int,
+    acc: AccessorReader,
+    b: _Bin,
+    skin: Skin | None,
+    materials: list[Any],
+    warnings: list[str],
+) -> dict[str, Any]:
+    out: dict[str, Any] = {"primitives": []}
+    if isinstance(mesh.get("name"), str):
+        out["name"] = mesh["name"]
+    if isinstance(mesh.get("weights"), list):
+        out["weights"] = mesh["weights"]
+    if isinstance(mesh.get("extras"), dict):
+        out["extras"] = mesh["extras"]
+    for pi, prim in enumerate(mesh.get("primitives", [])):
+        what = f"mesh {mi} primitive {pi}"
+        mode = prim.get("mode", 4)
+        attrs = prim.get("attributes", {})
+        if mode != 4 or "POSITION" not in attrs:
+            warnings.append(f"{what} (not triangles, or no POSITION) was dropped")
+            continue
+        pos = acc.read(attrs["POSITION"]).astype(np.float64)
+        v = len(pos)
+        new_attrs: dict[str, int] = {"POSITION": b.accessor(pos, F32, "VEC3", ARRAY_BUFFER, minmax=True)}
+        for key, ai in attrs.items():
+            if key == "POSITION" or key.startswith(("JOINTS_", "WEIGHTS_")):
+                continue
+            if not FLOAT_ATTRS.match(key):
+                warnings.append(f"{what} attribute {key!r} is not standard and was dropped")
+                continue
+            data = acc.read(ai).astype(np.float64)
+            if len(data) != v:
+                warnings.append(f"{what} attribute {key} has the wrong count and was dropped")
+                continue
+            if key == "NORMAL":
+                if data.shape[1] != 3:
+                    continue
+                data, fixed = _unit_rows(data, (0.0, 0.0, 1.0))
+                if fixed:
+                    warnings.append(f"{what}: {fixed} normals were not unit length and were normalised")
+            elif key == "TANGENT":
+                if data.shape[1] != 4:
+                    continue
+                xyz, fixed = _unit_rows(data[:, :3], (1.0, 0.0, 0.0))
+                data = np.concatenate([xyz, np.where(data[:, 3:] < 0, -1.0, 1.0)], axis=1)
+                if fixed:
+                    warnings.append(f"{what}: {fixed} tangents were not unit length and were normalised")
+            elif key.startswith("COLOR_"):
+                if data.shape[1] not in (3, 4):
+                    continue
+                data = np.clip(data, 0.0, 1.0)
+            elif key.startswith("TEXCOORD_") and data.shape[1] != 2:
+                continue
+            if not np.all(np.isfinite(data)):
+                warnings.append(f"{what} attribute {key} has NaN/inf values and was dropped")
+                continue
+            new_attrs[key] = b.accessor(data, F32, TYPE_OF[data.shape[1]], ARRAY_BUFFER)
+        if skin is not None and "JOINTS_0" in attrs and "WEIGHTS_0" in attrs:
+            joints, weights = read_influences(attrs, acc, v, skin, what, warnings)  # merged, renormalised
+            w32 = weights.astype(np.float32)
+            w32 /= w32.sum(axis=1, keepdims=True)
+            jtype = U8 if len(skin.joints) <= 256 else U16
+            new_attrs["JOINTS_0"] = b.accessor(joints, jtype, "VEC4", ARRAY_BUFFER)
+            new_attrs["WEIGHTS_0"] = b.accessor(w32, F32, "VEC4", ARRAY_BUFFER)
+        elif "JOINTS_0" in attrs:
+            warnings.append(f"{what} has skin weights but no skinned node uses it; the weights were dropped")
+        entry: dict[str, Any] = {"attributes": new_attrs}
+        if "indices" in prim:
+            idx = acc.read(prim["indices"], normalize=False)[:, 0]
+        else:
+            idx = np.arange(v, dtype=np.int64)
+        idx = idx[: len(idx) - len(idx) % 3]
+        itype = U16 if v < 65535 else U32
+        entry["indices"] = b.accessor(idx, itype, "SCALAR", ELEMENT_ARRAY_BUFFER)
+        mat = prim.get("material")
+        if isinstance(mat, int) and 0 <= mat < len(materials):
+            missing = {f"TEXCOORD_{k}" for k in _texcoords_needed(materials[mat])} - set(new_attrs)
+            if missing:
+                warnings.append(
+                    f"{what}: material {mat} needs {', '.join(sorted(missing))}, which the primitive lacks; "
+                    "the material was removed from it"
+                )
+            else:
+                entry["material"] = mat
+        targets = prim.get("targets")
+        if isinstance(targets, list) and targets:
+            new_targets = []
+            for target in targets:
+                t_out: dict[str, int] = {}
+                for key, ai in (target or {}).items():
+                    if key in ("POSITION", "NORMAL", "TANGENT"):
+                        d = acc.read(ai).astype(np.float64)
+                        if len(d) == v and d.shape[1] == 3 and np.all(np.isfinite(d)):
+                            t_out[key] = b.accessor(d, F32, "VEC3", ARRAY_BUFFER, minmax=key == "POSITION")
+                new_targets.append(t_out)
+            entry["targets"] = new_targets
+        out["primitives"].append(entry)
+    if not out["primitives"]:
+        warnings.append(f"mesh {mi} had no usable primitive; a degenerate placeholder triangle was written")
+        tri = np.zeros((3, 3))
+        tri[1, 0] = tri[2, 1] = 1e-6
+        out["primitives"].append(
+            {
+                "attributes": {"POSITION": b.accessor(tri, F32, "VEC3", ARRAY_BUFFER, minmax=True)},
+                "indices": b.accessor(np.arange(3), U16, "SCALAR", ELEMENT_ARRAY_BUFFER),
+            }
+        )
+    return out
+
+
+def _finish(gltf: dict[str, Any], b: _Bin) -> None:
+    gltf["accessors"] = b.accessors
+    gltf["bufferViews"] = b.views
+    gltf["buffers"] = [{"byteLength": len(b.data) + (-len(b.data) % 4)}]
+    used = sorted(_extensions_in(gltf))
+    required = [e for e in gltf.pop("extensionsRequired", []) if e in used]
+    if used:
+        gltf["extensionsUsed"] = used
+    if required:
+        gltf["extensionsRequired"] = required
+    for key in ("accessors", "bufferViews"):
+        if not gltf[key]:
+            del gltf[key]
+    if not b.data:
+        del gltf["buffers"]
+
+
+def _extensions_in(obj: Any) -> set[str]:
+    found: set[str] = set()
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            if k == "extensions" and isinstance(v, dict):
+                found.update(str(x) for x in v)
+            if k not in ("extras",):
+                found |= _extensions_in(v)
+    elif isinstance(obj, list):
+        for item in obj:
+            found |= _extensions_in(item)
+    return found
+
+
+# ---------------------------------------------------------------------------------------------- from arrays
+
+
+def write_rig_glb(
+    *,
+    names: Sequence[str],
+    parents: ArrayLike,
+    translations: ArrayLike,
+    rotations: ArrayLike,
+    scales: ArrayLike | None = None,
+    vertices: ArrayLike | None = None,
+    faces: ArrayLike | None = None,
+    joints: ArrayLike | None = None,
+    weights: ArrayLike | None = None,
+    normals: ArrayLike | None = None,
+    animation_rotations: Mapping[int, ArrayLike] | None = None,
+    animation_translations: Mapping[int, ArrayLike] | None = None,
+    fps: float = 30.0,
+    animation_name: str = "s2h",
+    mesh_name: str = "mesh",
+) -> bytes:
+    """A skinned rig from arrays, as GLB bytes.
+
+    ``names (J,)``, ``parents (J,)`` (-1 for roots, no cycles), node-local rest ``translations (J, 3)``,
+    ``rotations (J, 4)`` xyzw and ``scales (J, 3)`` (default ones). Optional mesh in **world rest** space:
+    ``vertices (V, 3)``, ``faces (F, 3)``, ``joints (V, 4)`` node indices, ``weights (V, 4)`` (renormalised),
+    ``normals (V, 3)``; it is bound to a skin over all J nodes (IBMs = inverse world rest) on an extra root
+    node called ``mesh_name``. Optional animation as in :func:`write_animated_glb` (node → (T, 4) / (T, 3)).
+    Raises :class:`ValueError` on inconsistent arrays.
+    """
+    from service.rigs._transforms import trs_to_matrix
+    from service.rigs.scene import compute_world
+
+    nj = len(names)
+    par = np.asarray(parents, dtype=np.int64).reshape(-1)
+    t = np.asarray(translations, dtype=np.float64).reshape(nj, 3)
+    r = np.asarray(rotations, dtype=np.float64).reshape(nj, 4)
+    s = np.ones((nj, 3)) if scales is None else np.asarray(scales, dtype=np.float64).reshape(nj, 3)
+    if par.shape != (nj,) or np.any(par >= nj) or np.any(par < -1):
+        raise ValueError("parents must have one entry per name, each -1 or a valid node index")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(r)) and np.all(np.isfinite(s))):
+        raise ValueError("rest transforms contain NaN/inf")
+    rn = np.linalg.norm(r, axis=1, keepdims=True)
+    if np.any(rn < 1e-8):
+        raise ValueError("rest rotations contain zero quaternions")
+    r = r / rn
+    kids: dict[int, list[int]] = {}
+    for i, p in enumerate(par.tolist()):
+        kids.setdefault(p, []).append(i)
+    order: list[int] = []
+    stack = list(reversed(kids.get(-1, [])))
+    while stack:
+        k = stack.pop()
+        order.append(k)
+        stack.extend(reversed(kids.get(k, [])))
+    if len(order) != nj:
+        raise ValueError("parents contain a cycle")
+    world = compute_world(par, trs_to_matrix(t, r, s), order)
+
+    b = _Bin()
+    nodes: list[dict[str, Any]] = []
+    for i in range(nj):
+        nd: dict[str, Any] = {"name": str(names[i])}
+        if np.any(t[i] != 0):
+            nd["translation"] = [float(x) for x in t[i]]
+        if not np.allclose(r[i], [0, 0, 0, 1]):
+            nd["rotation"] = [float(x) for x in r[i]]
+        if np.any(s[i] != 1):
+            nd["scale"] = [float(x) for x in s[i]]
+        if kids.get(i):
+            nd["children"] = kids[i]
+        nodes.append(nd)
+    roots = list(kids.get(-1, []))
+    gltf: dict[str, Any] = {"asset": {"version": "2.0", "generator": "s2h writer"}, "scene": 0}
+    if vertices is not None:
+        if faces is None or joints is None or weights is None:
+            raise ValueError("a mesh needs vertices, faces, joints and weights")
+        verts = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+        v = len(verts)
+        f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+        j = np.asarray(joints, dtype=np.int64).reshape(v, -1)
+        w = np.asarray(weights, dtype=np.float64).reshape(v, -1)
+        if j.shape != w.shape or j.shape[1] > 4:
+            raise ValueError("joints and weights must both be (V, k) with k ≤ 4")
+        if j.shape[1] < 4:
+            j = np.pad(j, ((0, 0), (0, 4 - j.shape[1])))
+            w = np.pad(w, ((0, 0), (0, 4 - w.shape[1])))
+        if v == 0 or len(f) == 0 or f.min() < 0 or f.max() >= v:
+            raise ValueError("faces must index the vertices")
+        if j.min() < 0 or j.max() >= nj:
+            raise ValueError("joints must be node indices")
+        if not (np.all(np.isfinite(verts)) and np.all(np.isfinite(w))):
+            raise ValueError("vertices/weights contain NaN/inf")
+        w = np.maximum(w, 0)
+        j, w = merge_duplicate_influences(j, w)
+        sums = w.sum(axis=1)
+        w[sums <= 0] = [1.0, 0.0, 0.0, 0.0]
+        w32 = (w / w.sum(axis=1, keepdims=True)).astype(np.float32)
+        w32 /= w32.sum(axis=1, keepdims=True)
+        attrs = {"POSITION": b.accessor(verts, F32, "VEC3", ARRAY_BUFFER, minmax=True)}
+        if normals is not None:
+            nrm, _ = _unit_rows(np.asarray(normals, dtype=np.float64).reshape(v, 3), (0.0, 0.0, 1.0))
+            attrs["NORMAL"] = b.accessor(nrm, F32, "VEC3", ARRAY_BUFFER)
+        attrs["JOINTS_0"] = b.accessor(j, U8 if nj <= 256 else U16, "VEC4", ARRAY_BUFFER)
+        attrs["WEIGHTS_0"] = b.accessor(w32, F32, "VEC4", ARRAY_BUFFER)
+        prim = {
+            "attributes": attrs,
+            "indices": b.accessor(f.reshape(-1), U16 if v < 65535 else U32, "SCALAR", ELEMENT_ARRAY_BUFFER),
+        }
+        ibm = np.linalg.inv(world)
+        ibm[:, 3] = [0.0, 0.0, 0.0, 1.0]
+        ibm_acc = b.accessor(np.ascontiguousarray(ibm.transpose(0, 2, 1)).reshape(-1, 16), F32, "MAT4")
+        skin: dict[str, Any] = {"joints": list(range(nj)), "inverseBindMatrices": ibm_acc}
+        if len(roots) == 1:
+            skin["skeleton"] = roots[0]
+        mesh_label = mesh_name if mesh_name not in set(names) else f"{mesh_name}.mesh"
+        nodes.append({"name": mesh_label, "mesh": 0, "skin": 0})
+        roots.append(len(nodes) - 1)
+        gltf["meshes"] = [{"name": mesh_label, "primitives": [prim]}]
+        gltf["skins"] = [skin]
+    gltf["scenes"] = [{"nodes": roots}]
+    gltf["nodes"] = nodes
+    warnings: list[str] = []
+    anim = _animation_json(
+        b, animation_rotations or {}, animation_translations or {}, fps, nj, animation_name, warnings
+    )
+    if anim is not None:
+        gltf["animations"] = [anim]
+    _finish(gltf, b)
+    return pack_glb(gltf, bytes(b.data))
