@@ -24,6 +24,7 @@ __all__ = [
     "DP_CHANNELS",
     "LAMBDA_UNWEIGHTED",
     "asm",
+    "asm_features",
     "asm_flat",
     "asm_from_local",
     "asm_unflat",
@@ -49,6 +50,7 @@ for _f in range(4):
     _ANCHOR_MAP[4 + _f, WRIST], _ANCHOR_MAP[4 + _f, _r] = 1.0 / 3.0, 2.0 / 3.0
 _ANCHOR_MAP[8, WRIST] = _ANCHOR_MAP[8, int(FINGER_ROOTS[4])] = 0.5
 _ANCHOR_MAP.setflags(write=False)
+_DIAG = np.arange(20)
 
 
 def palm_anchors(pos: ArrayLike) -> FloatArray:
@@ -64,7 +66,7 @@ def palm_anchors(pos: ArrayLike) -> FloatArray:
         ``(..., 9, 3) float64`` in the same units.
     """
     p = check_shape(pos, "... 21 3", "pos")
-    out: FloatArray = np.einsum("nh,...hc->...nc", _ANCHOR_MAP, p)
+    out: FloatArray = _ANCHOR_MAP @ p  # (..., 9, 3)
     return out
 
 
@@ -82,22 +84,8 @@ def hand_size(pos: ArrayLike) -> FloatArray:
     return out
 
 
-def asm(global_rot: ArrayLike, pos: ArrayLike, M: ArrayLike) -> tuple[FloatArray, FloatArray]:
-    """The ASM (§4.2) of posed hands.
-
-    Args:
-        global_rot: ``(..., 21, 3, 3) float64`` global joint rotations (FK, §3).
-        pos: ``(..., 21, 3) float64`` joint positions (rig units; any origin, any global rotation).
-        M: ``(20, 3, 3)`` or ``(..., 20, 3, 3) float64`` rest TBS frames (§2.6), broadcast.
-
-    Returns:
-        ``(D_F (..., 20, 20, 3), D_P (..., 20, 9, 3))`` float64, in units of σ (dimensionless), components
-        (twist, bend, splay) of frame k; ``D_F[..., k, k, :]`` is exactly 0.
-
-    Raises:
-        ShapeError: inconsistent shapes.
-        DegenerateHandError: σ = 0 in some frame.
-    """
+def _asm_buffer(global_rot: ArrayLike, pos: ArrayLike, M: ArrayLike) -> FloatArray:
+    """The ASM computed straight into one ``(..., 1740)`` buffer in the §5.1 layout (see :func:`asm`)."""
     g = check_shape(global_rot, "... 21 3 3", "global_rot")
     p = check_shape(pos, "... 21 3", "pos")
     m = check_shape(M, "... 20 3 3", "M")
@@ -109,20 +97,61 @@ def asm(global_rot: ArrayLike, pos: ArrayLike, M: ArrayLike) -> tuple[FloatArray
     sigma = np.linalg.norm(p[..., MIDDLE1, :], axis=-1)  # (...)
     if np.any(sigma < TOL.normalize_eps):
         raise DegenerateHandError("hand size σ = ‖p_Middle1 − p_wrist‖ is zero")
-    frames = g[..., 1:, :, :] @ m  # (..., 20, 3, 3) F_k, columns t, b, s
-    ft = np.swapaxes(frames, -1, -2)  # (..., 20, 3, 3) F_kᵀ
-    pts = np.concatenate([p[..., 1:, :], palm_anchors(p)], axis=-2)  # (..., 29, 3)
-    # proj[..., k, q, i] = (F_kᵀ p_q)_i via one batched matmul: (..., 60, 3) @ (..., 3, 29)
-    ftk = ft.reshape((*ft.shape[:-3], 60, 3))
-    proj = ftk @ np.swapaxes(pts, -1, -2)  # (..., 60, 29)
-    proj = np.swapaxes(proj.reshape((*proj.shape[:-2], 20, 3, 29)), -1, -2)  # (..., 20, 29, 3)
-    own = np.diagonal(proj[..., :20, :], axis1=-3, axis2=-2)  # (..., 3, 20) = F_kᵀ p_k
-    rel = proj - np.swapaxes(own, -1, -2)[..., :, None, :]  # (..., 20, 29, 3)
-    rel = rel / sigma[..., None, None, None]
-    rel = np.broadcast_to(rel, (*batch, 20, 29, 3))
-    d_f = np.ascontiguousarray(rel[..., :20, :])
-    d_p = np.ascontiguousarray(rel[..., 20:, :])
-    return d_f, d_p
+    p = p / sigma[..., None, None]  # (..., 21, 3) in units of σ
+    frames = np.broadcast_to(g[..., 1:, :, :] @ m, (*batch, 20, 3, 3))  # F_k, columns t, b, s
+    p = np.broadcast_to(p, (*batch, 21, 3))
+    pk = p[..., 1:, :]  # (..., 20, 3)
+    # Affine form: [x, 1] @ [[F_k], [−p_kᵀ F_k]] = (x − p_k)ᵀ F_k = (F_kᵀ (x − p_k))ᵀ, one matmul per block.
+    aff = np.concatenate([frames, -(pk[..., :, None, :] @ frames)], axis=-2)  # (..., 20, 4, 3)
+    ones = np.ones((*batch, 29, 1), dtype=np.float64)
+    pts = np.concatenate([np.concatenate([pk, _ANCHOR_MAP @ p], axis=-2), ones], axis=-1)  # (..., 29, 4)
+    flat = np.zeros((*batch, ASM_CHANNELS), dtype=np.float64)
+    d_f, d_p = _views(flat)
+    np.matmul(pts[..., None, :20, :], aff, out=d_f)  # (..., 20, 20, 3)
+    np.matmul(pts[..., None, 20:, :], aff, out=d_p)  # (..., 20, 9, 3)
+    d_f[..., _DIAG, _DIAG, :] = 0.0  # exactly: p_k − p_k = 0
+    return flat
+
+
+def _views(flat: FloatArray) -> tuple[FloatArray, FloatArray]:
+    lead = flat.shape[:-1]
+    return flat[..., :DF_CHANNELS].reshape((*lead, 20, 20, 3)), flat[..., DF_CHANNELS:].reshape(
+        (*lead, 20, 9, 3)
+    )
+
+
+def asm(global_rot: ArrayLike, pos: ArrayLike, M: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """The ASM (§4.2) of posed hands.
+
+    Args:
+        global_rot: ``(..., 21, 3, 3) float64`` global joint rotations (FK, §3).
+        pos: ``(..., 21, 3) float64`` joint positions (rig units; any origin, any global rotation).
+        M: ``(20, 3, 3)`` or ``(..., 20, 3, 3) float64`` rest TBS frames (§2.6), broadcast.
+
+    Returns:
+        ``(D_F (..., 20, 20, 3), D_P (..., 20, 9, 3))`` float64, in units of σ (dimensionless), components
+        (twist, bend, splay) of frame k; ``D_F[..., k, k, :]`` is exactly 0. Both are views of one
+        :func:`asm_features` buffer (not C-contiguous when there are leading dims).
+
+    Raises:
+        ShapeError: inconsistent shapes.
+        DegenerateHandError: σ = 0 in some frame.
+    """
+    return _views(_asm_buffer(global_rot, pos, M))
+
+
+def asm_features(global_rot: ArrayLike, pos: ArrayLike, M: ArrayLike) -> FloatArray:
+    """The ASM (§4.2) directly in the network's flat layout (§5.1), without the copy of :func:`asm_flat`.
+
+    Args:
+        global_rot: ``(..., 21, 3, 3) float64`` global joint rotations (FK, §3).
+        pos: ``(..., 21, 3) float64`` joint positions.
+        M: ``(20, 3, 3)`` or ``(..., 20, 3, 3) float64``.
+
+    Returns:
+        ``(..., 1740) float64`` equal to ``asm_flat(*asm(global_rot, pos, M))``.
+    """
+    return _asm_buffer(global_rot, pos, M)
 
 
 def asm_from_local(local_rot: ArrayLike, model: HandModel) -> tuple[FloatArray, FloatArray]:

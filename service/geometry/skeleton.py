@@ -6,6 +6,7 @@ so a hand (depth 4) costs five batched matrix products whatever the number of fr
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -45,16 +46,29 @@ def validate_parents(parents: ArrayLike) -> IntArray:
     return p
 
 
+Indexer = slice | IntArray
+
+
+def _as_indexer(idx: list[int]) -> Indexer:
+    """A slice when ``idx`` is an arithmetic progression (a view, no gather), else an index array."""
+    if len(idx) == 1 or all(v == idx[0] for v in idx):
+        return slice(idx[0], idx[0] + 1)  # one joint, or one shared parent (broadcasts)
+    step = idx[1] - idx[0]
+    if step > 0 and all(b - a == step for a, b in itertools.pairwise(idx)):
+        return slice(idx[0], idx[-1] + 1, step)
+    return np.array(idx, dtype=np.int64)
+
+
 @lru_cache(maxsize=64)
-def _levels(parents: tuple[int, ...]) -> tuple[tuple[IntArray, IntArray], ...]:
+def _levels(parents: tuple[int, ...]) -> tuple[tuple[Indexer, Indexer], ...]:
     """Joints grouped by depth (root excluded): ``((joints, their parents), ...)`` per level."""
     depth = [0] * len(parents)
     for j in range(1, len(parents)):
         depth[j] = depth[parents[j]] + 1
     levels = []
     for d in range(1, max(depth) + 1):
-        js = np.array([j for j in range(len(parents)) if depth[j] == d], dtype=np.int64)
-        levels.append((js, np.array([parents[j] for j in js], dtype=np.int64)))
+        js = [j for j in range(len(parents)) if depth[j] == d]
+        levels.append((_as_indexer(js), _as_indexer([parents[j] for j in js])))
     return tuple(levels)
 
 
@@ -96,7 +110,10 @@ def forward_kinematics(
     for js, ps in _levels(tuple(int(v) for v in par)):
         gp = g[..., ps, :, :]  # (..., n, 3, 3)
         g[..., js, :, :] = gp @ rot[..., js, :, :]
-        p[..., js, :] = p[..., ps, :] + (gp @ off[..., js, :, None])[..., 0]
+        o = off[..., js, :]  # (..., n, 3)
+        p[..., js, :] = p[..., ps, :] + (
+            gp[..., 0] * o[..., 0:1] + gp[..., 1] * o[..., 1:2] + gp[..., 2] * o[..., 2:3]
+        )  # G_par o_j as three column axpys (faster than a batched matvec)
     return g, p
 
 

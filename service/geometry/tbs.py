@@ -210,6 +210,24 @@ def _rotated_frames(r: FloatArray, m: FloatArray) -> tuple[FloatArray, FloatArra
     return a, mk
 
 
+def _sandwich(x: FloatArray, y: FloatArray, z: FloatArray) -> FloatArray:
+    """``x @ y @ z`` for ``(..., 15, 3, 3)`` stacks, broadcast.
+
+    When ``x`` and ``z`` are one rig's constants ``(15, 3, 3)``, the map ``y ↦ x y z`` is linear in
+    ``vec(y)``: ``vec(x y z) = (x ⊗ zᵀ) vec(y)`` (row-major), so the whole batch is 15 BLAS products
+    ``(N, 9) @ (9, 9)``.
+    """
+    if x.ndim != 3 or z.ndim != 3:
+        out: FloatArray = x @ y @ z
+        return out
+    lead = y.shape[:-3]
+    n = int(np.prod(lead, dtype=np.int64))
+    kron = np.einsum("kij,klm->kjlim", x, z).reshape(15, 9, 9)  # vec_in (j,l) → vec_out (i,m)
+    yv = y.reshape(n, 15, 9).transpose(1, 0, 2)  # (15, N, 9)
+    res: FloatArray = (yv @ kron).transpose(1, 0, 2).reshape((*lead, 15, 3, 3))  # (..., 15, 3, 3)
+    return res
+
+
 def tbs_from_local(local_rot: ArrayLike, R: ArrayLike, M: ArrayLike) -> FloatArray:
     """Hand-local rotations → TBS rotations (§2.7): ``Q_k = (R_h M_k)ᵀ L_h M_k`` for the 15 rotated joints.
 
@@ -226,7 +244,7 @@ def tbs_from_local(local_rot: ArrayLike, R: ArrayLike, M: ArrayLike) -> FloatArr
     r = check_shape(R, "... 21 3 3", "R")
     m = check_shape(M, "... 20 3 3", "M")
     a, mk = _rotated_frames(r, m)
-    q = np.swapaxes(a, -1, -2) @ lr[..., ROTATED, :, :] @ mk  # (..., 15, 3, 3)
+    q = _sandwich(np.swapaxes(a, -1, -2), lr[..., ROTATED, :, :], mk)  # (..., 15, 3, 3)
     return q.reshape((*q.shape[:-3], 5, 3, 3, 3))
 
 
@@ -246,7 +264,7 @@ def local_from_tbs(Q: ArrayLike, R: ArrayLike, M: ArrayLike) -> FloatArray:
     m = check_shape(M, "... 20 3 3", "M")
     a, mk = _rotated_frames(r, m)
     q15 = q.reshape((*q.shape[:-4], 15, 3, 3))
-    lk = a @ q15 @ np.swapaxes(mk, -1, -2)  # (..., 15, 3, 3)
+    lk = _sandwich(a, q15, np.swapaxes(mk, -1, -2))  # (..., 15, 3, 3)
     out = np.zeros((*lk.shape[:-3], N_HAND, 3, 3), dtype=np.float64)
     out[..., :, 0, 0] = out[..., :, 1, 1] = out[..., :, 2, 2] = 1.0
     out[..., ROTATED, :, :] = lk
