@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from test_readers import check_scene_invariants
 
 from service.rigs.errors import RigConversionError, RigError, RigFormatError
@@ -123,3 +126,31 @@ def test_fbx_converter_timeout() -> None:
     data = (RIGS / "rocketbox-male-adult-01/Male_Adult_01.fbx").read_bytes()
     with pytest.raises(RigConversionError, match="did not finish"):
         read_fbx(data, ReadLimits(fbx_timeout_s=0.001))
+
+
+FUZZ_FBX = [
+    (RIGS / "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Left.fbx").read_bytes(),
+    (RIGS / "rocketbox-male-adult-01/Male_Adult_01.fbx").read_bytes(),
+]
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    which=st.integers(0, len(FUZZ_FBX) - 1),
+    edits=st.lists(
+        st.tuples(st.floats(0, 1, exclude_max=True), st.integers(0, 255)), min_size=1, max_size=16
+    ),
+    cut=st.one_of(st.none(), st.floats(0.05, 1)),
+)
+def test_fuzz_fbx_bytes_only_raise_rig_errors(which: int, edits: list, cut: float | None) -> None:
+    data = bytearray(FUZZ_FBX[which])
+    for where, byte in edits:
+        data[int(where * len(data))] = byte
+    if cut is not None:
+        data = data[: int(cut * len(data))]
+    t0 = time.perf_counter()
+    try:
+        read_rig(bytes(data), "fuzz.fbx", ReadLimits(fbx_timeout_s=10.0))
+    except RigError as exc:
+        assert 400 <= exc.status < 500 and "/tmp" not in str(exc)
+    assert time.perf_counter() - t0 < 15.0

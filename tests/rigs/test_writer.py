@@ -267,3 +267,20 @@ def test_write_rig_glb_from_arrays_validates_and_reads_back() -> None:
     np.testing.assert_allclose(back.animations["s2h"].rotations[2].values, rots[2], atol=1e-7)
     with pytest.raises(ValueError, match="cycle"):
         write_rig_glb(names=["a", "b"], parents=[1, 0], translations=np.zeros((2, 3)), rotations=r[:2])
+
+
+def test_vrm_extension_survives_and_validates() -> None:
+    gltf, data = minimal_rig()
+    gltf["extensionsUsed"] = ["VRMC_vrm"]
+    gltf["extensions"] = {
+        "VRMC_vrm": {"specVersion": "1.0", "humanoid": {"humanBones": {"leftHand": {"node": 1}}}}
+    }
+    raw = pack_glb(gltf, data)
+    scene = read_rig(raw, "avatar.vrm")
+    glb, _ = write_animated_glb(
+        raw, scene.format, scene, {1: np.tile([0.0, 0.0, 0.0, 1.0], (2, 1))}, {}, 30.0
+    )
+    report = validate_many({"x": glb})["x"]
+    assert report["issues"]["numErrors"] == 0, errors_of(report)
+    back = read_rig(glb, "out.vrm")
+    assert back.format == "vrm" and back.vrm_humanoid == {"leftHand": 1}
