@@ -8,7 +8,7 @@ HOST    ?= 127.0.0.1
 PORT    ?= 8000
 
 .DEFAULT_GOAL := help
-.PHONY: help venv venv-train serve test lint typecheck pytest fmt bench bench-geometry lock clean system-deps node-deps
+.PHONY: help venv venv-train serve openapi test lint typecheck pytest fmt bench bench-geometry lock clean system-deps node-deps
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-16s %s\n", $$1, $$2}'
@@ -30,6 +30,9 @@ venv-train: $(TRAIN_STAMP) ## add the [train] extra (PyTorch) to .venv
 
 serve: $(STAMP) ## start the service on $(HOST):$(PORT) with embedded defaults
 	$(BIN)/python -m service serve --host $(HOST) --port $(PORT)
+
+openapi: $(STAMP) ## regenerate the committed API snapshot clients/openapi.json
+	$(BIN)/python -m service openapi --output clients/openapi.json
 
 test: $(TRAIN_STAMP) lint typecheck pytest ## install everything and run lint, type checks and the whole test suite
 

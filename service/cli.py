@@ -1,10 +1,12 @@
-"""The ``s2h`` command line."""
+"""The ``s2h`` command line: ``serve`` (the HTTP service) and ``openapi`` (print the API schema)."""
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
 
-from service.settings import Settings
+from service.settings import LOOPBACK_HOSTS, Settings
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -13,6 +15,8 @@ def main(argv: list[str] | None = None) -> int:
     serve = sub.add_parser("serve", help="run the HTTP service")
     serve.add_argument("--host", default=None)
     serve.add_argument("--port", type=int, default=None)
+    openapi = sub.add_parser("openapi", help="write the OpenAPI schema (JSON) to stdout or a file")
+    openapi.add_argument("--output", "-o", default=None)
     args = parser.parse_args(argv)
 
     if args.command == "serve":
@@ -23,5 +27,24 @@ def main(argv: list[str] | None = None) -> int:
         settings = Settings()
         host = args.host or settings.host
         port = args.port or settings.port
-        uvicorn.run(create_app(settings), host=host, port=port)
+        if settings.open_mode and host not in LOOPBACK_HOSTS:
+            sys.stderr.write(
+                f"s2h: refusing to serve on {host} without S2H_API_KEYS (open mode binds loopback only)\n"
+            )
+            return 2
+        uvicorn.run(create_app(settings), host=host, port=port, log_level="info")
+    elif args.command == "openapi":
+        from service.main import create_app
+
+        text = openapi_text(create_app(Settings()).openapi())
+        if args.output:
+            with open(args.output, "w", encoding="utf-8") as f:
+                f.write(text)
+        else:
+            sys.stdout.write(text)
     return 0
+
+
+def openapi_text(schema: dict[str, object]) -> str:
+    """The committed snapshot's exact form (clients/openapi.json)."""
+    return json.dumps(schema, indent=2, sort_keys=True, ensure_ascii=False) + "\n"

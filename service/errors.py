@@ -98,6 +98,24 @@ class PayloadTooLarge(S2HError):
     status, title, slug = 413, "Request body too large", "payload-too-large"
 
 
+class BodyTooLarge(StarletteHTTPException):
+    """Raised from ``receive()`` by the body-limit middleware; an HTTPException so that FastAPI's body
+    parsing lets it through instead of turning it into a 400."""
+
+    title, slug = PayloadTooLarge.title, PayloadTooLarge.slug
+
+    def __init__(self, limit: int) -> None:
+        super().__init__(413, f"the request body is larger than the limit of {limit} bytes")
+
+    def problem(self) -> dict[str, Any]:
+        return {
+            "type": TYPE_PREFIX + self.slug,
+            "title": self.title,
+            "status": 413,
+            "detail": str(self.detail),
+        }
+
+
 class TooManyFrames(S2HError):
     status, title, slug = 413, "Clip too long for a synchronous request", "too-many-frames"
 
@@ -234,6 +252,8 @@ def install_error_handlers(app: FastAPI) -> None:
 
     async def on_http_error(request: Request, exc: Exception) -> Response:
         assert isinstance(exc, StarletteHTTPException)
+        if isinstance(exc, BodyTooLarge):
+            return problem_response(exc.problem(), {"Connection": "close"}, request.url.path)
         status = exc.status_code
         try:
             phrase = HTTPStatus(status).phrase

@@ -1,29 +1,118 @@
-"""App factory: ``create_app(settings)`` builds the FastAPI application; nothing heavy runs at import."""
+"""App factory: ``create_app(settings)`` builds the FastAPI application; nothing heavy runs at import.
+
+The lifespan opens the store, spawns and warms the worker pool (each worker loads the ASRN once) and starts
+the job runner; everything lives on ``app.state`` and is reached through :mod:`service.api.deps`.
+"""
 
 from __future__ import annotations
 
+import logging
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
+from typing import Any
 
-from fastapi import FastAPI
+from fastapi import Depends, FastAPI
+from fastapi.routing import APIRoute
+from starlette.concurrency import run_in_threadpool
+from starlette.middleware.cors import CORSMiddleware
 
 from service import __version__
-from service.api.routes import health
+from service.api.deps import get_tenant
+from service.api.metrics import Metrics
+from service.api.middleware import BodyLimitMiddleware, MetricsMiddleware
+from service.api.routes import health, jobs, retarget, rigs
+from service.errors import install_error_handlers
+from service.jobs import JobRunner
 from service.settings import Settings
+from service.store import SQLiteStore
+from service.workers import WorkerPool
+
+log = logging.getLogger("s2h")
+
+DESCRIPTION = """Semantics-preserving hand-animation retargeting (Semantics2Hands: TBS frames, ASM, ASRN).
+
+Quaternions are `[x, y, z, w]`, glTF node-local; lengths are in the rig's units; times in seconds.
+Errors are `application/problem+json` (RFC 9457). With `S2H_API_KEYS` set, `/v1` needs
+`Authorization: Bearer <key>`.
+"""
+
+
+def _operation_id(route: APIRoute) -> str:
+    return f"{route.tags[0]}-{route.name}" if route.tags else route.name
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the application. ``settings`` defaults to the environment (``S2H_*``)."""
     settings = settings or Settings()
+    metrics = Metrics()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        settings.data_dir.mkdir(parents=True, exist_ok=True)
-        yield
+        store = await run_in_threadpool(SQLiteStore, settings.data_dir)
+        pool = WorkerPool(
+            settings.workers,
+            queue_size=settings.queue_size,
+            initializer="service.usecases:init_worker",
+            init_args=(str(settings.model), settings.intra_op_threads),
+            default_timeout_s=settings.request_timeout_s,
+        )
+        pool.start()
+        app.state.store = store
+        app.state.pool = pool
+        metrics.workers.set(settings.workers)
+        metrics.bind_pool(lambda: pool.queue_depth, lambda: pool.busy, lambda: pool.restarts)
+        runner = JobRunner(store, pool, settings)
+        app.state.jobs = runner
+        readiness: dict[str, Callable[[], bool]] = {
+            "store": store.ping,
+            "pool": lambda: pool.warm,
+            "model": lambda: bool(pool.worker_info.get("model_loaded")),
+        }
+        app.state.readiness = readiness
+        app.state.model_info = lambda: {
+            "path": settings.model.name,
+            "sha256": pool.worker_info.get("model_sha256"),
+            "error": pool.worker_info.get("model_error"),
+        }
+        if not await run_in_threadpool(pool.wait_ready):
+            log.error("the worker pool did not become ready; /readyz reports it")
+        elif not pool.worker_info.get("model_loaded"):
+            log.warning(
+                "ASRN model not loaded (%s): mode 'asrn' answers 503", pool.worker_info.get("model_error")
+            )
+        await runner.start()
+        try:
+            yield
+        finally:
+            await runner.stop()
+            await run_in_threadpool(pool.stop)
+            await run_in_threadpool(store.close)
 
-    app = FastAPI(title="s2h", version=__version__, lifespan=lifespan)
+    app = FastAPI(
+        title="s2h",
+        version=__version__,
+        description=DESCRIPTION,
+        lifespan=lifespan,
+        generate_unique_id_function=_operation_id,
+    )
     app.state.settings = settings
-    readiness: dict[str, Callable[[], bool]] = {"data_dir": lambda: settings.data_dir.is_dir()}
-    app.state.readiness = readiness
+    app.state.metrics = metrics
+    app.state.api_keys = [(key.encode(), tenant) for key, tenant in settings.tenant_keys().items()]
+    app.state.readiness = {"store": lambda: False, "pool": lambda: False, "model": lambda: False}
+    install_error_handlers(app)
     app.include_router(health.router)
+    v1: list[Any] = [Depends(get_tenant)]
+    for router in (rigs.router, retarget.router, jobs.router):
+        app.include_router(router, dependencies=v1)
+    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_upload_bytes)
+    origins = [o.strip() for o in settings.cors_origins.split(",") if o.strip()]
+    if origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=origins,
+            allow_methods=["GET", "POST", "PATCH", "DELETE"],
+            allow_headers=["Authorization", "Content-Type", "Accept", "If-None-Match", "If-Match"],
+            expose_headers=["ETag", "Location", "Retry-After"],
+        )
+    app.add_middleware(MetricsMiddleware, metrics=metrics)
     return app

@@ -67,7 +67,8 @@ def _resolve(dotted: str) -> Callable[..., Any]:
     return fn  # type: ignore[no-any-return]
 
 
-def _problem(exc: BaseException) -> dict[str, Any]:
+def problem_of(exc: BaseException) -> dict[str, Any]:
+    """The problem dict a worker sends back for ``exc`` (typed 4xx/5xx as is; anything else a bare 500)."""
     from service.errors import problem_from_exception
 
     rendered = problem_from_exception(exc)
@@ -90,7 +91,7 @@ def _worker_main(conn: Connection, initializer: str | None, init_args: tuple[Any
         info: dict[str, Any] = getattr(state, "info", dict)()
         conn.send(("ready", info))
     except BaseException as exc:
-        conn.send(("init-failed", _problem(exc)))
+        conn.send(("init-failed", problem_of(exc)))
         return
     while True:
         try:
@@ -104,14 +105,14 @@ def _worker_main(conn: Connection, initializer: str | None, init_args: tuple[Any
             result = _resolve(dotted)(state, *args)
         except BaseException as exc:
             try:
-                conn.send(("error", _problem(exc)))
+                conn.send(("error", problem_of(exc)))
             except (OSError, ValueError):
                 return
             continue
         try:
             conn.send(("ok", result))
         except (OSError, ValueError) as exc:  # unpicklable or pipe closed
-            conn.send(("error", _problem(exc)))
+            conn.send(("error", problem_of(exc)))
 
 
 @dataclass

@@ -38,7 +38,7 @@ class JobRow:
     created_at: str
     updated_at: str
     request: dict[str, Any]
-    error: dict[str, Any] | None  # a problem body when failed
+    error: dict[str, Any] | None  # the problem when failed (or, when succeeded, why there is no GLB)
     frames: int | None
     has_glb: bool
 
@@ -94,8 +94,17 @@ class Store(Protocol):
         ...
 
     def finish_job(
-        self, tenant: str, job_id: str, *, frames: int, result_json: bytes, result_glb: bytes | None
-    ) -> None: ...
+        self,
+        tenant: str,
+        job_id: str,
+        *,
+        frames: int,
+        result_json: bytes,
+        result_glb: bytes | None,
+        glb_error: dict[str, Any] | None = None,
+    ) -> None:
+        """Store both representations; ``glb_error`` is the problem when only the GLB could not be written."""
+        ...
 
     def fail_job(self, tenant: str, job_id: str, error: dict[str, Any]) -> None: ...
 

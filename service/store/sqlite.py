@@ -282,17 +282,25 @@ class SQLiteStore:
         return self._run(claim)
 
     def finish_job(
-        self, tenant: str, job_id: str, *, frames: int, result_json: bytes, result_glb: bytes | None
+        self,
+        tenant: str,
+        job_id: str,
+        *,
+        frames: int,
+        result_json: bytes,
+        result_glb: bytes | None,
+        glb_error: dict[str, Any] | None = None,
     ) -> None:
         self._run(
             lambda db: db.execute(
                 "UPDATE jobs SET status = 'succeeded', updated_at = ?, frames = ?, result_json = ?,"
-                " result_glb = ? WHERE tenant = ? AND id = ?",
+                " result_glb = ?, error = ? WHERE tenant = ? AND id = ?",
                 (
                     _now(),
                     frames,
                     sqlite3.Binary(result_json),
                     None if result_glb is None else sqlite3.Binary(result_glb),
+                    None if glb_error is None else orjson.dumps(glb_error).decode(),
                     tenant,
                     job_id,
                 ),

@@ -1,24 +1,33 @@
-from pathlib import Path
+"""Probes and metrics on the real app."""
+
+from __future__ import annotations
 
 import httpx
 import pytest
 
-from service.main import create_app
-from service.settings import Settings
+pytestmark = pytest.mark.anyio
 
 
-@pytest.mark.anyio
-async def test_healthz_and_readyz(tmp_path: Path) -> None:
-    app = create_app(Settings(data_dir=tmp_path / "data"))
-    async with app.router.lifespan_context(app):
-        transport = httpx.ASGITransport(app=app)
-        async with httpx.AsyncClient(transport=transport, base_url="http://test") as client:
-            assert (await client.get("/healthz")).json() == {"status": "ok"}
-            ready = await client.get("/readyz")
-            assert ready.status_code == 200
-            assert ready.json()["checks"]["data_dir"] is True
+async def test_healthz_and_readyz(anonymous: httpx.AsyncClient) -> None:
+    assert (await anonymous.get("/healthz")).json() == {"status": "ok"}
+    ready = await anonymous.get("/readyz")
+    assert ready.status_code == 200, ready.text
+    body = ready.json()
+    assert body["checks"] == {"store": True, "pool": True, "model": True}
+    assert len(body["model"]["sha256"]) == 64
 
 
-@pytest.fixture
-def anyio_backend() -> str:
-    return "asyncio"
+async def test_metrics_exposition(anonymous: httpx.AsyncClient) -> None:
+    await anonymous.get("/healthz")
+    response = await anonymous.get("/metrics")
+    assert response.status_code == 200
+    text = response.text
+    for name in (
+        "s2h_http_requests_total",
+        "s2h_http_request_duration_seconds_bucket",
+        "s2h_frames_retargeted",
+        "s2h_pool_queue_depth",
+        "s2h_pool_workers 1.0",
+    ):
+        assert name in text, name
+    assert 'route="/healthz"' in text

@@ -88,8 +88,3 @@ async def test_timeout_kills_the_worker(pool: WorkerPool) -> None:
         await pool.run("api_support:sleep", 30.0, timeout_s=0.5)
     assert err.value.status == 504
     assert (await pool.run("api_support:echo", 1))["pid"] != pid
-
-
-@pytest.fixture
-def anyio_backend() -> str:
-    return "asyncio"

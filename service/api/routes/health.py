@@ -1,24 +1,50 @@
-"""Liveness and readiness probes."""
+"""Liveness, readiness and metrics."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter, Request, Response
 from fastapi.responses import JSONResponse
+from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
+from starlette.concurrency import run_in_threadpool
+
+from service.api.deps import MetricsDep
 
 router = APIRouter(tags=["health"])
 
 
-@router.get("/healthz")
+@router.get("/healthz", summary="Liveness")
 async def healthz() -> dict[str, str]:
     """The process is up."""
     return {"status": "ok"}
 
 
-@router.get("/readyz")
+@router.get(
+    "/readyz",
+    summary="Readiness",
+    responses={503: {"description": "not ready: the body names the failing checks"}},
+)
 async def readyz(request: Request) -> JSONResponse:
-    """Ready when every component registered in ``app.state.readiness`` reports ready."""
-    checks: dict[str, bool] = {name: bool(check()) for name, check in request.app.state.readiness.items()}
+    """Ready when the model is loaded, the worker pool is warm and the store is reachable."""
+    checks: dict[str, bool] = {}
+    for name, check in request.app.state.readiness.items():
+        try:
+            checks[name] = bool(await run_in_threadpool(check))
+        except Exception:
+            checks[name] = False
     ready = all(checks.values())
-    return JSONResponse(
-        {"status": "ready" if ready else "not ready", "checks": checks}, status_code=200 if ready else 503
-    )
+    body: dict[str, object] = {"status": "ready" if ready else "not ready", "checks": checks}
+    model = getattr(request.app.state, "model_info", None)
+    if callable(model):
+        body["model"] = model()
+    return JSONResponse(body, status_code=200 if ready else 503)
+
+
+@router.get(
+    "/metrics",
+    summary="Prometheus metrics",
+    response_class=Response,
+    responses={200: {"content": {CONTENT_TYPE_LATEST: {"schema": {"type": "string"}}}}},
+)
+async def metrics(metrics: MetricsDep) -> Response:
+    """Requests, latency histograms, frames retargeted, pool queue depth and workers (text exposition)."""
+    return Response(generate_latest(metrics.registry), media_type=CONTENT_TYPE_LATEST)

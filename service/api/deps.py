@@ -1,0 +1,76 @@
+"""Dependencies: typed aliases over ``app.state`` (settings, store, pool, metrics) and the tenant (auth)."""
+
+from __future__ import annotations
+
+import hmac
+from collections.abc import Callable
+from functools import partial
+from typing import Annotated, Any, TypeVar
+
+from fastapi import Depends, Request
+from starlette.concurrency import run_in_threadpool
+
+from service.api.metrics import Metrics
+from service.errors import Unauthorized
+from service.settings import Settings
+from service.store import Store
+from service.workers import WorkerPool
+
+T = TypeVar("T")
+
+OPEN_TENANT = "default"
+
+
+def get_settings(request: Request) -> Settings:
+    settings: Settings = request.app.state.settings
+    return settings
+
+
+def get_store(request: Request) -> Store:
+    store: Store = request.app.state.store
+    return store
+
+
+def get_pool(request: Request) -> WorkerPool:
+    pool: WorkerPool = request.app.state.pool
+    return pool
+
+
+def get_metrics(request: Request) -> Metrics:
+    metrics: Metrics = request.app.state.metrics
+    return metrics
+
+
+def get_tenant(request: Request) -> str:
+    """The caller's tenant. Open mode (no ``S2H_API_KEYS``): everyone is ``default``.
+
+    Keys are compared with :func:`hmac.compare_digest` against every configured key (no early exit), and are
+    never logged or echoed.
+    """
+    keys: list[tuple[bytes, str]] = request.app.state.api_keys
+    if not keys:
+        return OPEN_TENANT
+    header = request.headers.get("authorization", "")
+    scheme, _, token = header.partition(" ")
+    if scheme.lower() != "bearer" or not token.strip():
+        raise Unauthorized()
+    presented = token.strip().encode()
+    tenant: str | None = None
+    for key, owner in keys:
+        if hmac.compare_digest(presented, key):
+            tenant = owner
+    if tenant is None:
+        raise Unauthorized("the bearer key is not valid")
+    return tenant
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+StoreDep = Annotated[Store, Depends(get_store)]
+PoolDep = Annotated[WorkerPool, Depends(get_pool)]
+MetricsDep = Annotated[Metrics, Depends(get_metrics)]
+TenantDep = Annotated[str, Depends(get_tenant)]
+
+
+async def in_thread(fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+    """Run a short blocking call (a store transaction) off the event loop."""
+    return await run_in_threadpool(partial(fn, *args, **kwargs))

@@ -1,0 +1,89 @@
+"""``/v1/jobs``: asynchronous retargets for long clips (202 + Location; poll; fetch the result)."""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+import orjson
+from fastapi import APIRouter, Request, Response
+
+from service.api.deps import SettingsDep, StoreDep, TenantDep, in_thread
+from service.api.negotiation import GLB, choose
+from service.api.routes.retarget import PROBLEMS, RESULT_CONTENT, check_motion_size
+from service.api.schemas import Job, RetargetRequest
+from service.api.views import job_view
+from service.errors import Conflict, NotFound, Overloaded
+from service.jobs import load_rig
+from service.workers import TaskError
+
+router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
+
+_ID = re.compile(r"^[0-9a-f]{32}$")
+
+
+def _json(body: Any, status: int = 200, headers: dict[str, str] | None = None) -> Response:
+    return Response(orjson.dumps(body), status_code=status, media_type="application/json", headers=headers)
+
+
+async def _job(store: Any, tenant: str, job_id: str) -> Any:
+    row = await in_thread(store.get_job, tenant, job_id) if _ID.match(job_id) else None
+    if row is None:
+        raise NotFound(f"no job with id {job_id!r}")
+    return row
+
+
+@router.post("", status_code=202, response_model=Job, responses=PROBLEMS, summary="Start a retarget job")
+async def create_job(
+    body: RetargetRequest, request: Request, tenant: TenantDep, store: StoreDep, settings: SettingsDep
+) -> Response:
+    """Same body as ``POST /v1/retarget``; clips up to ``S2H_JOB_MAX_FRAMES`` frames."""
+    check_motion_size(body, settings, settings.job_max_frames, sync=False)
+    request_json = body.model_dump(mode="json", exclude_none=True)
+    await load_rig(store, tenant, body.source_rig, "source_rig")  # 404 now, not later in the job
+    await load_rig(store, tenant, body.target_rig, "target_rig")
+    row = await in_thread(store.create_job, tenant, request_json, max_active=settings.max_queued_jobs)
+    if row is None:
+        raise Overloaded(f"{settings.max_queued_jobs} jobs are already queued or running", retry_after=10)
+    request.app.state.jobs.wake()
+    return _json(job_view(row), 202, {"Location": f"/v1/jobs/{row.id}", "Retry-After": "1"})
+
+
+@router.get(
+    "/{job_id}",
+    response_model=Job,
+    response_model_exclude_none=True,
+    responses=PROBLEMS,
+    summary="Poll a job",
+)
+async def read_job(job_id: str, tenant: TenantDep, store: StoreDep) -> Response:
+    row = await _job(store, tenant, job_id)
+    headers = {"Retry-After": "1"} if row.status in ("queued", "running") else None
+    return _json(job_view(row), headers=headers)
+
+
+@router.get(
+    "/{job_id}/result",
+    responses={
+        **RESULT_CONTENT,
+        200: {**RESULT_CONTENT[200], "content": {"application/json": {}, **RESULT_CONTENT[200]["content"]}},
+        409: PROBLEMS[404],
+        **PROBLEMS,
+    },
+    response_class=Response,
+    summary="Fetch a job's result",
+)
+async def read_job_result(job_id: str, request: Request, tenant: TenantDep, store: StoreDep) -> Response:
+    """A succeeded job's result, as JSON (default) or GLB; 409 while queued or running, or if it failed."""
+    representation = choose(request.headers.get("accept"))
+    row = await _job(store, tenant, job_id)
+    if row.status != "succeeded":
+        if row.status == "failed":
+            raise Conflict("the job failed; its error is in GET /v1/jobs/{id}", job_status=row.status)
+        raise Conflict(f"the job is {row.status}; poll GET /v1/jobs/{job_id}", job_status=row.status)
+    data = await in_thread(store.get_job_result, tenant, job_id, representation)
+    if data is None:
+        if representation == "glb" and row.error is not None:
+            raise TaskError(row.error)
+        raise NotFound("the job has no result of that kind")
+    return Response(data, media_type=GLB if representation == "glb" else "application/json")

@@ -1,0 +1,108 @@
+"""``POST /v1/retarget``: a synchronous retarget, answered as JSON or as a GLB (``Accept``)."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from fastapi import APIRouter, Request, Response
+
+from service.api.deps import MetricsDep, PoolDep, SettingsDep, StoreDep, TenantDep
+from service.api.negotiation import GLB, choose
+from service.api.schemas import MotionTracks, Problem, RetargetRequest, RetargetResponse
+from service.errors import InvalidInput, TooManyFrames
+from service.jobs import task_payload
+from service.settings import Settings
+
+router = APIRouter(tags=["retarget"])
+
+PROBLEMS: dict[int | str, dict[str, Any]] = {
+    code: {"model": Problem, "content": {"application/problem+json": {}}}
+    for code in (401, 404, 406, 413, 422, 503, 504)
+}
+
+RESULT_CONTENT: dict[int | str, dict[str, Any]] = {
+    200: {
+        "description": "the retargeted finger rotations (JSON) or the target rig animated with them (GLB)",
+        "content": {GLB: {"schema": {"type": "string", "format": "binary"}}},
+    }
+}
+
+
+def check_motion_size(body: RetargetRequest, settings: Settings, max_frames: int, *, sync: bool) -> None:
+    motion = body.motion
+    if not isinstance(motion, MotionTracks):
+        return
+    if len(motion.rotations) > settings.max_nodes_per_motion:
+        raise InvalidInput(
+            f"the motion animates {len(motion.rotations)} nodes; "
+            f"at most {settings.max_nodes_per_motion} are allowed"
+        )
+    if motion.frames > max_frames:
+        if sync:
+            raise TooManyFrames(
+                f"the clip has {motion.frames} frames; synchronous requests take at most {max_frames}: "
+                "POST the same body to /v1/jobs",
+                jobs="/v1/jobs",
+                frames=motion.frames,
+                max_frames=max_frames,
+            )
+        raise TooManyFrames(
+            f"the clip has {motion.frames} frames; jobs take at most {max_frames}",
+            frames=motion.frames,
+            max_frames=max_frames,
+        )
+
+
+@router.post(
+    "/v1/retarget",
+    response_model=RetargetResponse,
+    response_model_exclude_none=True,
+    responses={**RESULT_CONTENT, **PROBLEMS},
+    summary="Retarget a clip (synchronous)",
+)
+async def retarget(
+    body: RetargetRequest,
+    request: Request,
+    tenant: TenantDep,
+    store: StoreDep,
+    pool: PoolDep,
+    settings: SettingsDep,
+    metrics: MetricsDep,
+) -> Response:
+    """Retarget the source rig's finger motion onto the target rig.
+
+    ``Accept: application/json`` (default) gives node-local rotations (x, y, z, w) for every mapped finger
+    joint of the target plus scores; ``Accept: model/gltf-binary`` gives the target rig with one animation.
+    Clips over ``S2H_SYNC_MAX_FRAMES`` frames get 413: POST them to ``/v1/jobs``.
+    """
+    representation = choose(request.headers.get("accept"))
+    check_motion_size(body, settings, settings.sync_max_frames, sync=True)
+    payload = await task_payload(
+        store,
+        tenant,
+        body.model_dump(mode="json", exclude_none=True),
+        outputs=[representation],
+        max_frames=settings.sync_max_frames,
+    )
+    out = await pool.run("service.usecases:retarget", payload, timeout_s=settings.request_timeout_s)
+    metrics.frames.labels(body.mode).inc(int(out["frames"]))
+    if representation == "glb":
+        headers = {"Content-Disposition": 'attachment; filename="retarget.glb"'}
+        warnings = out.get("glb_warnings") or []
+        if warnings:
+            headers[WARNINGS_HEADER] = warnings_header(warnings)
+        return Response(out["glb"], media_type=GLB, headers=headers)
+    return Response(out["json"], media_type="application/json")
+
+
+WARNINGS_HEADER = "S2H-Warnings"
+
+
+def warnings_header(warnings: list[str], limit: int = 4096) -> str:
+    """The GLB's warnings (what was repaired or dropped): a JSON list of ASCII strings, at most ``limit``."""
+    text = json.dumps(warnings, ensure_ascii=True)
+    while len(text) > limit and warnings:
+        warnings = warnings[:-1]
+        text = json.dumps([*warnings, "..."], ensure_ascii=True)
+    return text

@@ -1,0 +1,230 @@
+"""Wire models: what clients send and get back. Units and conventions live in the field descriptions.
+
+Conventions: quaternions are ``[x, y, z, w]`` (scalar last), glTF node-local (exactly what a glTF animation
+channel or three.js ``bone.quaternion`` holds); matrices are 3×3 nested row lists acting on column vectors;
+lengths are in the rig's own units; times in seconds; frame rates in frames per second.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator
+
+Side = Literal["left", "right"]
+Finger = Literal["thumb", "index", "middle", "ring", "pinky"]
+Mode = Literal["asrn", "tbs_copy", "copy"]
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Mat3 = Annotated[list[Vec3], Field(min_length=3, max_length=3)]
+
+
+class Problem(BaseModel):
+    """RFC 9457 problem details (``application/problem+json``); extension members may follow."""
+
+    model_config = ConfigDict(extra="allow")
+
+    type: str = Field(description="problem type URI, ``urn:s2h:problem:<slug>``")
+    title: str = Field(description="short, fixed summary of the problem type")
+    status: int = Field(description="HTTP status code")
+    detail: str = Field(description="what exactly is wrong with this request")
+    instance: str | None = Field(default=None, description="the request path")
+
+
+# -- rigs --------------------------------------------------------------------------------------------------
+class Hand(BaseModel):
+    """One hand as registration found and annotated it."""
+
+    wrist: str = Field(description="wrist node name")
+    fingers: dict[Finger, list[str | None]] = Field(
+        description="per finger [proximal, intermediate, distal, tip] node names; tip is null when the "
+        "rig has no tip joint"
+    )
+    tip_source: dict[Finger, Literal["joint", "mesh", "extrapolated"]] = Field(
+        description="where each fingertip position came from"
+    )
+    annotation: Literal["mesh", "skeleton", "override"] = Field(
+        description="how the twist-bend-splay frames were found (mesh ray fan, skeleton fallback or manual)"
+    )
+    tbs_frames: dict[Finger, list[Mat3]] = Field(
+        description="per finger 4 rotation matrices (3×3, row lists) whose columns are the twist, bend "
+        "and splay axes, in the rig's rest world frame"
+    )
+    hand_size: float = Field(description="wrist to middle knuckle, rig units")
+    shape: list[float] = Field(description="shape parameters of the hand (the network's static input)")
+
+
+class Hands(BaseModel):
+    left: Hand | None
+    right: Hand | None
+
+
+class Rig(BaseModel):
+    """A registered rig. Registration happens once, at upload; later requests reuse its result."""
+
+    id: str = Field(description="content-derived id (keyed hash of the bytes and the tenant), 64 hex digits")
+    name: str
+    format: Literal["glb", "gltf", "vrm", "fbx"]
+    created_at: str = Field(description="RFC 3339 UTC timestamp")
+    hands: Hands
+    warnings: list[str] = Field(description="what registration repaired, guessed or could not use")
+
+
+class RigList(BaseModel):
+    data: list[Rig]
+    count: int
+
+
+class FingerOverride(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    splay_rotation_deg: float = Field(
+        ge=-180,
+        le=180,
+        allow_inf_nan=False,
+        description="rotate the finger's splay/bend axes about its twist axis",
+    )
+
+
+class RigPatch(BaseModel):
+    """Manual correction of twist-bend-splay frames, as the paper's annotation tool allows."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={"examples": [{"overrides": {"left": {"thumb": {"splay_rotation_deg": 12.5}}}}]},
+    )
+
+    overrides: dict[Side, dict[Finger, FingerOverride]] = Field(min_length=1)
+
+
+# -- motions -----------------------------------------------------------------------------------------------
+class MotionTracks(BaseModel):
+    """Per-node rotation tracks, sampled uniformly at ``fps``."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    fps: float = Field(gt=0, allow_inf_nan=False, description="frames per second (> 0)")
+    rotations: dict[str, list[list[float]]] = Field(
+        min_length=1,
+        description="source node name → T quaternions [x, y, z, w] (scalar last), glTF node-local, one per "
+        "frame; every node has the same T; nodes not listed stay at their rest rotation",
+    )
+
+    @field_validator("rotations")
+    @classmethod
+    def _check_tracks(cls, rotations: dict[str, list[list[float]]]) -> dict[str, list[list[float]]]:
+        frames: int | None = None
+        for name, track in rotations.items():
+            if not track:
+                raise ValueError(f"rotations[{name!r}] has no frames")
+            if frames is None:
+                frames = len(track)
+            elif len(track) != frames:
+                raise ValueError(
+                    f"ragged motion: rotations[{name!r}] has {len(track)} frames, others have {frames}"
+                )
+            bad = next((t for t, q in enumerate(track) if len(q) != 4), None)
+            if bad is not None:
+                raise ValueError(
+                    f"rotations[{name!r}][{bad}] has {len(track[bad])} components; expected 4 (x, y, z, w)"
+                )
+            q = np.asarray(track, dtype=np.float64)  # (T, 4)
+            finite = np.isfinite(q).all(axis=1)
+            if not finite.all():
+                raise ValueError(f"rotations[{name!r}][{int(np.argmin(finite))}] contains NaN or infinity")
+            tiny = np.einsum("ti,ti->t", q, q) < 1e-12
+            if tiny.any():
+                raise ValueError(f"rotations[{name!r}][{int(np.argmax(tiny))}] is a zero-length quaternion")
+        return rotations
+
+    @property
+    def frames(self) -> int:
+        return len(next(iter(self.rotations.values())))
+
+
+class MotionAnimation(BaseModel):
+    """An animation stored in the source rig's own file, by name or by index."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    animation: str | Annotated[int, Field(ge=0)] = Field(
+        description="animation name, or its index in the file"
+    )
+
+
+def _motion_kind(value: Any) -> str:
+    if isinstance(value, dict):
+        return "animation" if "animation" in value else "tracks"
+    return "animation" if isinstance(value, MotionAnimation) else "tracks"
+
+
+Motion = Annotated[
+    Annotated[MotionTracks, Tag("tracks")] | Annotated[MotionAnimation, Tag("animation")],
+    Discriminator(_motion_kind),
+]
+
+
+class RetargetRequest(BaseModel):
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {
+                    "source_rig": "<rig id>",
+                    "target_rig": "<rig id>",
+                    "mode": "asrn",
+                    "motion": {"fps": 30, "rotations": {"Index_Proximal_L": [[0.0, 0.0, 0.2588, 0.9659]]}},
+                }
+            ]
+        },
+    )
+
+    source_rig: str = Field(min_length=1, max_length=128, description="id of the rig the motion was made for")
+    target_rig: str = Field(min_length=1, max_length=128, description="id of the rig to retarget onto")
+    motion: Motion
+    mode: Mode = Field(
+        default="asrn",
+        description="asrn: the network (semantics-preserving); tbs_copy: copy twist-bend-splay angles; "
+        "copy: copy hand-local rotations",
+    )
+    hands: dict[Side, Side] | None = Field(
+        default=None,
+        description="source side → target side; default: same side where both rigs have it, a one-hand rig "
+        "maps to the other rig's single hand (mirrored when the sides differ)",
+    )
+
+
+class Scores(BaseModel):
+    s_palm: float = Field(description="S_palm between source and result (paper §6)")
+    s_finger: float = Field(description="S_finger between source and result (paper §6)")
+    s_finger_offdiag: float = Field(description="S_finger over finger pairs only")
+    contact_precision: float
+    contact_recall: float
+
+
+class RetargetResponse(BaseModel):
+    mode: Mode
+    fps: float = Field(description="frames per second of the result (the request's rate)")
+    frames: int = Field(description="T, the number of frames")
+    rotations: dict[str, list[list[float]]] = Field(
+        description="target node name → T quaternions [x, y, z, w], glTF node-local: every mapped finger "
+        "joint of each retargeted hand"
+    )
+    translations: dict[str, list[list[float]]] | None = Field(
+        default=None,
+        description="target node name → T positions [x, y, z], node-local, rig units; only for rigs whose "
+        "finger joints are not parented along the finger (WebXR-style flat hands)",
+    )
+    scores: dict[str, Scores] = Field(description="per target side")
+    warnings: list[str]
+
+
+# -- jobs --------------------------------------------------------------------------------------------------
+class Job(BaseModel):
+    id: str
+    status: Literal["queued", "running", "succeeded", "failed"]
+    created_at: str
+    updated_at: str
+    frames: int | None = Field(default=None, description="T of the result, once succeeded")
+    error: Problem | None = Field(default=None, description="why the job failed")
+    result: str | None = Field(default=None, description="where the result is, once succeeded")

@@ -1,0 +1,166 @@
+"""Retarget requests as tasks (sync and async) and the background runner for ``/v1/jobs``.
+
+A job is a row in the store (queued → running → succeeded | failed), so jobs survive a restart: at start-up
+jobs left ``running`` go back to ``queued``. The runner claims the oldest queued job whenever a worker is
+free (at most ``pool.size`` jobs in flight, so synchronous requests keep a share of the queue), computes both
+representations (JSON and GLB) and stores them; a job refused by a full pool is retried, a job whose worker
+died is retried once, every other failure is stored as the job's problem body.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from typing import Any
+
+from starlette.concurrency import run_in_threadpool
+
+from service.errors import (
+    NotFound,
+    Overloaded,
+    WorkerCrashed,
+    internal_error_response,
+    problem_from_exception,
+)
+from service.settings import Settings
+from service.store import JobRow, RigRow, Store
+from service.workers import WorkerPool
+
+log = logging.getLogger("s2h.jobs")
+
+_ATTEMPTS_AFTER_CRASH = 2
+
+
+async def load_rig(store: Store, tenant: str, rig_id: str, field: str) -> RigRow:
+    row = await run_in_threadpool(store.get_rig, tenant, rig_id)
+    if row is None:
+        raise NotFound(f"{field}: no rig with id {rig_id!r}", field=field)
+    return row
+
+
+async def task_payload(
+    store: Store, tenant: str, request: dict[str, Any], *, outputs: list[str], max_frames: int
+) -> dict[str, Any]:
+    """Everything ``service.usecases.retarget`` needs: the two records, and the files only where needed."""
+    source = await load_rig(store, tenant, request["source_rig"], "source_rig")
+    target = await load_rig(store, tenant, request["target_rig"], "target_rig")
+
+    async def side(row: RigRow, need_file: bool) -> dict[str, Any]:
+        data = None
+        if need_file:
+            stored = await run_in_threadpool(store.get_rig_file, tenant, row.id)
+            if stored is None:
+                raise NotFound(f"no rig with id {row.id!r}")
+            data = stored[0]
+        return {"key": [row.id, row.etag], "record": row.record, "file": data, "filename": row.filename}
+
+    motion = request["motion"]
+    return {
+        "source": await side(source, "animation" in motion),
+        "target": await side(target, "glb" in outputs),
+        "motion": motion,
+        "mode": request.get("mode", "asrn"),
+        "hands": request.get("hands"),
+        "outputs": outputs,
+        "max_frames": max_frames,
+    }
+
+
+def _problem(exc: BaseException) -> dict[str, Any]:
+    rendered = problem_from_exception(exc)
+    if rendered is not None:
+        return rendered[0]
+    log.error("job failed unexpectedly", exc_info=exc)
+    import orjson
+
+    body: dict[str, Any] = orjson.loads(internal_error_response().body)
+    return body
+
+
+class JobRunner:
+    def __init__(self, store: Store, pool: WorkerPool, settings: Settings) -> None:
+        self.store = store
+        self.pool = pool
+        self.settings = settings
+        self._wake = asyncio.Event()
+        self._task: asyncio.Task[None] | None = None
+        self._inflight: set[asyncio.Task[None]] = set()
+
+    def wake(self) -> None:
+        self._wake.set()
+
+    async def start(self) -> None:
+        requeued = await run_in_threadpool(self.store.requeue_running_jobs)
+        if requeued:
+            log.info("requeued %d job(s) interrupted by a restart", requeued)
+        self._task = asyncio.create_task(self._loop(), name="s2h-job-runner")
+
+    async def stop(self) -> None:
+        tasks = [t for t in (self._task, *self._inflight) if t is not None]
+        for task in tasks:
+            task.cancel()
+        for task in tasks:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await task
+
+    async def _loop(self) -> None:
+        slots = asyncio.Semaphore(max(1, self.pool.size))
+        while True:
+            await slots.acquire()
+            try:
+                job = await run_in_threadpool(self.store.claim_next_job)
+            except Exception:
+                log.exception("cannot claim a job")
+                job = None
+            if job is None:
+                slots.release()
+                self._wake.clear()
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(self._wake.wait(), timeout=1.0)
+                continue
+            task = asyncio.create_task(self._run(job))
+            self._inflight.add(task)
+            task.add_done_callback(self._inflight.discard)
+            task.add_done_callback(lambda _: slots.release())
+
+    async def _run(self, job: JobRow) -> None:
+        try:
+            payload = await task_payload(
+                self.store,
+                job.tenant,
+                job.request,
+                outputs=["json", "glb"],
+                max_frames=self.settings.job_max_frames,
+            )
+            crashes = 0
+            while True:
+                try:
+                    out = await self.pool.run(
+                        "service.usecases:retarget", payload, timeout_s=self.settings.job_timeout_s
+                    )
+                    break
+                except Overloaded:
+                    await asyncio.sleep(0.5)
+                except WorkerCrashed:
+                    crashes += 1
+                    if crashes >= _ATTEMPTS_AFTER_CRASH:
+                        raise
+            await run_in_threadpool(
+                lambda: self.store.finish_job(
+                    job.tenant,
+                    job.id,
+                    frames=int(out["frames"]),
+                    result_json=out["json"],
+                    result_glb=out.get("glb"),
+                    glb_error=out.get("glb_error"),
+                )
+            )
+        except asyncio.CancelledError:
+            raise
+        except BaseException as exc:
+            problem = _problem(exc)
+            try:
+                await run_in_threadpool(self.store.fail_job, job.tenant, job.id, problem)
+            except Exception:
+                log.exception("cannot record the failure of job %s", job.id)

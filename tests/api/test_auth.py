@@ -1,0 +1,27 @@
+"""Bearer keys on /v1, 401 with WWW-Authenticate, open probes."""
+
+from __future__ import annotations
+
+import httpx
+import pytest
+from conftest import assert_problem
+
+pytestmark = pytest.mark.anyio
+
+
+async def test_v1_needs_a_key(anonymous: httpx.AsyncClient) -> None:
+    for method, path in [("GET", "/v1/rigs"), ("POST", "/v1/retarget"), ("GET", "/v1/jobs/" + "0" * 32)]:
+        response = await anonymous.request(method, path)
+        assert_problem(response, 401, slug="unauthorized")
+        assert response.headers["www-authenticate"].startswith("Bearer")
+    response = await anonymous.get("/v1/rigs", headers={"Authorization": "Bearer wrong-key"})
+    assert_problem(response, 401)
+    assert "wrong-key" not in response.text
+    response = await anonymous.get("/v1/rigs", headers={"Authorization": "Basic abc"})
+    assert_problem(response, 401)
+    assert (await anonymous.get("/healthz")).status_code == 200
+
+
+async def test_keys_map_to_tenants(alice: httpx.AsyncClient, bob: httpx.AsyncClient) -> None:
+    assert (await alice.get("/v1/rigs")).status_code == 200
+    assert (await bob.get("/v1/rigs")).json()["count"] >= 0
