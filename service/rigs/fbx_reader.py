@@ -87,6 +87,13 @@ def convert_fbx(data: bytes, limits: ReadLimits = DEFAULT_LIMITS) -> bytes:
     exe = shutil.which("assimp")
     if exe is None:
         raise RigConversionError("FBX support is not installed on this server (assimp is missing)")
+    try:
+        return _run_assimp(exe, data, limits)
+    except OSError:
+        raise RigConversionError("the FBX converter could not be run on this server") from None
+
+
+def _run_assimp(exe: str, data: bytes, limits: ReadLimits) -> bytes:
     with tempfile.TemporaryDirectory(prefix="s2h-fbx-") as tmp:
         src = os.path.join(tmp, "in.fbx")
         dst = os.path.join(tmp, "out.glb")

@@ -76,6 +76,22 @@ class Animation:
         ]
         return max(ends, default=0.0)
 
+    def sample(
+        self, fps: float
+    ) -> tuple[NDArray[np.float64], dict[int, NDArray[np.float64]], dict[int, NDArray[np.float64]]]:
+        """Resample at ``fps`` from time 0 to the end: ``(times (T,), {node: (T, 4)}, {node: (T, 3)})``.
+
+        Rotations are slerped (LINEAR; CUBICSPLINE value keys are treated as LINEAR) or held (STEP);
+        translations are lerped or held. Before the first / after the last key a track holds its end value.
+        """
+        if not (np.isfinite(fps) and fps > 0):
+            raise ValueError(f"fps must be positive, got {fps!r}")
+        frames = int(np.floor(self.duration * fps + 1e-9)) + 1
+        times = np.arange(frames, dtype=np.float64) / fps
+        rots = {k: _sample_track(tr, times, rotation=True) for k, tr in self.rotations.items()}
+        trans = {k: _sample_track(tr, times, rotation=False) for k, tr in self.translations.items()}
+        return times, rots, trans
+
 
 @dataclass
 class Scene:
@@ -152,6 +168,31 @@ class Scene:
         m[:, :3, 3] = self.rest_translation
         m[:, 3, 3] = 1.0
         return m
+
+
+def _sample_track(track: Track, times: NDArray[np.float64], rotation: bool) -> NDArray[np.float64]:
+    kt, kv = track.times, track.values
+    if len(kt) == 1:
+        return np.repeat(kv[:1], len(times), axis=0)
+    i = np.clip(np.searchsorted(kt, times, side="right") - 1, 0, len(kt) - 2)
+    u = np.clip((times - kt[i]) / np.maximum(kt[i + 1] - kt[i], 1e-12), 0.0, 1.0)
+    if track.interpolation == "STEP":
+        u = np.where(u >= 1.0, 1.0, 0.0)
+    a, b = kv[i], kv[i + 1]
+    if not rotation:
+        out: NDArray[np.float64] = a + (b - a) * u[:, None]
+        return out
+    dot = np.sum(a * b, axis=1)
+    b = np.where(dot[:, None] < 0, -b, b)
+    dot = np.abs(dot)
+    theta = np.arccos(np.clip(dot, -1.0, 1.0))
+    sin = np.sin(theta)
+    small = sin < 1e-6
+    wa = np.where(small, 1.0 - u, np.sin((1.0 - u) * theta) / np.where(small, 1.0, sin))
+    wb = np.where(small, u, np.sin(u * theta) / np.where(small, 1.0, sin))
+    q = wa[:, None] * a + wb[:, None] * b
+    res: NDArray[np.float64] = q / np.linalg.norm(q, axis=1, keepdims=True)
+    return res
 
 
 def compute_world(

@@ -283,6 +283,11 @@ def test_animation_rotation_track_is_read() -> None:
     anim = scene.animations["animation0"]
     np.testing.assert_allclose(anim.rotations[2].values, q, atol=1e-7)
     assert anim.duration == pytest.approx(0.5)
+    times, rots, trans = anim.sample(4.0)
+    np.testing.assert_allclose(times, [0.0, 0.25, 0.5])
+    assert trans == {}
+    np.testing.assert_allclose(rots[2][1], [0, 0, np.sin(0.125), np.cos(0.125)], atol=1e-6)  # slerp halfway
+    np.testing.assert_allclose(rots[2][2], q[1], atol=1e-6)
 
 
 def test_vrm_0x_and_1_0_humanoid_maps() -> None:
