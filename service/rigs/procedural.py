@@ -167,6 +167,33 @@ class ProceduralHand:
         )
         return data
 
+    def to_scene(self) -> Any:
+        """The rig as an in-memory :class:`service.rigs.scene.Scene` (what a reader would return; no I/O)."""
+        from service.rigs.scene import Scene, SkinnedMesh
+
+        t, r, s = self.local_trs()
+        mesh = SkinnedMesh(
+            name="hand_mesh",
+            node=len(self.names),
+            vertices=self.vertices.copy(),
+            faces=self.faces.copy(),
+            joints=self.joints.copy(),
+            weights=self.weights.copy(),
+        )
+        world = np.concatenate([self.joint_world, np.eye(4)[None]], axis=0)
+        return Scene(
+            format="glb",
+            names=[*self.names, "hand_mesh"],
+            parents=np.append(self.parents, -1).astype(np.int64),
+            rest_translation=np.concatenate([t, np.zeros((1, 3))]),
+            rest_rotation=np.concatenate([r, np.array([[0.0, 0.0, 0.0, 1.0]])]),
+            rest_scale=np.concatenate([s, np.ones((1, 3))]),
+            world_rest=world,
+            meshes=[mesh],
+            unit_to_metres=0.01 if self.unit == "cm" else 1.0,
+            up_axis="z" if self.up == "z" else "y",
+        )
+
     def write_glb(self, path: str) -> None:
         """Write :meth:`to_glb` to ``path`` (the only disk I/O of this module)."""
         with open(path, "wb") as fh:

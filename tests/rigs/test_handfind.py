@@ -1,0 +1,359 @@
+"""Hand finding: name tables for every convention, VRM thumbs by position, topology, flat hands, sides."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from service.rigs.errors import HandNotFoundError
+from service.rigs.handfind import find_hands, geometric_side
+from service.rigs.names import parse_bone
+from service.rigs.procedural import FINGERS, ProceduralHand, generate_hand
+
+FIXTURES = Path(__file__).resolve().parents[2].parent / "shared" / "fixtures" / "rigs"
+
+
+# --------------------------------------------------------------------------------------------------- tables
+@pytest.mark.parametrize(
+    ("name", "convention", "side", "finger", "role"),
+    [
+        ("mixamorig:LeftHand", "mixamo", "left", None, "wrist"),
+        ("mixamorig:LeftHandIndex1", "mixamo", "left", "index", "joint"),
+        ("mixamorig1:RightHandPinky3", "mixamo", "right", "pinky", "joint"),
+        ("mixamorigRightHandThumb1", "mixamo", "right", "thumb", "joint"),
+        ("mixamorig:LeftHandMiddle4", "mixamo", "left", "middle", "tip"),
+        ("LeftHandRing4_end", "mixamo", "left", "ring", "tip"),
+        ("hand_r", "ue", "right", None, "wrist"),
+        ("index_01_l", "ue", "left", "index", "joint"),
+        ("thumb_03_r", "ue", "right", "thumb", "joint"),
+        ("ring_metacarpal_l", "ue", "left", "ring", "meta"),
+        ("pinky_04_leaf_l", "ue", "left", "pinky", "tip"),
+        ("DEF-f_index.01.L", "rigify", "left", "index", "joint"),
+        ("DEF-thumb.03.R", "rigify", "right", "thumb", "joint"),
+        ("DEF-palm.04.L", "rigify", "left", "pinky", "meta"),
+        ("DEF-hand.R", "rigify", "right", None, "wrist"),
+        ("finger2-1.L", "makehuman", "left", "index", "joint"),
+        ("finger1-3.R", "makehuman", "right", "thumb", "joint"),
+        ("metacarpal4.R", "makehuman", "right", "pinky", "meta"),
+        ("wrist.L", "makehuman", "left", None, "wrist"),
+        ("index-finger-phalanx-proximal", "webxr", None, "index", "joint"),
+        ("pinky-finger-metacarpal", "webxr", None, "pinky", "meta"),
+        ("thumb-metacarpal", "webxr", None, "thumb", "joint"),
+        ("thumb-tip", "webxr", None, "thumb", "tip"),
+        ("wrist", "webxr", None, None, "wrist"),
+        ("Index_Proximal_L", "openxr", "left", "index", "joint"),
+        ("Thumb_Metacarpal_L", "openxr", "left", "thumb", "joint"),
+        ("Little_Metacarpal_R", "openxr", "right", "pinky", "meta"),
+        ("Little_Tip_R", "openxr", "right", "pinky", "tip"),
+        ("XR_HAND_JOINT_MIDDLE_DISTAL_EXT", "openxr", None, "middle", "joint"),
+        ("Wrist_R", "openxr", "right", None, "wrist"),
+        ("L_index_a", "ultraleap", "left", "index", "joint"),
+        ("R_thumb_meta", "ultraleap", "right", "thumb", "joint"),
+        ("L_pinky_meta", "ultraleap", "left", "pinky", "meta"),
+        ("R_middle_end", "ultraleap", "right", "middle", "tip"),
+        ("L_Wrist", "ultraleap", "left", None, "wrist"),
+        ("Bip01 L Finger0", "biped", "left", "thumb", "joint"),
+        ("Bip01 R Finger42", "biped", "right", "pinky", "joint"),
+        ("Bip01 L Finger21", "biped", "left", "middle", "joint"),
+        ("Bip01 R Finger1Nub", "biped", "right", "index", "tip"),
+        ("Bip01 L Hand", "biped", "left", None, "wrist"),
+        ("Left Index Proximal", "humanoid", "left", "index", "joint"),
+        ("rightLittleDistal", "humanoid", "right", "pinky", "joint"),
+        ("leftThumbMetacarpal", "humanoid", "left", "thumb", "joint"),
+        ("leftThumbProximal", "humanoid", "left", "thumb", "joint"),
+        ("RightMiddleIntermediate", "humanoid", "right", "middle", "joint"),
+    ],
+)
+def test_name_tables(name: str, convention: str, side: str | None, finger: str | None, role: str) -> None:
+    hit = parse_bone(name)
+    assert hit is not None, name
+    assert (hit.convention, hit.side, hit.finger, hit.role) == (convention, side, finger, role)
+
+
+@pytest.mark.parametrize(
+    "name", ["ORG-f_index.01.L", "MCH-thumb.01.L", "Spine", "Bip01_$AssimpFbx$_Rotation", ""]
+)
+def test_non_hand_names(name: str) -> None:
+    assert parse_bone(name) is None
+
+
+# --------------------------------------------------------------------------------------------------- renaming
+def _names(conv: str, side: str) -> dict[str, str | None]:
+    """Generic procedural keys → node names of a convention (None: the convention has no such node)."""
+    L = side == "left"
+    out: dict[str, str | None] = {}
+    cap = {"pinky": "Pinky", "index": "Index", "middle": "Middle", "ring": "Ring", "thumb": "Thumb"}
+    for f in FINGERS:
+        for j in range(4):
+            out[f"{f}{j}"] = None
+        out[f"{f}_meta"] = None
+    if conv == "rigify":
+        s = "L" if L else "R"
+        out["wrist"] = f"DEF-hand.{s}"
+        for f in FINGERS:
+            base = "thumb" if f == "thumb" else f"f_{f}"
+            for j in range(3):
+                out[f"{f}{j}"] = f"DEF-{base}.0{j + 1}.{s}"
+        for k, f in enumerate(("index", "middle", "ring", "pinky")):
+            out[f"{f}_meta"] = f"DEF-palm.0{k + 1}.{s}"
+    elif conv == "makehuman":
+        s = "L" if L else "R"
+        out["wrist"] = f"wrist.{s}"
+        for k, f in enumerate(("thumb", "index", "middle", "ring", "pinky")):
+            for j in range(3):
+                out[f"{f}{j}"] = f"finger{k + 1}-{j + 1}.{s}"
+            if k:
+                out[f"{f}_meta"] = f"metacarpal{k}.{s}"
+    elif conv == "webxr":
+        out["wrist"] = "wrist"
+        for f in FINGERS:
+            pre = "thumb" if f == "thumb" else f"{f}-finger"
+            parts = (
+                ("metacarpal", "phalanx-proximal", "phalanx-distal", "tip")
+                if f == "thumb"
+                else ("phalanx-proximal", "phalanx-intermediate", "phalanx-distal", "tip")
+            )
+            for j in range(4):
+                out[f"{f}{j}"] = f"{pre}-{parts[j]}"
+            out[f"{f}_meta"] = f"{pre}-metacarpal"
+    elif conv == "ultraleap":
+        s = "L" if L else "R"
+        out["wrist"] = f"{s}_Wrist"
+        for f in FINGERS:
+            parts = ("meta", "a", "b", "end") if f == "thumb" else ("a", "b", "c", "end")
+            for j in range(4):
+                out[f"{f}{j}"] = f"{s}_{f}_{parts[j]}"
+            out[f"{f}_meta"] = f"{s}_{f}_meta"
+    elif conv == "biped":
+        s = "L" if L else "R"
+        out["wrist"] = f"Bip01 {s} Hand"
+        for k, f in enumerate(("thumb", "index", "middle", "ring", "pinky")):
+            out[f"{f}0"] = f"Bip01 {s} Finger{k}"
+            out[f"{f}1"] = f"Bip01 {s} Finger{k}1"
+            out[f"{f}2"] = f"Bip01 {s} Finger{k}2"
+            out[f"{f}3"] = f"Bip01 {s} Finger{k}Nub"
+    elif conv == "humanoid":
+        s = "Left" if L else "Right"
+        out["wrist"] = f"{s}Hand"
+        for f in FINGERS:
+            word = "Little" if f == "pinky" else cap[f]
+            parts = ("Proximal", "Intermediate", "Distal")
+            for j in range(3):
+                out[f"{f}{j}"] = f"{s} {word} {parts[j]}"
+    elif conv in ("mixamo1", "mixamo_nocolon"):
+        pre = "mixamorig1:" if conv == "mixamo1" else "mixamorig"
+        s = "Left" if L else "Right"
+        out["wrist"] = f"{pre}{s}Hand"
+        for f in FINGERS:
+            for j in range(4):
+                out[f"{f}{j}"] = f"{pre}{s}Hand{cap[f]}{j + 1}"
+    else:
+        raise AssertionError(conv)
+    return out
+
+
+def _renamed(h: ProceduralHand, conv: str) -> object:
+    keys = _generic_keys(h)
+    table = _names(conv, h.side)
+    scene = h.to_scene()
+    names = list(scene.names)
+    for i, k in enumerate(keys):
+        new = table.get(k)
+        names[i] = new if new is not None else f"helper{i}"
+    return dataclasses.replace(scene, names=names)
+
+
+def _generic_keys(h: ProceduralHand) -> list[str]:
+    keys = [""] * len(h.names)
+    keys[0] = "wrist"
+    for f_i, f in enumerate(FINGERS):
+        for j in range(4):
+            idx = int(h.hand_joint[1 + 4 * f_i + j])
+            if idx >= 0:
+                keys[idx] = f"{f}{j}"
+        if h.metacarpal[f_i] >= 0:
+            keys[int(h.metacarpal[f_i])] = f"{f}_meta"
+    return keys
+
+
+def _check(h: ProceduralHand, hands: dict, side: str) -> None:
+    m = hands[side]
+    for f_i, fm in enumerate(m.fingers):
+        assert fm.name == FINGERS[f_i]
+        assert list(fm.joints) == [int(h.hand_joint[1 + 4 * f_i + j]) for j in range(3)]
+        tip = int(h.hand_joint[4 + 4 * f_i])
+        assert fm.tip == (tip if tip >= 0 else None)
+        meta = int(h.metacarpal[f_i])
+        if meta >= 0 and fm.metacarpal is not None:
+            assert fm.metacarpal == meta
+    assert m.wrist == 0
+
+
+CONVENTIONS = {
+    # convention: (metacarpals, tips)
+    "rigify": (True, False),
+    "makehuman": (True, False),
+    "webxr": (True, True),
+    "ultraleap": (True, True),
+    "biped": (False, True),
+    "humanoid": (False, False),
+    "mixamo1": (False, True),
+    "mixamo_nocolon": (False, True),
+}
+
+
+@pytest.mark.parametrize("conv", sorted(CONVENTIONS))
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_every_convention_end_to_end(conv: str, side: str) -> None:
+    metas, tips = CONVENTIONS[conv]
+    h = generate_hand(21, side=side, metacarpals=metas, tips=tips)
+    hands = find_hands(_renamed(h, conv))
+    assert set(hands) == {side}
+    _check(h, hands, side)
+    expected = "mixamo" if conv.startswith("mixamo") else conv
+    assert hands[side].convention == expected
+
+
+@pytest.mark.parametrize("naming", ["ue5", "mixamo", "godot"])
+def test_generator_namings(naming: str) -> None:
+    h = generate_hand(5, side="left", naming=naming, metacarpals=naming != "mixamo")
+    hands = find_hands(h.to_scene())
+    _check(h, hands, "left")
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_topological_fallback(seed: int) -> None:
+    h = generate_hand(seed, naming="anonymous", metacarpals=seed % 2 == 0, tips=seed % 3 != 0)
+    hands = find_hands(h.to_scene())
+    assert set(hands) == {h.side}
+    _check(h, hands, h.side)
+    assert hands[h.side].convention == "topology"
+
+
+def test_vrm_thumb_by_position_not_string() -> None:
+    h = generate_hand(3, side="right", naming="anonymous", tips=False)
+    scene = h.to_scene()
+    hj = h.hand_joint
+    words = {"middle": "Middle", "ring": "Ring", "pinky": "Little", "index": "Index"}
+    base = {"rightHand": 0}
+    for f_i, f in enumerate(FINGERS[:4]):
+        for j, part in enumerate(("Proximal", "Intermediate", "Distal")):
+            base[f"right{words[f]}{part}"] = int(hj[1 + 4 * f_i + j])
+    thumb = [int(hj[17]), int(hj[18]), int(hj[19])]
+    v0 = dict(base, rightThumbProximal=thumb[0], rightThumbIntermediate=thumb[1], rightThumbDistal=thumb[2])
+    v1 = dict(base, rightThumbMetacarpal=thumb[0], rightThumbProximal=thumb[1], rightThumbDistal=thumb[2])
+    for hum, version in ((v0, "0.x"), (v1, "1.0")):
+        sc = dataclasses.replace(scene, vrm_humanoid=hum, vrm_version=version, format="vrm")
+        hands = find_hands(sc)
+        assert hands["right"].convention == "vrm"
+        assert list(hands["right"].finger("thumb").joints) == thumb
+
+
+def test_names_and_geometry_disagree() -> None:
+    h = generate_hand(8, side="right", naming="ue5")
+    scene = h.to_scene()
+    names = [n.replace("_r", "_l") if n.endswith("_r") else n for n in scene.names]
+    hands = find_hands(dataclasses.replace(scene, names=names))
+    assert set(hands) == {"right"}
+    m = hands["right"]
+    assert m.name_side == "left" and m.geometric_side == "right"
+    assert any("geometry says right" in n for n in m.notes)
+
+
+def test_geometric_side_of_procedural_hands() -> None:
+    for seed in range(30):
+        for side in ("left", "right"):
+            h = generate_hand(seed, side=side, pose="a" if seed % 2 else "t", up="z" if seed % 3 else "y")
+            got, conf = geometric_side(h.rest_pos)
+            assert got == side, (seed, side, conf)
+
+
+def test_missing_finger_is_named() -> None:
+    h = generate_hand(4, side="left", naming="ue5", tips=False)
+    scene = h.to_scene()
+    ring2 = scene.names.index("ring_02_l")
+    names = list(scene.names)
+    names[ring2] = "bone"
+    parents = scene.parents.copy()
+    parents[ring2] = 0  # the ring chain is cut: 1 + 2 joints, so the topological fallback fails too
+    with pytest.raises(HandNotFoundError, match="ring"):
+        find_hands(dataclasses.replace(scene, names=names, parents=parents))
+
+
+def test_no_hand_at_all() -> None:
+    h = generate_hand(4)
+    scene = h.to_scene()
+    n = len(scene.names)
+    flat = dataclasses.replace(
+        scene, names=[f"n{i}" for i in range(n)], parents=np.where(np.arange(n) > 0, 0, -1).astype(np.int64)
+    )
+    with pytest.raises(HandNotFoundError):
+        find_hands(flat)
+
+
+# --------------------------------------------------------------------------------------------------- fixtures
+def _read(rel: str):  # type: ignore[no-untyped-def]
+    from service.rigs.errors import UnsupportedFormatError
+    from service.rigs.readers import read_rig
+
+    path = FIXTURES / rel
+    try:
+        return read_rig(path.read_bytes(), path.name)
+    except UnsupportedFormatError as exc:  # FBX before its reader lands
+        pytest.skip(f"{path.name}: {exc}")
+
+
+FIXTURE_HANDS = {
+    "godot-xr-hand/hand_l.gltf": ("openxr", {"left"}, False),
+    "godot-xr-hand/hand_r.gltf": ("openxr", {"right"}, False),
+    "webxr-generic-hand/left.glb": ("webxr", {"left"}, True),
+    "webxr-generic-hand/right.glb": ("webxr", {"right"}, True),
+    "quaternius-superhero-male/Superhero_Male_FullBody.glb": ("ue", {"left", "right"}, False),
+    "rocketbox-male-adult-01/Male_Adult_01.assimp.glb": ("biped", {"left", "right"}, False),
+    "rocketbox-male-adult-01/Male_Adult_01.fbx": ("biped", {"left", "right"}, False),
+    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Left.assimp.glb": ("ultraleap", {"left"}, False),
+    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Right.assimp.glb": ("ultraleap", {"right"}, False),
+    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Left.fbx": ("ultraleap", {"left"}, False),
+    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Right.fbx": ("ultraleap", {"right"}, False),
+}
+
+
+@pytest.mark.parametrize("rel", sorted(FIXTURE_HANDS))
+def test_fixture_hands(rel: str) -> None:
+    convention, sides, flat = FIXTURE_HANDS[rel]
+    scene = _read(rel)
+    hands = find_hands(scene)
+    assert set(hands) == sides
+    for side, m in hands.items():
+        assert m.convention == convention
+        assert m.flat == flat
+        assert m.geometric_side == side
+        assert len({j for f in m.fingers for j in f.joints}) == 15
+        thumb = [scene.names[j].lower() for j in m.finger("thumb").joints]
+        assert all("thumb" in n or "finger0" in n for n in thumb)
+        for fm in m.fingers[:4]:
+            assert fm.joints[0] not in (fm.metacarpal,)
+            assert "meta" not in scene.names[fm.joints[0]].lower()
+
+
+@pytest.mark.parametrize(
+    "rel",
+    [
+        "godot-xr-hand/hand_r.gltf",
+        "quaternius-superhero-male/Superhero_Male_FullBody.glb",
+        "rocketbox-male-adult-01/Male_Adult_01.assimp.glb",
+        "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Left.assimp.glb",
+    ],
+)
+def test_fixture_topology_matches_names(rel: str) -> None:
+    """With every node renamed, the topological fallback finds the same 15 joints on each side."""
+    scene = _read(rel)
+    by_names = find_hands(scene)
+    anon = dataclasses.replace(scene, names=[f"n{i}" for i in range(len(scene.names))])
+    by_shape = find_hands(anon)
+    assert set(by_shape) == set(by_names)
+    for side, m in by_names.items():
+        assert [f.joints for f in by_shape[side].fingers] == [f.joints for f in m.fingers]
