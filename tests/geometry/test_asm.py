@@ -8,6 +8,7 @@ from hypothesis import given
 
 from service.geometry.asm import (
     asm,
+    asm_features,
     asm_flat,
     asm_from_local,
     asm_unflat,
@@ -109,3 +110,18 @@ def test_semantic_weights(seed: int) -> None:
     ref = np.exp(-d) / np.exp(-d).sum(axis=-1, keepdims=True) + 0.05
     np.testing.assert_allclose(w, ref, rtol=1e-12)
     np.testing.assert_allclose(w.sum(axis=-1), 2.0, rtol=1e-12)
+
+
+def test_features_equal_flat_and_per_frame_m_broadcasts() -> None:
+    rng = np.random.default_rng(9)
+    model = random_model(rng)
+    g, p = model.fk(random_pose(rng, model, (2, 3)))
+    feats = asm_features(g, p, model.M)
+    assert feats.shape == (2, 3, 1740)
+    np.testing.assert_array_equal(feats, asm_flat(*asm(g, p, model.M)))
+    # per-frame M (MANO-like, §2.3) broadcasts against the frames
+    d_f, _ = asm(g, p, np.broadcast_to(model.M, (3, 20, 3, 3)))
+    np.testing.assert_allclose(d_f, asm(g, p, model.M)[0], atol=0)
+    single = asm(g[0, 0], p[0, 0], model.M)[0]
+    assert single.shape == (20, 20, 3)
+    np.testing.assert_allclose(single, asm(g, p, model.M)[0][0, 0], atol=1e-15)

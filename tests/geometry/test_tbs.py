@@ -136,3 +136,19 @@ def test_tbs_frames_batched_and_degenerate() -> None:
     flat[[9, 13]] = 0.0
     with pytest.raises(DegenerateHandError):
         palm_normal(flat, "right")
+
+
+def test_conversions_with_batched_rig_data_match_the_fast_path() -> None:
+    rng = np.random.default_rng(12)
+    model = random_model(rng)
+    loc = random_local(rng, (4,))
+    fast = tbs_from_local(loc, model.R, model.M)
+    r4 = np.broadcast_to(model.R, (4, 21, 3, 3))
+    m4 = np.broadcast_to(model.M, (4, 20, 3, 3))
+    np.testing.assert_allclose(tbs_from_local(loc, r4, m4), fast, atol=1e-14)
+    np.testing.assert_allclose(
+        local_from_tbs(fast, r4, m4), local_from_tbs(fast, model.R, model.M), atol=1e-14
+    )
+    one = tbs_from_local(loc[0], model.R, model.M)
+    assert one.shape == (5, 3, 3, 3)
+    np.testing.assert_allclose(one, fast[0], atol=1e-15)
