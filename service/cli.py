@@ -1,4 +1,5 @@
-"""The ``s2h`` command line: ``serve`` (the HTTP service) and ``openapi`` (print the API schema)."""
+"""The ``s2h`` command line: ``serve`` (the HTTP service), ``openapi`` (print the API schema) and
+``rig inspect FILE`` (register a rig file and print its record as JSON)."""
 
 from __future__ import annotations
 
@@ -17,6 +18,9 @@ def main(argv: list[str] | None = None) -> int:
     serve.add_argument("--port", type=int, default=None)
     openapi = sub.add_parser("openapi", help="write the OpenAPI schema (JSON) to stdout or a file")
     openapi.add_argument("--output", "-o", default=None)
+    rig = sub.add_parser("rig", help="rig files").add_subparsers(dest="rig_command", required=True)
+    inspect = rig.add_parser("inspect", help="register a rig file and print its record (JSON)")
+    inspect.add_argument("file")
     args = parser.parse_args(argv)
 
     if args.command == "serve":
@@ -42,6 +46,10 @@ def main(argv: list[str] | None = None) -> int:
                 f.write(text)
         else:
             sys.stdout.write(text)
+    elif args.command == "rig":
+        from service.rigs.register import rig_inspect
+
+        return rig_inspect(args.file)
     return 0
 
 

@@ -12,9 +12,9 @@ A ray that misses the skin does not stop anything (the original tool raised): mi
 diagnostics, caliper widths use the hits, and a finger with too few hits falls back to the §2.5 skeleton
 rule with a warning.
 
-Ray queries go through trimesh: Embree (``embreex``, ``trimesh.ray.ray_pyembree``) when it imports, else
-trimesh's pure-numpy triangle intersector, which is about 50-100× slower per ray (a few ms per finger on a
-2k-triangle finger instead of ~0.1 ms; registration stays well under a second for hand-sized sub-meshes).
+Ray queries go through trimesh's Embree wrapper (``embreex``, ``trimesh.ray.ray_pyembree``) when it imports,
+else through :class:`NumpyRayCaster` (trimesh's own fallback needs ``rtree``, which we do not depend on):
+exact, but O(rays × triangles) — see docs/rigs.md for the measured cost.
 """
 
 from __future__ import annotations
@@ -141,6 +141,64 @@ class SkinSoup:
         return FingerMesh(self.vertices, faces, self.normals)
 
 
+class NumpyRayCaster:
+    """First-hit ray casting without Embree: vectorised Möller–Trumbore over all (ray, triangle) pairs.
+
+    trimesh's own fallback (``ray_triangle``) needs ``rtree``, which the service does not depend on. This
+    one is exact in float64 and costs O(rays × triangles); for a fan (one origin, coplanar rays) only the
+    triangles crossing the fan's plane are tested, which makes it a few ms per finger.
+    """
+
+    def __init__(self, vertices: F64, faces: I64, chunk: int = 2_000_000) -> None:
+        tri = vertices[faces]
+        self.v0 = tri[:, 0]
+        self.e1 = tri[:, 1] - tri[:, 0]
+        self.e2 = tri[:, 2] - tri[:, 0]
+        self.chunk = chunk
+
+    def intersects_id(
+        self, origins: F64, dirs: F64, multiple_hits: bool = False, return_locations: bool = True
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64], F64]:
+        v0, e1, e2, index = self.v0, self.e1, self.e2, None
+        if len(dirs) > 2 and np.allclose(origins, origins[0]):
+            # a fan: only triangles crossing its plane can be hit
+            n = np.cross(dirs[0], dirs[len(dirs) // 4])
+            if np.linalg.norm(n) > 1e-9 and np.all(np.abs(dirs @ n) < 1e-9 * np.linalg.norm(n) + 1e-12):
+                d0 = (v0 - origins[0]) @ n
+                d1 = d0 + e1 @ n
+                d2 = d0 + e2 @ n
+                lo = np.minimum(np.minimum(d0, d1), d2)
+                hi = np.maximum(np.maximum(d0, d1), d2)
+                index = np.flatnonzero((lo <= 0) & (hi >= 0))
+                v0, e1, e2 = v0[index], e1[index], e2[index]
+        n_tri = len(v0)
+        step = max(1, self.chunk // max(n_tri, 1))
+        best_t = np.full(len(dirs), np.inf)
+        best_f = np.full(len(dirs), -1, dtype=np.int64)
+        for a in range(0, len(dirs), step):
+            d = dirs[a : a + step, None, :]
+            o = origins[a : a + step, None, :]
+            p = np.cross(d, e2[None])
+            det = np.sum(e1[None] * p, axis=-1)
+            ok = np.abs(det) > 1e-300
+            inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+            tv = o - v0[None]
+            u = np.sum(tv * p, axis=-1) * inv
+            q = np.cross(tv, e1[None])
+            v = np.sum(d * q, axis=-1) * inv
+            t = np.sum(e2[None] * q, axis=-1) * inv
+            hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 1e-12)
+            t = np.where(hit, t, np.inf)
+            j = np.argmin(t, axis=1)
+            tj = t[np.arange(len(t)), j]
+            best_t[a : a + step] = tj
+            best_f[a : a + step] = np.where(np.isfinite(tj), j, -1)
+        rays = np.flatnonzero(best_f >= 0)
+        loc = origins[rays] + best_t[rays, None] * dirs[rays]
+        tris = best_f[rays] if index is None else index[best_f[rays]]
+        return tris.astype(np.int64), rays.astype(np.int64), loc
+
+
 class FingerMesh:
     """A triangle subset with smooth normals and a first-hit ray caster (Embree when available)."""
 
@@ -157,11 +215,9 @@ class FingerMesh:
         if HAS_EMBREE and _embree is not None:
             self.caster: Any = _embree.RayMeshIntersector(self.mesh)
             self.engine = "embree"
-        else:  # pragma: no cover - exercised only without embreex
-            from trimesh.ray import ray_triangle
-
-            self.caster = ray_triangle.RayMeshIntersector(self.mesh)  # type: ignore[no-untyped-call]
-            self.engine = "triangle"
+        else:
+            self.caster = NumpyRayCaster(self.vertices, self.faces)
+            self.engine = "numpy"
 
     def first_hits(self, origins: F64, dirs: F64) -> tuple[F64, F64, NDArray[np.bool_]]:
         """First hit per ray: ``points (R, 3)``, interpolated unit ``normals (R, 3)``, ``hit (R,)``."""

@@ -434,6 +434,28 @@ def apply_override(record: RigRecord, side: str, finger: str | int, splay_rotati
     return replace(record, hands=hands)
 
 
+def rig_inspect(path: str) -> int:
+    """``s2h rig inspect FILE``: print the record as JSON (exit 0), or the rig error (exit 2)."""
+    import os
+    import sys
+
+    from service.rigs.errors import RigError
+
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except OSError as exc:
+        sys.stderr.write(f"s2h: cannot read {path}: {exc.strerror}\n")
+        return 2
+    try:
+        rec = register_rig(data, os.path.basename(path))
+    except RigError as exc:
+        sys.stderr.write(f"s2h: {type(exc).__name__} ({exc.status}): {exc.detail}\n")
+        return 2
+    sys.stdout.write(rec.dumps(indent=2) + "\n")
+    return 0
+
+
 __all__ = [
     "SCHEMA_VERSION",
     "FingerDiagnostics",
@@ -444,4 +466,5 @@ __all__ = [
     "apply_override",
     "register_rig",
     "register_scene",
+    "rig_inspect",
 ]

@@ -39,8 +39,7 @@ def test_recovers_true_splay_30_hands() -> None:
     assert _recovery(30, seed=1000) >= 0.95
 
 
-@pytest.mark.slow
-def test_recovers_true_splay_200_hands() -> None:
+def test_recovers_true_splay_200_hands() -> None:  # ~6 s: kept in the default loop
     assert _recovery(200, seed=5000) >= 0.95
 
 
@@ -145,4 +144,16 @@ def test_mesh_tips_are_found_on_the_skin() -> None:
 
 def test_engine_reported() -> None:
     ann = _annotate(generate_hand(1))
-    assert ann.engine == ("embree" if A.HAS_EMBREE else "triangle")
+    assert ann.engine == ("embree" if A.HAS_EMBREE else "numpy")
+
+
+def test_numpy_caster_matches_embree(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The no-Embree fallback gives the same annotation (to the 1° ray resolution)."""
+    hands = list(sample_hands(6, seed=300))
+    ref = [_annotate(h).bend for h in hands]
+    monkeypatch.setattr(A, "HAS_EMBREE", False)
+    for h, b in zip(hands, ref, strict=True):
+        ann = _annotate(h)
+        assert ann.engine == "numpy"
+        cos = np.sum(ann.bend * b, axis=1)
+        assert np.all(cos > np.cos(np.radians(1.5)))

@@ -136,8 +136,8 @@ def test_units_and_up_axis_do_not_matter(seed: int) -> None:
     """The same hand in cm Z-up vs m Y-up: frames equal up to the global rotation; canonical inputs equal."""
     a = generate_hand(seed, unit="m", up="y", pose="t", wrist_jitter_deg=0.0)
     b = generate_hand(seed, unit="cm", up="z", pose="a", wrist_jitter_deg=0.0)
-    ra = register_scene(a.to_scene())
-    rb = register_scene(b.to_scene())
+    ra = register_rig(a.to_glb(), "a.glb")  # through the service's own writer and reader
+    rb = register_rig(b.to_glb(), "b.glb")
     side = a.side
     ha, hb = ra.hands[side], rb.hands[side]
     Ga = a.transform[:3, :3] / np.cbrt(np.linalg.det(a.transform[:3, :3]))
@@ -165,3 +165,28 @@ def test_no_hand_and_broken_files_are_typed_errors() -> None:
     scene.parents = np.where(np.arange(len(scene.names)) > 0, 0, -1).astype(np.int64)
     with pytest.raises(HandNotFoundError):
         register_scene(scene)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_glb_round_trip_matches_in_memory(seed: int) -> None:
+    h = generate_hand(seed, joint_orient="bone", metacarpals=seed == 1, tips=seed == 0, unit="cm")
+    via_file = register_rig(h.to_glb(), "hand.glb").hands[h.side]
+    direct = register_scene(h.to_scene()).hands[h.side]
+    np.testing.assert_allclose(via_file.tbs_frames, direct.tbs_frames, atol=1e-6)
+    np.testing.assert_allclose(via_file.rest_pos, direct.rest_pos, atol=1e-5 * direct.hand_size)
+    np.testing.assert_allclose(via_file.rest_pos[:4], h.rest_pos[:4], atol=1e-9 * direct.hand_size)
+    assert via_file.tip_source == (["joint"] * 5 if seed == 0 else ["mesh"] * 5)
+
+
+def test_cli_rig_inspect(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    from service.cli import main
+
+    rc = main(["rig", "inspect", str(FIXTURES / "webxr-generic-hand/right.glb")])
+    out = capsys.readouterr().out
+    assert rc == 0
+    rec = RigRecord.from_json(out)
+    assert set(rec.hands) == {"right"} and rec.hands["right"].flat
+    bad = tmp_path / "bad.glb"
+    bad.write_bytes(b"not a rig")
+    assert main(["rig", "inspect", str(bad)]) == 2
+    assert "Error" in capsys.readouterr().err
