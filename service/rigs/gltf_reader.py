@@ -321,9 +321,10 @@ class AccessorReader:
 
     def read(self, i: int, normalize: bool = True) -> NDArray[Any]:
         """(count, ncomp) array: float64 for float/normalized data, int64 for plain integers."""
-        key = (int(i), normalize)
+        index = _index(i, len(self.accessors), "accessor reference")
+        key = (index, normalize)
         if key not in self._cache:
-            self._cache[key] = self._read(int(i), normalize)
+            self._cache[key] = self._read(index, normalize)
         return self._cache[key]
 
     def _read(self, i: int, normalize: bool) -> NDArray[Any]:
@@ -437,7 +438,10 @@ def read_gltf(data: bytes, limits: ReadLimits = DEFAULT_LIMITS, fmt: RigFormat |
     """GLB / glTF JSON (embedded buffers) / VRM bytes → Scene. Raises :class:`RigError` subclasses only."""
     doc = parse_container(data, limits)
     try:
-        return build_scene(doc, limits, fmt)
+        with np.errstate(
+            all="ignore"
+        ):  # garbage bytes may hold signalling NaNs; values are checked explicitly
+            return build_scene(doc, limits, fmt)
     except RigError:
         raise
     except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError) as exc:
@@ -469,7 +473,7 @@ def build_scene(doc: GltfDocument, limits: ReadLimits, fmt: RigFormat | None = N
     )
 
     acc = AccessorReader(doc, limits)
-    skins = _skins(gltf, acc, n)
+    skins = _skins(gltf, acc, n, warnings)
     meshes = _meshes(gltf, nodes, acc, skins, world, limits, warnings)
     animations = _animations(gltf, acc, n, limits, warnings)
     vrm_humanoid, vrm_version = _vrm(gltf, n, warnings)
@@ -573,7 +577,7 @@ def _rest_trs(
     return t, r, s
 
 
-def _skins(gltf: dict[str, Any], acc: AccessorReader, n: int) -> list[Skin]:
+def _skins(gltf: dict[str, Any], acc: AccessorReader, n: int, warnings: list[str]) -> list[Skin]:
     out: list[Skin] = []
     for si, sk in enumerate(_list(gltf, "skins")):
         if not isinstance(sk, dict):
@@ -582,6 +586,8 @@ def _skins(gltf: dict[str, Any], acc: AccessorReader, n: int) -> list[Skin]:
         if not isinstance(jl, list) or not jl:
             raise RigFormatError(f"skin {si} has no joints")
         joints = np.asarray([_index(j, n, f"skin {si} joint") for j in jl], dtype=np.int64)
+        if len(np.unique(joints)) != len(joints):
+            raise RigFormatError(f"skin {si} lists a joint node more than once")
         if "inverseBindMatrices" in sk:
             ibm_acc = acc.meta(sk["inverseBindMatrices"])
             if ibm_acc.get("type") != "MAT4" or ibm_acc.get("componentType") != 5126:
@@ -591,9 +597,12 @@ def _skins(gltf: dict[str, Any], acc: AccessorReader, n: int) -> list[Skin]:
                 raise RigFormatError(
                     f"skin {si} has {len(joints)} joints but only {len(arr)} inverse bind matrices"
                 )
-            ibm = arr[: len(joints)].reshape(-1, 4, 4).transpose(0, 2, 1)
+            ibm = arr[: len(joints)].reshape(-1, 4, 4).transpose(0, 2, 1).copy()
             if not np.all(np.isfinite(ibm)):
                 raise RigFormatError(f"skin {si} inverse bind matrices contain NaN or infinite values")
+            if not np.allclose(ibm[:, 3], [0.0, 0.0, 0.0, 1.0], atol=1e-6):
+                warnings.append(f"skin {si} inverse bind matrices were not affine; their last row was reset")
+            ibm[:, 3] = [0.0, 0.0, 0.0, 1.0]
         else:
             ibm = np.tile(np.eye(4), (len(joints), 1, 1))
         name = str(sk["name"]) if isinstance(sk.get("name"), str) else f"skin{si}"

@@ -206,10 +206,11 @@ def write_animated_glb(
     else:
         doc = parse_container(original, limits)
     try:
-        gltf, b = _reemit(doc, scene, limits, warnings)
+        with np.errstate(all="ignore"):
+            gltf, b = _reemit(doc, scene, limits, warnings)
     except RigError:
         raise
-    except (KeyError, TypeError, IndexError, AttributeError) as exc:
+    except (KeyError, TypeError, IndexError, AttributeError, ValueError, OverflowError) as exc:
         raise RigFormatError(f"the rig's glTF structure is malformed ({type(exc).__name__})") from None
     anim = _animation_json(b, rotations, translations or {}, fps, len(scene.names), name, warnings)
     if anim is not None:
@@ -234,8 +235,9 @@ def _reemit(
     # images → textures → materials (drop images we cannot embed, and every reference to them)
     images, image_map = _images(doc, b, limits, warnings)
     textures, texture_map = _textures(src, image_map, warnings)
-    materials = [_remap_textures(copy.deepcopy(m), texture_map) for m in src.get("materials", []) or []]
-    samplers = copy.deepcopy(src.get("samplers", []) or [])
+    dropped_ext: set[str] = set()
+    materials = [_material(m, texture_map, dropped_ext) for m in src.get("materials", []) or []]
+    samplers = [_sampler(x) for x in src.get("samplers", []) or []]
 
     # meshes: every primitive re-encoded; skinned primitives need the skin of the node that uses them
     mesh_skin: dict[int, Skin | None] = {}
@@ -249,6 +251,7 @@ def _reemit(
 
     # skins: joints renumbered to scene nodes, IBMs re-encoded
     skins = []
+    orphan_roots: set[int] = set()  # roots of skins whose joints have no common root: adopted by a new node
     for si, sk in enumerate(scene.skins):
         ibm = np.ascontiguousarray(sk.inverse_bind.transpose(0, 2, 1)).reshape(-1, 16)
         entry: dict[str, Any] = {
@@ -261,6 +264,8 @@ def _reemit(
         root = _common_root(scene, sk.joints)
         if root is not None:
             entry["skeleton"] = root
+        else:
+            orphan_roots |= {_root_of(scene, int(j)) for j in sk.joints}
         skins.append(entry)
 
     nodes = []
@@ -268,11 +273,20 @@ def _reemit(
         o = int(source[i])
         nd = src_nodes[o] if 0 <= o < len(src_nodes) and isinstance(src_nodes[o], dict) else {}
         out: dict[str, Any] = {"name": scene.names[i]}
-        for key in ("mesh", "skin", "camera", "weights", "extras"):
+        for key in ("mesh", "skin"):
             if key in nd:
                 out[key] = copy.deepcopy(nd[key])
-        if "extensions" in nd and isinstance(nd["extensions"], dict):
-            out["extensions"] = copy.deepcopy(nd["extensions"])
+        if "weights" in nd and "mesh" in out:
+            weights = _morph_weights(nd["weights"], meshes[int(out["mesh"])])
+            if weights is not None:
+                out["weights"] = weights
+        if "camera" in nd:
+            dropped_ext.add("cameras")
+        ext = _vendor_extensions(nd.get("extensions"), dropped_ext)
+        if ext:
+            out["extensions"] = ext
+        if "extras" in nd:
+            out["extras"] = _finite_json(nd["extras"])
         t, r, s = scene.rest_translation[i], scene.rest_rotation[i], scene.rest_scale[i]
         if np.any(t != 0):
             out["translation"] = [float(x) for x in t]
@@ -283,32 +297,33 @@ def _reemit(
         kids = scene.children(i)
         if kids:
             out["children"] = kids
-        if "skin" in out and "mesh" not in out:
+        if "skin" in out and ("mesh" not in out or not _all_skinned(meshes[int(out["mesh"])])):
             del out["skin"]
         nodes.append(out)
 
     roots = [i for i in range(n) if scene.parents[i] < 0]
-    scenes = []
-    for sc in src.get("scenes", []) or []:
-        if not isinstance(sc, dict):
-            continue
-        mapped = [
-            _kept_below(int(x), old_to_new, src_nodes) for x in sc.get("nodes", []) if isinstance(x, int)
-        ]
-        entry2: dict[str, Any] = {"nodes": sorted({m for m in mapped if m is not None})}
-        if isinstance(sc.get("name"), str):
-            entry2["name"] = sc["name"]
-        scenes.append(entry2)
-    if not scenes:
-        scenes = [{"nodes": roots}]
-    scene_index = src.get("scene", 0)
+    if orphan_roots:
+        warnings.append(
+            "a skin's joints had no common root; an identity node 's2h_skin_root' was added above them"
+        )
+        nodes.append({"name": _fresh_name("s2h_skin_root", scene.names), "children": sorted(orphan_roots)})
+        roots = [r for r in roots if r not in orphan_roots] + [len(nodes) - 1]
+    # one scene holding every root: skinned meshes and their joints are then always in the same scene
+    entry2: dict[str, Any] = {"nodes": roots}
+    src_scenes = src.get("scenes") or []
+    first = src_scenes[0] if isinstance(src_scenes, list) and src_scenes else None
+    if isinstance(first, dict) and isinstance(first.get("name"), str):
+        entry2["name"] = first["name"]
+    if isinstance(src_scenes, list) and len(src_scenes) > 1:
+        warnings.append(f"the file's {len(src_scenes)} scenes were merged into one")
+    scenes = [entry2]
     asset: dict[str, Any] = {"version": "2.0", "generator": "s2h writer"}
     if isinstance(src.get("asset"), dict) and isinstance(src["asset"].get("copyright"), str):
         asset["copyright"] = src["asset"]["copyright"]
 
     gltf: dict[str, Any] = {
         "asset": asset,
-        "scene": scene_index if isinstance(scene_index, int) and 0 <= scene_index < len(scenes) else 0,
+        "scene": 0,
         "scenes": scenes,
         "nodes": nodes,
     }
@@ -319,29 +334,52 @@ def _reemit(
         ("textures", textures),
         ("images", images),
         ("samplers", samplers),
-        ("cameras", copy.deepcopy(src.get("cameras") or [])),
     ):
         if val:
             gltf[key] = val
-    root_ext = src.get("extensions")
-    if isinstance(root_ext, dict) and root_ext:
+    root_ext = _vendor_extensions(src.get("extensions"), dropped_ext)
+    if root_ext:
         if old_to_new == {i: i for i in range(len(src_nodes))}:
-            gltf["extensions"] = copy.deepcopy(root_ext)
+            gltf["extensions"] = root_ext
         else:
-            kept = {
-                k: v for k, v in root_ext.items() if k in ("KHR_lights_punctual", "KHR_materials_variants")
-            }
-            if kept:
-                gltf["extensions"] = copy.deepcopy(kept)
-            if set(root_ext) - set(kept):
-                warnings.append("document-level extensions that refer to removed nodes were dropped")
-    if isinstance(src.get("extras"), dict | list | str):
-        gltf["extras"] = copy.deepcopy(src["extras"])
+            warnings.append(
+                f"document-level extensions {', '.join(sorted(root_ext))} refer to collapsed nodes; "
+                "they were dropped"
+            )
+    if "extras" in src:
+        gltf["extras"] = _finite_json(src["extras"])
+    for mesh_out in meshes:
+        if "weights" in mesh_out and _morph_weights(mesh_out["weights"], mesh_out) is None:
+            del mesh_out["weights"]
+    if dropped_ext:
+        warnings.append(
+            "dropped parts the retargeted output does not need and that could not be checked: "
+            + ", ".join(sorted(dropped_ext))
+        )
     required = [e for e in src.get("extensionsRequired", []) or [] if isinstance(e, str)]
     gltf["extensionsRequired"] = [
         e for e in required if HARMLESS_REQUIRED.match(e) and e != "KHR_mesh_quantization"
     ]
     return gltf, b
+
+
+def _root_of(scene: Scene, i: int) -> int:
+    while scene.parents[i] >= 0:
+        i = int(scene.parents[i])
+    return i
+
+
+def _fresh_name(base: str, names: Sequence[str]) -> str:
+    taken = set(names)
+    name, k = base, 0
+    while name in taken:
+        k += 1
+        name = f"{base}.{k}"
+    return name
+
+
+def _all_skinned(mesh_out: dict[str, Any]) -> bool:
+    return all("JOINTS_0" in p["attributes"] for p in mesh_out["primitives"])
 
 
 def _kept_below(old: int, old_to_new: dict[int, int], src_nodes: list[Any]) -> int | None:
@@ -454,23 +492,163 @@ def _textures(
     return textures, mapping
 
 
-def _remap_textures(obj: Any, texture_map: dict[int, int]) -> Any:
-    """Texture references ``{"index": i}`` under keys ending in ``Texture``: renumbered, or removed."""
+def _finite_json(obj: Any, depth: int = 0) -> Any:
+    """A copy of JSON data without non-finite numbers (dropped), cut off below 64 levels."""
+    if depth > 64:
+        return None
+    if isinstance(obj, float):
+        return obj if np.isfinite(obj) else None
     if isinstance(obj, dict):
-        for key in list(obj):
-            val = obj[key]
-            if TEXTURE_KEY.match(key) and isinstance(val, dict) and "index" in val:
-                idx = val.get("index")
-                if isinstance(idx, int) and idx in texture_map:
-                    val["index"] = texture_map[idx]
-                else:
-                    del obj[key]
-                    continue
-            _remap_textures(val, texture_map)
-    elif isinstance(obj, list):
-        for item in obj:
-            _remap_textures(item, texture_map)
+        out = {}
+        for k, v in obj.items():
+            c = _finite_json(v, depth + 1)
+            if c is not None or v is None:
+                out[str(k)] = c
+        return out
+    if isinstance(obj, list):
+        return [c for c in (_finite_json(v, depth + 1) for v in obj) if c is not None]
     return obj
+
+
+def _vendor_extensions(ext: Any, dropped: set[str]) -> dict[str, Any]:
+    """Vendor extensions (VRM, VRMC_*, ...) kept as data; ratified KHR_/EXT_ ones (whose content the validator
+    checks and we do not rewrite) are dropped and named in ``dropped``."""
+    if not isinstance(ext, dict):
+        return {}
+    out: dict[str, Any] = {}
+    for name, val in ext.items():
+        if str(name).startswith(("KHR_", "EXT_")):
+            dropped.add(str(name))
+        elif isinstance(val, dict):
+            out[str(name)] = _finite_json(val)
+    return out
+
+
+def _unit_float(v: Any, lo: float = 0.0, hi: float = 1.0) -> float | None:
+    if isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v):
+        return float(min(max(v, lo), hi))
+    return None
+
+
+def _factor(v: Any, n: int) -> list[float] | None:
+    if isinstance(v, list) and len(v) == n:
+        vals = [_unit_float(x) for x in v]
+        if all(x is not None for x in vals):
+            return [float(x) for x in vals if x is not None]
+    return None
+
+
+def _texinfo(v: Any, texture_map: dict[int, int]) -> dict[str, Any] | None:
+    if not isinstance(v, dict):
+        return None
+    idx = v.get("index")
+    if isinstance(idx, bool) or not isinstance(idx, int) or idx not in texture_map:
+        return None
+    out: dict[str, Any] = {"index": texture_map[idx]}
+    tc = v.get("texCoord")
+    if isinstance(tc, int) and not isinstance(tc, bool) and 0 <= tc < 8:
+        out["texCoord"] = tc
+    return out
+
+
+def _material(m: Any, texture_map: dict[int, int], dropped: set[str]) -> dict[str, Any]:
+    """A material rebuilt from its valid core fields (and the few extensions we can check)."""
+    out: dict[str, Any] = {}
+    if not isinstance(m, dict):
+        return out
+    if isinstance(m.get("name"), str):
+        out["name"] = m["name"]
+    pbr_in = m.get("pbrMetallicRoughness")
+    if isinstance(pbr_in, dict):
+        pbr: dict[str, Any] = {}
+        if (f := _factor(pbr_in.get("baseColorFactor"), 4)) is not None:
+            pbr["baseColorFactor"] = f
+        for key in ("metallicFactor", "roughnessFactor"):
+            if (x := _unit_float(pbr_in.get(key))) is not None:
+                pbr[key] = x
+        for key in ("baseColorTexture", "metallicRoughnessTexture"):
+            if (t := _texinfo(pbr_in.get(key), texture_map)) is not None:
+                pbr[key] = t
+        out["pbrMetallicRoughness"] = pbr
+    if (t := _texinfo(m.get("normalTexture"), texture_map)) is not None:
+        sc = m["normalTexture"].get("scale")
+        if isinstance(sc, int | float) and not isinstance(sc, bool) and np.isfinite(sc):
+            t["scale"] = float(sc)
+        out["normalTexture"] = t
+    if (t := _texinfo(m.get("occlusionTexture"), texture_map)) is not None:
+        if (x := _unit_float(m["occlusionTexture"].get("strength"))) is not None:
+            t["strength"] = x
+        out["occlusionTexture"] = t
+    if (t := _texinfo(m.get("emissiveTexture"), texture_map)) is not None:
+        out["emissiveTexture"] = t
+    if (f := _factor(m.get("emissiveFactor"), 3)) is not None:
+        out["emissiveFactor"] = f
+    if m.get("alphaMode") in ("OPAQUE", "MASK", "BLEND"):
+        out["alphaMode"] = m["alphaMode"]
+    if out.get("alphaMode") == "MASK" and (x := _unit_float(m.get("alphaCutoff"), 0.0, 1e9)) is not None:
+        out["alphaCutoff"] = x
+    if isinstance(m.get("doubleSided"), bool):
+        out["doubleSided"] = m["doubleSided"]
+    ext_in = m.get("extensions")
+    ext: dict[str, Any] = {}
+    if isinstance(ext_in, dict):
+        sg = ext_in.get("KHR_materials_pbrSpecularGlossiness")
+        if isinstance(sg, dict):
+            e: dict[str, Any] = {}
+            if (f := _factor(sg.get("diffuseFactor"), 4)) is not None:
+                e["diffuseFactor"] = f
+            if (f := _factor(sg.get("specularFactor"), 3)) is not None:
+                e["specularFactor"] = f
+            if (x := _unit_float(sg.get("glossinessFactor"))) is not None:
+                e["glossinessFactor"] = x
+            for key in ("diffuseTexture", "specularGlossinessTexture"):
+                if (t := _texinfo(sg.get(key), texture_map)) is not None:
+                    e[key] = t
+            ext["KHR_materials_pbrSpecularGlossiness"] = e
+        if isinstance(ext_in.get("KHR_materials_unlit"), dict):
+            ext["KHR_materials_unlit"] = {}
+        es = ext_in.get("KHR_materials_emissive_strength")
+        if isinstance(es, dict):
+            x = _unit_float(es.get("emissiveStrength"), 0.0, 1e9)
+            ext["KHR_materials_emissive_strength"] = {} if x is None else {"emissiveStrength": x}
+        rest = {k: v for k, v in ext_in.items() if k not in ext}
+        ext.update(_vendor_extensions(rest, dropped))
+    if ext:
+        out["extensions"] = ext
+    if "extras" in m:
+        out["extras"] = _finite_json(m["extras"])
+    return out
+
+
+def _sampler(x: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if not isinstance(x, dict):
+        return out
+    allowed = {
+        "magFilter": (9728, 9729),
+        "minFilter": (9728, 9729, 9984, 9985, 9986, 9987),
+        "wrapS": (33071, 33648, 10497),
+        "wrapT": (33071, 33648, 10497),
+    }
+    for key, ok in allowed.items():
+        if x.get(key) in ok and not isinstance(x.get(key), bool):
+            out[key] = x[key]
+    if isinstance(x.get("name"), str):
+        out["name"] = x["name"]
+    return out
+
+
+def _morph_weights(w: Any, mesh_out: dict[str, Any]) -> list[float] | None:
+    """Morph weights that match the written mesh's target count, else None."""
+    counts = {len(p.get("targets", [])) for p in mesh_out["primitives"]}
+    if len(counts) != 1 or not isinstance(w, list):
+        return None
+    (count,) = counts
+    if count == 0 or len(w) != count:
+        return None
+    if not all(isinstance(x, int | float) and not isinstance(x, bool) and np.isfinite(x) for x in w):
+        return None
+    return [float(x) for x in w]
 
 
 def _texcoords_needed(obj: Any) -> set[int]:
@@ -512,9 +690,9 @@ def _mesh(
     if isinstance(mesh.get("name"), str):
         out["name"] = mesh["name"]
     if isinstance(mesh.get("weights"), list):
-        out["weights"] = mesh["weights"]
-    if isinstance(mesh.get("extras"), dict):
-        out["extras"] = mesh["extras"]
+        out["weights"] = mesh["weights"]  # checked against the written targets by the caller
+    if "extras" in mesh:
+        out["extras"] = _finite_json(mesh["extras"])
     for pi, prim in enumerate(mesh.get("primitives", [])):
         what = f"mesh {mi} primitive {pi}"
         mode = prim.get("mode", 4)
@@ -531,7 +709,11 @@ def _mesh(
             if not FLOAT_ATTRS.match(key):
                 warnings.append(f"{what} attribute {key!r} is not standard and was dropped")
                 continue
-            data = acc.read(ai).astype(np.float64)
+            try:
+                data = acc.read(ai).astype(np.float64)
+            except RigError:
+                warnings.append(f"{what} attribute {key} is unreadable and was dropped")
+                continue
             if len(data) != v:
                 warnings.append(f"{what} attribute {key} has the wrong count and was dropped")
                 continue
@@ -558,6 +740,15 @@ def _mesh(
                 warnings.append(f"{what} attribute {key} has NaN/inf values and was dropped")
                 continue
             new_attrs[key] = b.accessor(data, F32, TYPE_OF[data.shape[1]], ARRAY_BUFFER)
+        for prefix in ("TEXCOORD_", "COLOR_"):
+            k = 0
+            while f"{prefix}{k}" in new_attrs:
+                k += 1
+            gaps = sorted(a for a in new_attrs if a.startswith(prefix) and int(a[len(prefix) :]) >= k)
+            for a in gaps:
+                del new_attrs[a]
+            if gaps:
+                warnings.append(f"{what}: {', '.join(gaps)} dropped (the set numbering must be continuous)")
         if skin is not None and "JOINTS_0" in attrs and "WEIGHTS_0" in attrs:
             joints, weights = read_influences(attrs, acc, v, skin, what, warnings)  # merged, renormalised
             w32 = weights.astype(np.float32)
@@ -573,6 +764,9 @@ def _mesh(
         else:
             idx = np.arange(v, dtype=np.int64)
         idx = idx[: len(idx) - len(idx) % 3]
+        if len(idx) == 0:
+            warnings.append(f"{what} has no triangles and was dropped")
+            continue
         itype = U16 if v < 65535 else U32
         entry["indices"] = b.accessor(idx, itype, "SCALAR", ELEMENT_ARRAY_BUFFER)
         mat = prim.get("material")
@@ -587,17 +781,26 @@ def _mesh(
                 entry["material"] = mat
         targets = prim.get("targets")
         if isinstance(targets, list) and targets:
-            new_targets = []
-            for target in targets:
-                t_out: dict[str, int] = {}
-                for key, ai in (target or {}).items():
-                    if key in ("POSITION", "NORMAL", "TANGENT"):
-                        d = acc.read(ai).astype(np.float64)
-                        if len(d) == v and d.shape[1] == 3 and np.all(np.isfinite(d)):
-                            t_out[key] = b.accessor(d, F32, "VEC3", ARRAY_BUFFER, minmax=key == "POSITION")
-                new_targets.append(t_out)
-            entry["targets"] = new_targets
+            new_targets = _targets(targets, acc, b, v)
+            if new_targets is None:
+                warnings.append(f"{what} morph targets are unreadable and were dropped")
+            else:
+                entry["targets"] = new_targets
         out["primitives"].append(entry)
+    has_joints = ["JOINTS_0" in p["attributes"] for p in out["primitives"]]
+    if skin is not None and any(has_joints) and not all(has_joints):
+        warnings.append(f"mesh {mi}: primitives without skin weights were bound to the skin's first joint")
+        for p, ok in zip(out["primitives"], has_joints, strict=True):
+            if not ok:
+                count = b.accessors[p["attributes"]["POSITION"]]["count"]
+                w = np.zeros((count, 4))
+                w[:, 0] = 1.0
+                p["attributes"]["JOINTS_0"] = b.accessor(np.zeros((count, 4)), U8, "VEC4", ARRAY_BUFFER)
+                p["attributes"]["WEIGHTS_0"] = b.accessor(w, F32, "VEC4", ARRAY_BUFFER)
+    if len({len(p.get("targets", [])) for p in out["primitives"]}) > 1:
+        warnings.append(f"mesh {mi} primitives have different morph target counts; the targets were dropped")
+        for p in out["primitives"]:
+            p.pop("targets", None)
     if not out["primitives"]:
         warnings.append(f"mesh {mi} had no usable primitive; a degenerate placeholder triangle was written")
         tri = np.zeros((3, 3))
@@ -609,6 +812,32 @@ def _mesh(
             }
         )
     return out
+
+
+def _targets(targets: list[Any], acc: AccessorReader, b: _Bin, v: int) -> list[dict[str, int]] | None:
+    """Morph targets re-encoded (POSITION/NORMAL/TANGENT deltas), or None when any of them is unusable."""
+    decoded: list[dict[str, NDArray[np.float64]]] = []
+    for target in targets:
+        if not isinstance(target, dict):
+            return None
+        d: dict[str, NDArray[np.float64]] = {}
+        for key, ai in target.items():
+            if key not in ("POSITION", "NORMAL", "TANGENT"):
+                continue
+            try:
+                arr = acc.read(ai).astype(np.float64)
+            except RigError:
+                return None
+            if arr.shape != (v, 3) or not np.all(np.isfinite(arr)):
+                return None
+            d[key] = arr
+        if not d:
+            return None
+        decoded.append(d)
+    return [
+        {k: b.accessor(arr, F32, "VEC3", ARRAY_BUFFER, minmax=k == "POSITION") for k, arr in d.items()}
+        for d in decoded
+    ]
 
 
 def _finish(gltf: dict[str, Any], b: _Bin) -> None:

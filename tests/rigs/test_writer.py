@@ -284,3 +284,142 @@ def test_vrm_extension_survives_and_validates() -> None:
     assert report["issues"]["numErrors"] == 0, errors_of(report)
     back = read_rig(glb, "out.vrm")
     assert back.format == "vrm" and back.vrm_humanoid == {"leftHand": 1}
+
+
+def _edit(fn: Any) -> bytes:
+    gltf, data = minimal_rig()
+    b = _Bin()
+    b.data, b.views, b.accessors = bytearray(data), gltf["bufferViews"], gltf["accessors"]
+    fn(gltf, b)
+    gltf["buffers"][0]["byteLength"] = len(b.data)
+    return pack_glb(gltf, bytes(b.data))
+
+
+def _no_common_root(g: dict, b: _Bin) -> None:
+    g["nodes"][1]["children"] = []  # joint "b" becomes a second root
+    g["scenes"] = [{"nodes": [0, 3]}, {"nodes": [2]}]
+
+
+def _bad_ibm(g: dict, b: _Bin) -> None:
+    ibm = np.tile(np.eye(4, dtype=np.float32), (3, 1, 1))
+    ibm[:, 3, 0] = 0.5  # last row not (0, 0, 0, 1)
+    g["skins"][0]["inverseBindMatrices"] = b.add(
+        np.ascontiguousarray(ibm.transpose(0, 2, 1)).reshape(3, 16), 5126, "MAT4"
+    )
+
+
+def _texcoord_gap(g: dict, b: _Bin) -> None:
+    g["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_1"] = b.add(
+        np.zeros((10, 2), np.float32), 5126, "VEC2"
+    )
+
+
+def _skin_without_weights(g: dict, b: _Bin) -> None:
+    attrs = g["meshes"][0]["primitives"][0]["attributes"]
+    del attrs["JOINTS_0"], attrs["WEIGHTS_0"]
+
+
+def _bad_material_and_sampler(g: dict, b: _Bin) -> None:
+    g["materials"] = [
+        {
+            "pbrMetallicRoughness": {"baseColorFactor": [2, 0.5, -1, 1], "metallicFactor": 7},
+            "alphaMode": "SOMETIMES",
+            "extensions": {"KHR_materials_volume": {"thicknessFactor": -4}, "ACME_toon": {"x": 1}},
+        }
+    ]
+    g["meshes"][0]["primitives"][0]["material"] = 0
+    g["samplers"] = [{"magFilter": 1234, "wrapS": 10497}]
+    g["cameras"] = [{"type": "perspective", "perspective": {"yfov": -1, "znear": 0}}]
+    g["nodes"][0]["camera"] = 0
+
+
+@pytest.mark.parametrize(
+    ("edit", "said"),
+    [
+        (_no_common_root, "no common root"),
+        (_bad_ibm, None),
+        (_texcoord_gap, "TEXCOORD_1 dropped"),
+        (_skin_without_weights, None),
+        (_bad_material_and_sampler, "KHR_materials_volume"),
+    ],
+)
+def test_more_repairs_give_validator_clean_output(edit: Any, said: str | None) -> None:
+    data = _edit(edit)
+    scene = read_rig(data, "x.glb")
+    glb, warnings = write_animated_glb(
+        data, scene.format, scene, {1: np.tile([0.0, 0.0, 0.0, 1.0], (3, 1))}, {}, 30.0
+    )
+    report = validate_many({"x": glb})["x"]
+    assert report["issues"]["numErrors"] == 0, errors_of(report)
+    if said is not None:
+        assert any(said in w for w in warnings), warnings
+    back = read_rig(glb, "y.glb")
+    assert back.names[: len(scene.names)] == scene.names
+
+
+def test_mutated_rigs_that_read_are_written_validator_clean() -> None:
+    """Random JSON-field mutations of the minimal rig and two fixtures (fixed seed): whatever reads must be
+    written without validator errors; whatever does not must raise a RigError."""
+    from gltf_factory import split_glb
+
+    from service.rigs.errors import RigError
+
+    corpus = [minimal_rig(), split_glb((RIGS / "webxr-generic-hand/left.glb").read_bytes())]
+    corpus.append(split_glb((RIGS / "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Left.assimp.glb").read_bytes()))
+    values: list[Any] = [
+        None,
+        -1,
+        0,
+        1,
+        2,
+        7,
+        2**31,
+        1.5,
+        "x",
+        [],
+        [0],
+        {},
+        True,
+        5126,
+        65535,
+        [2.0, 0.5, 0.5, 1.0],
+    ]
+
+    def paths(o: Any, pre: tuple = ()) -> list[tuple]:
+        out = [pre]
+        if isinstance(o, dict):
+            for k, v in o.items():
+                out += paths(v, (*pre, k))
+        elif isinstance(o, list):
+            for i, v in enumerate(o[:4]):
+                out += paths(v, (*pre, i))
+        return out
+
+    rng = np.random.default_rng(7)
+    outputs: dict[str, bytes] = {}
+    for trial in range(240):
+        gltf, data = corpus[trial % len(corpus)]
+        g = json.loads(json.dumps(gltf))
+        candidates = [p for p in paths(g) if p]
+        for _ in range(int(rng.integers(1, 3))):
+            p = candidates[int(rng.integers(len(candidates)))]
+            o = g
+            try:
+                for k in p[:-1]:
+                    o = o[k]
+                o[p[-1]] = values[int(rng.integers(len(values)))]
+            except (KeyError, IndexError, TypeError):
+                pass
+        raw = pack_glb(g, data)
+        try:
+            scene = read_rig(raw, "m.glb")
+            glb, _ = write_animated_glb(
+                raw, scene.format, scene, {0: np.tile([0.0, 0.0, 0.0, 1.0], (2, 1))}, {}, 30.0
+            )
+        except RigError:
+            continue
+        outputs[str(trial)] = glb
+    assert len(outputs) > 60
+    reports = validate_many(outputs)
+    bad = {k: errors_of(r)[:2] for k, r in reports.items() if r["issues"]["numErrors"]}
+    assert not bad
