@@ -18,6 +18,7 @@ $(STAMP):
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip==25.3
 	$(BIN)/pip install -q -c requirements.lock -e '.[dev,embree]'
+	$(BIN)/pip install -q -e clients/python --no-deps
 	rm -f $(VENV)/.installed-*; touch $(STAMP)
 
 $(TRAIN_STAMP): $(STAMP)
