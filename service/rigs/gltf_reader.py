@@ -905,26 +905,24 @@ def _animations(
 
 
 def _vrm(gltf: dict[str, Any], n: int, warnings: list[str]) -> tuple[dict[str, int], str | None]:
+    """VRM humanoid bone map and version: ``VRMC_vrm`` (1.0), ``VRM`` (0.x); a ``.vrma`` animation's
+    ``VRMC_vrm_animation`` map is returned too (VRM 1.0 names) with version None (it is not an avatar)."""
     ext = gltf.get("extensions")
     if not isinstance(ext, dict):
         return {}, None
-    bones: dict[str, int] = {}
-    if isinstance(ext.get("VRMC_vrm"), dict):
-        hb = (ext["VRMC_vrm"].get("humanoid") or {}).get("humanBones")
-        if isinstance(hb, dict):
-            for bone, spec in hb.items():
-                if isinstance(spec, dict) and "node" in spec:
-                    bones[str(bone)] = _vrm_node(spec["node"], n, bone, warnings)
-        bones = {k: v for k, v in bones.items() if v >= 0}
-        return bones, "1.0"
-    if isinstance(ext.get("VRM"), dict):
-        hb = (ext["VRM"].get("humanoid") or {}).get("humanBones")
-        if isinstance(hb, list):
-            for spec in hb:
-                if isinstance(spec, dict) and isinstance(spec.get("bone"), str) and "node" in spec:
-                    bones[spec["bone"]] = _vrm_node(spec["node"], n, spec["bone"], warnings)
-        bones = {k: v for k, v in bones.items() if v >= 0}
-        return bones, "0.x"
+    for key, version in (("VRMC_vrm", "1.0"), ("VRM", "0.x"), ("VRMC_vrm_animation", None)):
+        block = ext.get(key)
+        if not isinstance(block, dict):
+            continue
+        humanoid = block.get("humanoid")
+        hb = humanoid.get("humanBones") if isinstance(humanoid, dict) else None
+        pairs: list[tuple[Any, Any]] = []
+        if isinstance(hb, dict):  # 1.0 and VRMA: {bone: {"node": i}}
+            pairs = [(bone, spec.get("node")) for bone, spec in hb.items() if isinstance(spec, dict)]
+        elif isinstance(hb, list):  # 0.x: [{"bone": name, "node": i}]
+            pairs = [(spec.get("bone"), spec.get("node")) for spec in hb if isinstance(spec, dict)]
+        bones = {str(b)[:64]: _vrm_node(node, n, b, warnings) for b, node in pairs if isinstance(b, str)}
+        return {k: v for k, v in bones.items() if v >= 0}, version
     return {}, None
 
 

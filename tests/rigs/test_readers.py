@@ -331,3 +331,11 @@ def test_sniff_format() -> None:
     assert sniff_format(pack_glb(*minimal_rig()), None) == "glb"
     assert sniff_format(b'  {"asset": {}}', None) == "gltf"
     assert sniff_format(b"Kaydara FBX Binary  \x00\x1a\x00" + struct.pack("<I", 7400), "a.fbx") == "fbx"
+
+
+def test_vrma_humanoid_map_is_read() -> None:
+    path = FIXTURES / "motions/three-vrm-test/test.vrma"
+    scene = read_rig(path.read_bytes(), path.name)
+    assert scene.format == "glb" and scene.vrm_version is None
+    assert scene.vrm_humanoid["hips"] == 0 and "leftThumbMetacarpal" in scene.vrm_humanoid
+    assert scene.animations and all(0 <= v < len(scene.names) for v in scene.vrm_humanoid.values())
