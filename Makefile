@@ -8,7 +8,7 @@ HOST    ?= 127.0.0.1
 PORT    ?= 8000
 
 .DEFAULT_GOAL := help
-.PHONY: help venv venv-train serve openapi test lint typecheck pytest fmt bench bench-geometry lock clean system-deps node-deps
+.PHONY: help venv venv-train serve openapi test lint typecheck pytest fmt bench bench-geometry lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-16s %s\n", $$1, $$2}'
@@ -57,6 +57,24 @@ node-deps: tools/gltf-validate/node_modules/.s2h-installed ## the Khronos glTF v
 tools/gltf-validate/node_modules/.s2h-installed: tools/gltf-validate/package.json tools/gltf-validate/package-lock.json
 	cd tools/gltf-validate && npm ci --no-audit --no-fund --loglevel=error
 	touch $@
+
+preview: web/preview/node_modules/.s2h-installed ## rebuild the browser preview (web/preview) into service/static/preview
+	cd web/preview && node build.mjs
+
+preview-deps: web/preview/node_modules/.s2h-installed chromium ## three.js, esbuild, playwright-core (npm ci) + Debian's chromium
+
+web/preview/node_modules/.s2h-installed: web/preview/package.json web/preview/package-lock.json
+	cd web/preview && npm ci --no-audit --no-fund --loglevel=error
+	touch $@
+
+chromium: ## Debian's chromium for the browser tests (installed when missing; never a downloaded browser)
+	@test -x /usr/bin/chromium || { apt-get update -q && apt-get install -y -q chromium; }
+
+test-preview: $(STAMP) preview-deps ## browser preview: committed bundle up to date + end-to-end test in headless Chromium
+	node --test tests/preview/bundle.test.mjs tests/preview/preview.test.mjs
+
+preview-screenshot: $(STAMP) preview-deps ## re-run the browser test and write docs/preview.png
+	UPDATE_SCREENSHOT=1 node --test tests/preview/preview.test.mjs
 
 fmt: $(STAMP) ## format the code
 	$(BIN)/ruff format .

@@ -7,6 +7,7 @@ import argparse
 import json
 import sys
 
+from service import cli_retarget
 from service.settings import LOOPBACK_HOSTS, Settings
 
 
@@ -21,6 +22,7 @@ def main(argv: list[str] | None = None) -> int:
     rig = sub.add_parser("rig", help="rig files").add_subparsers(dest="rig_command", required=True)
     inspect = rig.add_parser("inspect", help="register a rig file and print its record (JSON)")
     inspect.add_argument("file")
+    retarget = cli_retarget.add_parser(sub)
     args = parser.parse_args(argv)
 
     if args.command == "serve":
@@ -50,6 +52,8 @@ def main(argv: list[str] | None = None) -> int:
         from service.rigs.register import rig_inspect
 
         return rig_inspect(args.file)
+    elif args.command == "retarget":
+        return cli_retarget.run(args, retarget)
     return 0
 
 

@@ -20,7 +20,7 @@ from service import __version__
 from service.api.deps import get_tenant
 from service.api.metrics import Metrics
 from service.api.middleware import BodyLimitMiddleware, MetricsMiddleware
-from service.api.routes import health, jobs, retarget, rigs
+from service.api.routes import health, jobs, preview, retarget, rigs
 from service.errors import install_error_handlers
 from service.jobs import JobRunner
 from service.settings import Settings
@@ -101,6 +101,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.readiness = {"store": lambda: False, "pool": lambda: False, "model": lambda: False}
     install_error_handlers(app)
     app.include_router(health.router)
+    app.include_router(preview.router)
     v1: list[Any] = [Depends(get_tenant)]
     for router in (rigs.router, retarget.router, jobs.router):
         app.include_router(router, dependencies=v1)

@@ -1,0 +1,387 @@
+"""``s2h retarget SOURCE_RIG TARGET_RIG (--motion clip.json | --animation NAME) -o out.glb|out.json``.
+
+Offline by default: the two files are registered in process and the clip retargeted with the same code the
+service's workers run (:mod:`service.usecases`), the ASRN from ``models/asrn.onnx`` (or ``S2H_MODEL``).
+With ``--server URL`` the same request goes to a running service over HTTP (``POST /v1/rigs`` for both files,
+then ``POST /v1/retarget``; a clip over the server's synchronous limit goes through ``/v1/jobs``).
+
+Exit codes: 0 done, 1 bad input (the problem's detail is printed), 2 usage, 3 server, network or model
+unavailable.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import logging
+import os
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_SERVER = 0, 1, 2, 3
+MODES = ("asrn", "tbs_copy", "copy")
+SIDES = ("left", "right")
+
+
+class CliError(Exception):
+    """A failure to report as ``s2h: <message>`` with an exit code (1 input, 3 server/network)."""
+
+    def __init__(self, message: str, code: int = EXIT_INPUT) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+# -- arguments ---------------------------------------------------------------------------------------------
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    p: argparse.ArgumentParser = sub.add_parser(
+        "retarget",
+        help="retarget a clip from one rig onto another (offline, or on a server with --server)",
+        description="Retarget the finger motion of SOURCE_RIG onto TARGET_RIG. Offline (in process) by "
+        "default; --server sends the same request to a running s2h service.",
+        epilog="exit codes: 0 ok, 1 bad input, 2 usage, 3 server/network/model unavailable",
+    )
+    p.add_argument("source", metavar="SOURCE_RIG", help="rig the motion was made for (GLB, glTF, VRM, FBX)")
+    p.add_argument("target", metavar="TARGET_RIG", help="rig to retarget onto")
+    motion = p.add_mutually_exclusive_group(required=True)
+    motion.add_argument(
+        "--motion",
+        metavar="CLIP.json",
+        help='a motion file: {"fps": 30, "rotations": {"<source node>": [[x, y, z, w], ...]}}',
+    )
+    motion.add_argument(
+        "--animation", metavar="NAME", help="an animation stored in the source file (name, or index)"
+    )
+    p.add_argument(
+        "-o", "--output", required=True, metavar="OUT", help="out.glb (target rig animated) or out.json"
+    )
+    p.add_argument("--format", choices=("glb", "json"), help="output format (default: from OUT's suffix)")
+    p.add_argument("--mode", choices=MODES, default="asrn", help="default: asrn (the network)")
+    p.add_argument(
+        "--hands",
+        metavar="SRC:DST",
+        action="append",
+        help="map a source hand onto a target hand, e.g. left:right (repeat or comma-separate)",
+    )
+    p.add_argument("--server", metavar="URL", help="run on this s2h service instead of in process")
+    p.add_argument(
+        "--api-key", metavar="KEY", default=None, help="bearer key for --server (default: $S2H_API_KEY)"
+    )
+    p.add_argument(
+        "--timeout", type=float, default=600.0, help="seconds to wait for the server (default 600)"
+    )
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    return p
+
+
+def _hands(values: list[str] | None, parser_error: Any) -> dict[str, str] | None:
+    if not values:
+        return None
+    out: dict[str, str] = {}
+    for item in (v.strip() for value in values for v in value.split(",")):
+        if not item:
+            continue
+        src, sep, dst = item.partition(":")
+        if not sep or src not in SIDES or dst not in SIDES:
+            parser_error(f"--hands: expected SRC:DST with sides left/right, got {item!r}")
+        out[src] = dst
+    return out
+
+
+def _output_format(args: argparse.Namespace, parser_error: Any) -> str:
+    if args.format:
+        return str(args.format)
+    suffix = Path(args.output).suffix.lower()
+    if suffix in (".glb", ".json"):
+        return suffix[1:]
+    parser_error(f"-o {args.output}: name it .glb or .json, or pass --format")
+    raise AssertionError  # pragma: no cover - parser_error exits
+
+
+def _motion(args: argparse.Namespace) -> dict[str, Any]:
+    if args.animation is not None:
+        name = str(args.animation)
+        return {"animation": int(name) if name.isdigit() else name}
+    path = Path(args.motion)
+    try:
+        raw = json.loads(path.read_bytes())
+    except FileNotFoundError:
+        raise CliError(f"--motion {path}: no such file") from None
+    except (OSError, ValueError) as exc:
+        raise CliError(f"--motion {path}: not a JSON file ({exc})") from None
+    if isinstance(raw, dict) and isinstance(raw.get("motion"), dict):
+        raw = raw["motion"]  # a whole retarget request body is fine too
+    from pydantic import TypeAdapter, ValidationError
+
+    from service.api.schemas import Motion
+
+    try:
+        motion = TypeAdapter(Motion).validate_python(raw)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first.get("loc", ()) if p not in ("tracks", "animation"))
+        raise CliError(f"--motion {path}: {where + ': ' if where else ''}{first['msg']}") from None
+    dumped: dict[str, Any] = motion.model_dump(mode="json")
+    return dumped
+
+
+def _read(path_text: str, what: str) -> tuple[bytes, str]:
+    path = Path(path_text)
+    try:
+        return path.read_bytes(), path.name
+    except FileNotFoundError:
+        raise CliError(f"{what} {path}: no such file") from None
+    except OSError as exc:
+        raise CliError(f"{what} {path}: {exc.strerror or exc}") from None
+
+
+# -- progress and output -----------------------------------------------------------------------------------
+class Reporter:
+    """A rich spinner with the current step on an interactive stderr; silent otherwise (and with -q)."""
+
+    def __init__(self, quiet: bool) -> None:
+        from rich.console import Console
+
+        self.quiet = quiet
+        self.console = Console(stderr=True, highlight=False)
+        self._progress: Any = None
+        self._task: Any = None
+
+    @contextmanager
+    def running(self) -> Iterator[Reporter]:
+        from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+        self._progress = Progress(
+            SpinnerColumn(),
+            TextColumn("{task.description}"),
+            TimeElapsedColumn(),
+            console=self.console,
+            transient=True,
+            disable=self.quiet or not self.console.is_terminal,
+        )
+        with self._progress:
+            self._task = self._progress.add_task("starting", total=None)
+            yield self
+        self._progress = None
+
+    def step(self, text: str) -> None:
+        if self._progress is not None:
+            self._progress.update(self._task, description=text)
+
+    def say(self, text: str) -> None:
+        if not self.quiet:
+            self.console.print(text, markup=False, soft_wrap=True)
+
+
+def _summary(report: Reporter, output: Path, fmt: str, body: dict[str, Any] | None, size: int) -> None:
+    if body is None:
+        report.say(f"wrote {output} ({size} bytes)")
+        return
+    report.say(
+        f"wrote {output} ({size} bytes): {body.get('frames')} frames at {body.get('fps')} fps, "
+        f"mode {body.get('mode')}"
+    )
+    for side, s in (body.get("scores") or {}).items():
+        report.say(
+            f"  {side}: S_palm {s['s_palm']:.3f}  S_finger {s['s_finger']:.3f}  "
+            f"contact precision {s['contact_precision']:.2f} recall {s['contact_recall']:.2f}"
+        )
+    for w in body.get("warnings") or []:
+        report.say(f"  warning: {w}")
+
+
+def _write(path: Path, data: bytes) -> None:
+    try:
+        if str(path) == "-":
+            sys.stdout.buffer.write(data)
+            sys.stdout.buffer.flush()
+            return
+        tmp = path.with_name(f".{path.name}.part")
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise CliError(f"-o {path}: {exc.strerror or exc}") from None
+
+
+# -- offline -----------------------------------------------------------------------------------------------
+def _problem_exit(exc: BaseException) -> CliError | None:
+    from service.errors import problem_from_exception
+
+    rendered = problem_from_exception(exc)
+    if rendered is None:
+        return None
+    problem = rendered[0]
+    code = EXIT_INPUT if int(problem["status"]) < 500 else EXIT_SERVER
+    return CliError(f"{problem['title']}: {problem['detail']}", code)
+
+
+def _offline(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, report: Reporter) -> int:
+    from service import usecases
+    from service.settings import Settings
+
+    logging.getLogger("s2h").setLevel(logging.ERROR)  # what matters is printed below, or in the error
+    motion = _motion(args)
+    source_bytes, source_name = _read(args.source, "SOURCE_RIG")
+    target_bytes, target_name = _read(args.target, "TARGET_RIG")
+    settings = Settings()
+    try:
+        with report.running():
+            report.step("loading the ASRN model")
+            state = usecases.WorkerState(str(settings.model), settings.intra_op_threads)
+            sides = []
+            for what, data, name in (
+                ("source", source_bytes, source_name),
+                ("target", target_bytes, target_name),
+            ):
+                report.step(f"registering the {what} rig ({name})")
+                try:
+                    record = usecases.register(state, data, name)["record"]
+                except Exception as exc:
+                    err = _problem_exit(exc)
+                    if err is None:
+                        raise
+                    raise CliError(f"{what} rig {name}: {err}", err.code) from None
+                key = [what, hashlib.sha256(data).hexdigest()]
+                sides.append({"key": key, "record": record, "file": data, "filename": name})
+            report.step(f"retargeting ({args.mode})")
+            request = {
+                "source": sides[0],
+                "target": sides[1],
+                "motion": motion,
+                "mode": args.mode,
+                "hands": hands,
+                "outputs": ["json", "glb"] if fmt == "glb" else ["json"],
+                "max_frames": settings.job_max_frames,
+            }
+            out = usecases.retarget(state, request)
+            report.step("writing")
+            data = out[fmt]
+            _write(Path(args.output), data)
+    except CliError:
+        raise
+    except Exception as exc:
+        err = _problem_exit(exc)
+        if err is None:
+            raise
+        raise err from None
+    _summary(report, Path(args.output), fmt, json.loads(out["json"]), len(data))
+    return EXIT_OK
+
+
+# -- remote ------------------------------------------------------------------------------------------------
+def _http_error(response: Any) -> CliError:
+    code = EXIT_INPUT if response.status_code < 500 else EXIT_SERVER
+    try:
+        problem = response.json()
+        detail = f"{problem.get('title') or response.status_code}: {problem['detail']}"
+    except (ValueError, KeyError, TypeError, AttributeError):
+        detail = f"HTTP {response.status_code} {response.reason_phrase}"
+    return CliError(f"{detail} ({response.request.method} {response.request.url.path})", code)
+
+
+def _remote(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, report: Reporter) -> int:
+    import httpx
+
+    motion = _motion(args)
+    files = [_read(args.source, "SOURCE_RIG"), _read(args.target, "TARGET_RIG")]
+    key = args.api_key if args.api_key is not None else os.environ.get("S2H_API_KEY", "")
+    headers = {"Authorization": f"Bearer {key}"} if key else {}
+    accept = "model/gltf-binary" if fmt == "glb" else "application/json"
+    base = args.server.rstrip("/") + "/"
+    try:
+        with (
+            report.running(),
+            httpx.Client(base_url=base, headers=headers, timeout=args.timeout) as client,
+        ):
+            ids = []
+            for what, (data, name) in zip(("source", "target"), files, strict=True):
+                report.step(f"uploading the {what} rig ({name})")
+                r = client.post("v1/rigs", files={"file": (name, data, "application/octet-stream")})
+                if r.status_code not in (200, 201):
+                    err = _http_error(r)
+                    raise CliError(f"{what} rig {name}: {err}", err.code)
+                ids.append(r.json()["id"])
+            body: dict[str, Any] = {
+                "source_rig": ids[0],
+                "target_rig": ids[1],
+                "motion": motion,
+                "mode": args.mode,
+            }
+            if hands:
+                body["hands"] = hands
+            report.step(f"retargeting ({args.mode})")
+            r = client.post("v1/retarget", json=body, headers={"Accept": accept})
+            if r.status_code == 413 and _points_to_jobs(r):
+                r = _via_job(client, body, accept, report, args.timeout)
+            if r.status_code != 200:
+                raise _http_error(r)
+            data = r.content
+            _write(Path(args.output), data)
+    except httpx.HTTPError as exc:
+        raise CliError(f"cannot reach {args.server}: {exc}", EXIT_SERVER) from None
+    _summary(report, Path(args.output), fmt, r.json() if fmt == "json" else None, len(data))
+    return EXIT_OK
+
+
+def _points_to_jobs(response: Any) -> bool:
+    try:
+        return bool(response.json().get("jobs"))
+    except ValueError:
+        return False
+
+
+def _via_job(client: Any, body: dict[str, Any], accept: str, report: Reporter, timeout: float) -> Any:
+    """The clip is over the synchronous limit: submit it as a job and poll (``Retry-After``) to the end."""
+    r = client.post("v1/jobs", json=body)
+    if r.status_code != 202:
+        raise _http_error(r)
+    location = r.headers.get("location") or f"/v1/jobs/{r.json()['id']}"
+    deadline = time.monotonic() + timeout
+    while True:
+        wait = _retry_after(r.headers.get("retry-after"))
+        r = client.get(location.lstrip("/"))
+        if r.status_code != 200:
+            raise _http_error(r)
+        job = r.json()
+        report.step(f"job {job['id'][:8]}… {job['status']}")
+        if job["status"] == "succeeded":
+            return client.get(location.lstrip("/") + "/result", headers={"Accept": accept})
+        if job["status"] == "failed":
+            err = job.get("error") or {}
+            code = EXIT_INPUT if int(err.get("status", 500)) < 500 else EXIT_SERVER
+            raise CliError(f"job failed: {err.get('title', 'error')}: {err.get('detail', '')}", code)
+        if time.monotonic() > deadline:
+            raise CliError(f"job {job['id']} still {job['status']} after {timeout:.0f} s", EXIT_SERVER)
+        time.sleep(wait)
+
+
+def _retry_after(value: str | None) -> float:
+    try:
+        return min(max(float(value or 1), 0.2), 10.0)
+    except ValueError:
+        return 1.0
+
+
+# -- entry -------------------------------------------------------------------------------------------------
+def run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    def usage(message: str) -> None:
+        parser.error(message)  # exits with 2
+
+    hands = _hands(args.hands, usage)
+    fmt = _output_format(args, usage)
+    report = Reporter(args.quiet)
+    try:
+        if args.server:
+            return _remote(args, fmt, hands, report)
+        return _offline(args, fmt, hands, report)
+    except CliError as exc:
+        style = "red" if report.console.is_terminal else None
+        report.console.print(f"s2h: {exc}", markup=False, soft_wrap=True, style=style)
+        return exc.code
+    except KeyboardInterrupt:
+        report.console.print("s2h: interrupted", markup=False, soft_wrap=True)
+        return 130

@@ -1,0 +1,142 @@
+// End-to-end: the preview page served by a real uvicorn, in Debian's headless Chromium.
+// Uploads two fixture rigs through the page, retargets the godot "OK" pose in every mode, checks that both
+// models render (pixel variance in the hand region with the joint markers hidden), that the scores arrive,
+// and that the page logs no console errors, throws nothing, and loads nothing from outside the service.
+// UPDATE_SCREENSHOT=1 (make preview-screenshot) writes docs/preview.png.
+
+import assert from 'node:assert/strict';
+import fs from 'node:fs';
+import path from 'node:path';
+import { after, before, test } from 'node:test';
+import { FIXTURES, REPO, launchBrowser, pixelStats, startService } from './support.mjs';
+
+const SOURCE = path.join(FIXTURES, 'rigs/godot-xr-hand/hand_l.gltf');
+const TARGET = path.join(FIXTURES, 'rigs/quaternius-superhero-male/Superhero_Male_FullBody.glb');
+const TIMEOUT = 240_000;
+
+let service;
+let browser;
+let page;
+const problems = [];
+
+before(async () => {
+  service = await startService();
+  browser = await launchBrowser();
+  page = await browser.context.newPage();
+  page.setDefaultTimeout(TIMEOUT);
+  const origin = new URL(service.url).origin;
+  page.on('console', (m) => {
+    if (m.type() === 'error') problems.push(`console error: ${m.text()}`);
+  });
+  page.on('pageerror', (e) => problems.push(`page error: ${e.message}`));
+  page.on('request', (r) => {
+    const u = new URL(r.url());
+    if (!['data:', 'blob:'].includes(u.protocol) && u.origin !== origin) problems.push(`external request: ${r.url()}`);
+  });
+  page.on('response', (r) => {
+    if (r.status() >= 400) problems.push(`HTTP ${r.status()} for ${r.request().method()} ${r.url()}`);
+  });
+});
+
+after(async () => {
+  await browser?.close();
+  await service?.stop();
+});
+
+async function waitState(state) {
+  await page.waitForFunction((s) => window.__s2h?.state === s || window.__s2h?.state === 'error', state);
+  const hook = await page.evaluate(() => ({ state: window.__s2h.state, error: window.__s2h.error }));
+  const logTail = () => service.log.join('').split('\n').slice(-30).join('\n');
+  assert.equal(hook.state, state, `page state: ${hook.error}\n--- service log (tail) ---\n${logTail()}`);
+}
+
+async function runMode(mode, runsBefore) {
+  if (mode === 'asrn' && runsBefore === 0) {
+    await page.click('#run');
+  } else {
+    await page.check(`input[name="mode"][value="${mode}"]`);
+  }
+  await page.waitForFunction((n) => window.__s2h.runs > n || window.__s2h.state === 'error', runsBefore);
+  await waitState('ready');
+  return page.evaluate(() => window.__s2h.result);
+}
+
+async function assertRendered(label) {
+  await page.evaluate(() => window.__s2h.showMarkers(false));
+  for (const id of ['#view-source', '#view-result']) {
+    const stats = await pixelStats(page, await page.locator(id).screenshot());
+    assert.ok(stats.std > 8, `${label} ${id}: the hand region is blank (luminance std ${stats.std.toFixed(2)})`);
+    assert.ok(
+      stats.foreground > 0.03,
+      `${label} ${id}: almost nothing but background in the hand region (${(stats.foreground * 100).toFixed(1)} %)`,
+    );
+  }
+  await page.evaluate(() => window.__s2h.showMarkers(true));
+}
+
+async function pause() {
+  if ((await page.textContent('#play')) === 'Pause') await page.click('#play');
+}
+
+test('the preview retargets a fixture pose in every mode and renders both rigs', { timeout: TIMEOUT * 3 }, async () => {
+  const res = await page.goto(`${service.url}/preview`);
+  assert.equal(res.status(), 200);
+  assert.match(res.headers()['content-security-policy'] ?? '', /script-src 'self'/);
+  await waitState('idle');
+
+  await page.setInputFiles('#source-file', SOURCE);
+  await page.waitForFunction(() => /registered hand_l/.test(document.querySelector('#status').textContent));
+  await waitState('idle');
+  await page.setInputFiles('#target-file', TARGET);
+  await page.waitForFunction(() => /registered Superhero/.test(document.querySelector('#status').textContent));
+  await waitState('idle');
+
+  assert.match(await page.inputValue('#source-rig'), /^[0-9a-f]{64}$/);
+  assert.match(await page.inputValue('#target-rig'), /^[0-9a-f]{64}$/);
+  await page.selectOption('#motion', 'pose:left:OK');
+
+  const results = {};
+  for (const mode of ['asrn', 'tbs_copy', 'copy']) {
+    const runs = await page.evaluate(() => window.__s2h.runs);
+    const result = await runMode(mode, runs);
+    assert.equal(result.mode, mode);
+    assert.ok(result.frames > 1, 'the pose plays as a short clip');
+    assert.deepEqual(result.pairs, [['left', 'left']]);
+    const scores = result.scores.left;
+    for (const key of ['s_palm', 's_finger', 's_finger_offdiag', 'contact_precision', 'contact_recall']) {
+      assert.ok(Number.isFinite(scores[key]), `${mode}: score ${key}`);
+    }
+    const joints = result.jointErrors[0];
+    assert.equal(joints.length, 21);
+    assert.ok(joints.every((e) => e === null || (Number.isFinite(e) && e >= 0)), `${mode}: joint errors`);
+    assert.ok(joints.filter((e) => e !== null).length >= 16, `${mode}: most joints are compared`);
+    const rows = await page.locator('#scores tbody tr').count();
+    assert.equal(rows, 1);
+    await pause();
+    await assertRendered(mode);
+    results[mode] = result;
+  }
+  // the mode switch changes the result (copy keeps hand-local rotations, tbs_copy re-expresses them)
+  assert.notDeepEqual(results.copy.jointErrors, results.tbs_copy.jointErrors);
+
+  // playback: both views follow one clock
+  await page.click('#play');
+  await page.waitForTimeout(400);
+  const label = await page.textContent('#frame-label');
+  assert.match(label, /^frame \d+ \/ \d+/);
+
+  if (process.env.UPDATE_SCREENSHOT) {
+    await page.check('input[name="mode"][value="asrn"]');
+    await waitState('ready');
+    await pause();
+    const held = Math.round(results.asrn.frames / 2) - 1;
+    await page.$eval('#scrub', (el, v) => {
+      el.value = String(v);
+      el.dispatchEvent(new Event('input'));
+    }, held);
+    await page.waitForTimeout(300);
+    await page.screenshot({ path: path.join(REPO, 'docs/preview.png') });
+  }
+
+  assert.deepEqual(problems, [], problems.join('\n'));
+});

@@ -1,0 +1,361 @@
+// s2h browser preview: pick or upload rigs, pick a motion, retarget, compare source and result side by side.
+//
+// The source view is the service's own reading of the motion on the source rig (POST /v1/retarget from the
+// source rig onto itself, mode "copy", as a GLB), so both views are GLBs with one animation of the same
+// frames and play from one clock. The result view is the same request onto the target, in the chosen mode;
+// its JSON twin gives the scores.
+
+import { Api, ApiError } from './api.js';
+import { applicablePoseSides, describeFile, gltfJson, poseClip } from './motion.js';
+import { errorColour, jointErrors, summarise } from './semantic.js';
+import { FINGERS, View, handNodes } from './view.js';
+
+const $ = (id) => document.getElementById(id);
+const SIDES = ['left', 'right'];
+const hook = { state: 'loading', error: null, runs: 0, result: null };
+// For tests and for looking closely: hide or show the joint markers (both views).
+hook.showMarkers = (visible) => {
+  for (const v of Object.values(views)) {
+    v.markers.visible = visible;
+    v.dirty = true;
+    v.render();
+  }
+};
+window.__s2h = hook;
+
+const base = new URL('.', window.location.href);
+const keyInput = $('api-key');
+keyInput.value = sessionStorage.getItem('s2h-api-key') ?? '';
+$('key-form').addEventListener('submit', (e) => e.preventDefault());
+keyInput.addEventListener('change', () => {
+  sessionStorage.setItem('s2h-api-key', keyInput.value.trim());
+  refreshRigs().catch(fail);
+});
+const api = new Api(base, () => keyInput.value.trim());
+
+const views = { source: new View($('view-source')), result: new View($('view-result')) };
+const cache = { files: new Map(), glb: new Map(), json: new Map() };
+let rigs = [];
+let poses = null;
+let current = null; // {frames, fps, pairs, perFrame: [pair][frame][21], summary}
+let clock = { t: 0, playing: true, last: performance.now() };
+
+function setState(state, message = '', isError = false) {
+  hook.state = state;
+  document.body.dataset.state = state;
+  const status = $('status');
+  status.textContent = message;
+  status.classList.toggle('error', isError);
+  $('run').disabled = state === 'busy';
+}
+
+function fail(err) {
+  hook.error = err instanceof Error ? err.message : String(err);
+  setState('error', hook.error, true);
+}
+
+function mode() {
+  return document.querySelector('input[name="mode"]:checked').value;
+}
+
+function rig(id) {
+  return rigs.find((r) => r.id === id) ?? null;
+}
+
+function sides(r) {
+  return SIDES.filter((s) => r?.hands?.[s]);
+}
+
+/** The service's default hand mapping (docs/api.md): same side where both have it, else single → single. */
+function handPairs(src, dst) {
+  const a = sides(src);
+  const b = sides(dst);
+  const common = a.filter((s) => b.includes(s));
+  if (common.length) return common.map((s) => [s, s]);
+  if (a.length === 1 && b.length === 1) return [[a[0], b[0]]];
+  return [];
+}
+
+function rigLabel(r) {
+  const hands = sides(r).join('+') || 'no hands';
+  return `${r.name} (${r.format}, ${hands})`;
+}
+
+function fillRigSelect(select, preferred) {
+  const keep = preferred ?? select.value;
+  select.replaceChildren(new Option(rigs.length ? '— pick a rig —' : '— no rigs yet: upload one —', ''));
+  for (const r of rigs) select.add(new Option(rigLabel(r), r.id));
+  if (rigs.some((r) => r.id === keep)) select.value = keep;
+}
+
+async function refreshRigs(selectSource, selectTarget) {
+  rigs = await api.listRigs();
+  fillRigSelect($('source-rig'), selectSource);
+  fillRigSelect($('target-rig'), selectTarget);
+  await refreshMotions();
+}
+
+async function sourceInfo(id) {
+  if (!cache.files.has(id)) {
+    const r = rig(id);
+    const buffer = r && r.format !== 'fbx' ? await api.rigFile(id) : null;
+    cache.files.set(id, buffer ? describeFile(gltfJson(buffer)) : null);
+  }
+  return cache.files.get(id);
+}
+
+async function refreshMotions() {
+  const select = $('motion');
+  const keep = select.value;
+  const id = $('source-rig').value;
+  select.replaceChildren();
+  const hint = $('motion-hint');
+  hint.textContent = '';
+  if (!id) {
+    select.add(new Option('— pick a source rig —', ''));
+    return;
+  }
+  const info = await sourceInfo(id);
+  const poseSides = applicablePoseSides(poses, info?.rest);
+  for (const side of poseSides) {
+    const group = document.createElement('optgroup');
+    group.label = `fixture poses (${side} hand)`;
+    group.append(new Option(`all ${side} poses in sequence`, `sequence:${side}`));
+    for (const name of Object.keys(poses.poses[side])) group.append(new Option(name, `pose:${side}:${name}`));
+    select.add(group);
+  }
+  const animations = info ? info.animations : [0];
+  if (animations.length) {
+    const group = document.createElement('optgroup');
+    group.label = 'animations in the source file';
+    for (const a of animations) {
+      group.append(new Option(typeof a === 'number' ? `animation #${a}` : a, `anim:${JSON.stringify(a)}`));
+    }
+    select.add(group);
+  }
+  if (!select.options.length) select.add(new Option('— no motion fits this rig —', ''));
+  if ([...select.options].some((o) => o.value === keep)) select.value = keep;
+  else {
+    const ok = [...select.options].find((o) => o.value.startsWith('pose:') && o.value.endsWith(':OK'));
+    if (ok) select.value = ok.value;
+  }
+  if (!poseSides.length) {
+    hint.textContent = 'The fixture poses name the godot-xr hand\u2019s nodes; pick that rig as the source to use them.';
+  }
+}
+
+async function motionFor(value, sourceId) {
+  if (value.startsWith('anim:')) return { animation: JSON.parse(value.slice(5)) };
+  const info = await sourceInfo(sourceId);
+  if (value.startsWith('sequence:')) {
+    const side = value.slice(9);
+    return poseClip(Object.values(poses.poses[side]), info.rest);
+  }
+  const [, side, ...rest] = value.split(':');
+  return poseClip([poses.poses[side][rest.join(':')]], info.rest);
+}
+
+async function cached(map, key, make) {
+  if (!map.has(key)) {
+    const promise = make();
+    map.set(key, promise);
+    promise.catch(() => map.delete(key));
+  }
+  return map.get(key);
+}
+
+async function run() {
+  const srcId = $('source-rig').value;
+  const dstId = $('target-rig').value;
+  const motionValue = $('motion').value;
+  if (!srcId || !dstId) throw new ApiError(0, 'pick (or upload) a source rig and a target rig');
+  if (!motionValue) throw new ApiError(0, 'pick a motion');
+  const src = rig(srcId);
+  const dst = rig(dstId);
+  const pairs = handPairs(src, dst);
+  if (!pairs.length) {
+    throw new ApiError(0, `cannot map the source's hands (${sides(src)}) onto the target's (${sides(dst)})`);
+  }
+  const m = mode();
+  setState('busy', `retargeting (${m})…`);
+  const motion = await motionFor(motionValue, srcId);
+  const motionKey = `${srcId}|${motionValue}`;
+  const body = { source_rig: srcId, target_rig: dstId, motion, mode: m };
+  const key = `${motionKey}|${dstId}|${m}`;
+  const [json, glb, sourceGlb] = await Promise.all([
+    cached(cache.json, key, () => api.retargetJson(body)),
+    cached(cache.glb, key, () => api.retargetGlb(body)),
+    cached(cache.glb, `${motionKey}|self`, () =>
+      api.retargetGlb({ source_rig: srcId, target_rig: srcId, motion, mode: 'copy' }),
+    ),
+  ]);
+  setState('busy', 'loading the models…');
+  await views.source.load(sourceGlb, new Map(sides(src).map((s) => [s, handNodes(src.hands[s])])));
+  await views.result.load(glb, new Map(sides(dst).map((s) => [s, handNodes(dst.hands[s])])));
+  const frames = json.frames;
+  const perFrame = pairs.map(() => []);
+  for (let k = 0; k < frames; k += 1) {
+    views.source.setTime(k / json.fps);
+    views.result.setTime(k / json.fps);
+    pairs.forEach(([s, d], i) => perFrame[i].push(jointErrors(views.source.positions(s), views.result.positions(d))));
+  }
+  current = { frames, fps: json.fps, pairs, perFrame, summary: perFrame.map(summarise), json, mode: m };
+  fillPairs(pairs);
+  frameCameras(0);
+  renderScores(current, src, dst);
+  $('cap-source').textContent = `source: ${src.name} — ${$('motion').selectedOptions[0]?.textContent ?? ''}`;
+  $('cap-result').textContent = `result: ${dst.name} — mode ${m}`;
+  const scrub = $('scrub');
+  scrub.max = String(Math.max(0, frames - 1));
+  scrub.disabled = frames < 2;
+  $('play').disabled = frames < 2;
+  clock = { t: 0, playing: frames > 1, last: performance.now() };
+  $('play').textContent = clock.playing ? 'Pause' : 'Play';
+  showTime(0);
+  hook.runs += 1;
+  hook.error = null;
+  hook.result = {
+    mode: m,
+    frames,
+    fps: json.fps,
+    scores: json.scores,
+    warnings: json.warnings,
+    pairs,
+    jointErrors: current.summary.map((s) => s.joints),
+    fingerErrors: current.summary.map((s) => s.fingers),
+  };
+  const warn = json.warnings?.length ? ` — ${json.warnings.length} warning(s), see below` : '';
+  setState('ready', `${frames} frames at ${json.fps} fps, mode ${m}${warn}`);
+}
+
+function fillPairs(pairs) {
+  const select = $('hand-pair');
+  select.replaceChildren(...pairs.map(([s, d], i) => new Option(`view ${s} → ${d}`, String(i))));
+  select.hidden = pairs.length < 2;
+}
+
+function frameCameras(i) {
+  const [s, d] = current.pairs[i];
+  views.source.frame(s);
+  views.result.frame(d);
+}
+
+function fmt(x, digits = 3) {
+  return typeof x === 'number' && Number.isFinite(x) ? x.toFixed(digits) : '–';
+}
+
+function renderScores(result, src, dst) {
+  const el = $('scores');
+  const table = document.createElement('table');
+  const head = ['hand', 'S_palm ↑', 'S_finger ↑', 'S_finger off-diag ↑', 'contact precision', 'contact recall',
+    ...FINGERS.map((f) => `${f} error ↓`), 'hand error ↓'];
+  table.innerHTML = `<thead><tr>${head.map((h) => `<th>${h}</th>`).join('')}</tr></thead>`;
+  const tbody = document.createElement('tbody');
+  result.pairs.forEach(([s, d], i) => {
+    const sc = result.json.scores?.[d] ?? {};
+    const sum = result.summary[i];
+    const cells = [`${s} → ${d}`, fmt(sc.s_palm), fmt(sc.s_finger), fmt(sc.s_finger_offdiag),
+      fmt(sc.contact_precision, 2), fmt(sc.contact_recall, 2),
+      ...FINGERS.map((f) => fmt(sum.fingers[f])), fmt(sum.hand)];
+    const tr = document.createElement('tr');
+    tr.dataset.side = d;
+    for (const c of cells) {
+      const td = document.createElement('td');
+      td.textContent = c;
+      tr.append(td);
+    }
+    tbody.append(tr);
+  });
+  table.append(tbody);
+  const note = document.createElement('p');
+  note.className = 'warn';
+  note.textContent =
+    `Scores from the service (cosine similarities, 1 = same semantics) between ${src.name} and ${dst.name}; ` +
+    'finger/hand errors are the page\u2019s per-joint measure averaged over the clip, in hand sizes.' +
+    (result.json.warnings?.length ? ` Warnings: ${result.json.warnings.join(' · ')}` : '');
+  el.replaceChildren(table, note);
+}
+
+function showTime(t) {
+  if (!current) return;
+  const k = current.frames > 1 ? Math.round(t * current.fps) % current.frames : 0;
+  const time = k / current.fps;
+  views.source.setTime(time);
+  views.result.setTime(time);
+  const colours = (pairIndexSide) =>
+    new Map(current.pairs.map((pair, i) => [pair[pairIndexSide], current.perFrame[i][k].map((e) => (e === null ? null : errorColour(e)))]));
+  views.source.updateMarkers(colours(0));
+  views.result.updateMarkers(colours(1));
+  $('scrub').value = String(k);
+  $('frame-label').textContent = `frame ${k + 1} / ${current.frames} (${time.toFixed(2)} s)`;
+}
+
+function loop(now) {
+  const dt = (now - clock.last) / 1000;
+  if (dt >= 1 / 30) {
+    clock.last = now;
+    if (current && clock.playing) {
+      clock.t = (clock.t + Math.min(dt, 0.1)) % (current.frames / current.fps);
+      showTime(clock.t);
+    }
+    views.source.render();
+    views.result.render();
+  }
+  requestAnimationFrame(loop);
+}
+
+function guarded(fn) {
+  return (...args) => Promise.resolve().then(() => fn(...args)).catch(fail);
+}
+
+async function upload(input, which) {
+  const file = input.files?.[0];
+  if (!file) return;
+  setState('busy', `registering ${file.name}…`);
+  const registered = await api.uploadRig(file);
+  input.value = '';
+  await refreshRigs(
+    which === 'source' ? registered.id : undefined,
+    which === 'target' ? registered.id : undefined,
+  );
+  const w = registered.warnings?.length ? ` (${registered.warnings.length} warning(s): ${registered.warnings[0]})` : '';
+  setState('idle', `registered ${registered.name}${w}`);
+}
+
+async function init() {
+  poses = await (await fetch(new URL('preview/assets/poses.json', base))).json();
+  await refreshRigs();
+  const q = new URLSearchParams(window.location.search);
+  if (q.get('source') || q.get('target')) {
+    await refreshRigs(q.get('source') ?? undefined, q.get('target') ?? undefined);
+  }
+  if (q.get('motion')) $('motion').value = q.get('motion');
+  const qm = q.get('mode');
+  if (qm) document.querySelectorAll('input[name="mode"]').forEach((r) => (r.checked = r.value === qm));
+  setState('idle', rigs.length ? '' : 'No rigs registered yet: upload a source and a target rig.');
+  if (q.get('autorun')) await run();
+}
+
+$('source-rig').addEventListener('change', guarded(refreshMotions));
+$('source-file').addEventListener('change', guarded(() => upload($('source-file'), 'source')));
+$('target-file').addEventListener('change', guarded(() => upload($('target-file'), 'target')));
+$('run').addEventListener('click', guarded(run));
+document.querySelectorAll('input[name="mode"]').forEach((r) =>
+  r.addEventListener('change', guarded(() => (current ? run() : undefined))),
+);
+$('play').addEventListener('click', () => {
+  clock.playing = !clock.playing;
+  clock.last = performance.now();
+  $('play').textContent = clock.playing ? 'Pause' : 'Play';
+});
+$('scrub').addEventListener('input', () => {
+  if (!current) return;
+  clock.playing = false;
+  $('play').textContent = 'Play';
+  clock.t = Number($('scrub').value) / current.fps;
+  showTime(clock.t);
+});
+$('hand-pair').addEventListener('change', () => current && frameCameras(Number($('hand-pair').value)));
+
+requestAnimationFrame(loop);
+guarded(init)();
