@@ -805,11 +805,18 @@ def _skin_to_world(
     ref = world[mesh_node]
     used = np.unique(joints[weights > 0])
     scale = max(1.0, float(np.max(np.abs(world[:, :3, 3]))))  # scene extent, file units
-    dev = float(np.max(np.abs(jm[used][:, :3, :] - ref[None, :3, :]) / np.array([1.0, 1.0, 1.0, scale])))
-    if dev > 1e-4:
+    norm = np.array([1.0, 1.0, 1.0, scale])
+    spread = float(np.max(np.abs(jm[used][:, :3, :] - jm[used][:1, :3, :]) / norm))
+    offset = float(np.max(np.abs(jm[used][:, :3, :] - ref[None, :3, :]) / norm))
+    if spread > 1e-4:
         warnings.append(
             f"{what}: joint rest transforms do not match the inverse bind matrices (the file was not saved "
             "in bind pose); the mesh was skinned to the rest pose"
+        )
+    elif offset > 1e-4:
+        warnings.append(
+            f"{what}: the skin's bind-shape transform differs from the mesh node's transform (usual after an "
+            "FBX conversion); the vertices were placed by the skin, which agrees with the skeleton"
         )
     v = len(pos)
     verts = np.zeros((v, 3))

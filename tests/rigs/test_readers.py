@@ -339,3 +339,16 @@ def test_vrma_humanoid_map_is_read() -> None:
     assert scene.format == "glb" and scene.vrm_version is None
     assert scene.vrm_humanoid["hips"] == 0 and "leftThumbMetacarpal" in scene.vrm_humanoid
     assert scene.animations and all(0 <= v < len(scene.names) for v in scene.vrm_humanoid.values())
+
+
+def test_rest_pose_differs_from_bind_pose_mesh_follows_the_skeleton() -> None:
+    gltf, data = minimal_rig()
+    # joint b bent 90° about z
+    gltf["nodes"][2]["rotation"] = [0.0, 0.0, np.sin(np.pi / 4), np.cos(np.pi / 4)]
+    scene = read_rig(pack_glb(gltf, data))
+    assert any("not saved in bind pose" in w for w in scene.warnings)
+    mesh = scene.meshes[0]
+    tip = mesh.vertices[(mesh.joints[:, 0] == 2) & (np.abs(mesh.weights[:, 0] - 1) < 1e-9)]
+    b = scene.world_positions[2]
+    # bind-pose offsets of the last row (+0.5 in y from b) now point along -x from b
+    np.testing.assert_allclose(tip[-1], b + np.array([-0.5, 0.1, 0.0]), atol=1e-6)
