@@ -251,8 +251,8 @@ def _mapping_from_candidate(scene: Any, cand: _Candidate) -> tuple[dict[str, Any
             missing.append(f"{fname} ({len(ordered)} of 3 joints{': ' + ', '.join(have) if have else ''})")
             continue
         tip: int | None = None
-        if tips:
-            tip = max(tips, key=lambda it: _depth(scene.parents, it[0]))[0]
+        if tips:  # the shallowest (Mixamo ``Index4`` rather than its ``Index4_end`` child, §1.2)
+            tip = min(tips, key=lambda it: (_depth(scene.parents, it[0]), it[1].ordinal))[0]
         elif not flat:
             tip = _tip_child(scene, ordered[-1], mesh_nodes)
         fingers.append(FingerMapping(fname, (ordered[0], ordered[1], ordered[2]), tip, meta))

@@ -137,6 +137,7 @@ class HandRecord:
     geometric_side: str | None
     side_confidence: float
     notes: list[str] = field(default_factory=list)
+    diagnostics: dict[str, Any] = field(default_factory=dict)  # hand-level summary of the annotation
 
     @property
     def tip_source(self) -> list[str]:
@@ -168,6 +169,7 @@ class HandRecord:
             "geometric_side": self.geometric_side,
             "side_confidence": float(self.side_confidence),
             "notes": list(self.notes),
+            "diagnostics": dict(self.diagnostics),
         }
 
     @classmethod
@@ -190,6 +192,7 @@ class HandRecord:
             geometric_side=d["geometric_side"],
             side_confidence=float(d["side_confidence"]),
             notes=list(d.get("notes", [])),
+            diagnostics=dict(d.get("diagnostics", {})),
         )
 
 
@@ -370,7 +373,28 @@ def _register_hand(
         geometric_side=m.geometric_side,
         side_confidence=float(m.side_confidence),
         notes=notes,
+        diagnostics=_summary(ann),
     )
+
+
+def _summary(ann: Any) -> dict[str, Any]:
+    """Hand-level annotation summary: ray engine, worst hit ratio / width ratio / score, windows used."""
+    mesh = [f for f in ann.fingers if f.mode == "mesh"]
+
+    def worst(key: str) -> float | None:
+        vals = [float(getattr(f, key)) for f in mesh if getattr(f, key) is not None]
+        return round(min(vals), 6) if vals else None
+
+    return {
+        "engine": ann.engine,
+        "fingers_mesh": len(mesh),
+        "fingers_skeleton": sum(f.mode == "skeleton" for f in ann.fingers),
+        "prior_windows": sum(f.window == "prior" for f in mesh),
+        "hit_ratio_min": worst("hit_ratio"),
+        "width_ratio_min": worst("width_ratio"),
+        "score_min": worst("score"),
+        "warnings": len(ann.warnings),
+    }
 
 
 def register_rig(data: bytes, filename: str | None = None) -> RigRecord:

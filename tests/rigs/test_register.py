@@ -190,3 +190,36 @@ def test_cli_rig_inspect(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> 
     bad.write_bytes(b"not a rig")
     assert main(["rig", "inspect", str(bad)]) == 2
     assert "Error" in capsys.readouterr().err
+
+
+def test_degenerate_skeleton_is_a_typed_error() -> None:
+    h = generate_hand(5)
+    scene = h.to_scene()
+    world = scene.world_rest.copy()
+    world[:-1, :3, 3] = world[0, :3, 3]  # every joint on the wrist
+    scene.world_rest = world
+    with pytest.raises(HandNotFoundError):
+        register_scene(scene)
+
+
+def test_mixamo_tip_is_the_4_bone_not_its_end() -> None:
+    import dataclasses
+
+    h = generate_hand(6, naming="mixamo", side="left")
+    scene = h.to_scene()
+    tip = scene.names.index("mixamorig:LeftHandIndex4")
+    n = len(scene.names)
+    end_world = scene.world_rest[tip].copy()
+    end_world[:3, 3] += 0.1 * (scene.world_rest[tip, :3, 3] - scene.world_rest[tip - 1, :3, 3])
+    scene = dataclasses.replace(
+        scene,
+        names=[*scene.names, "mixamorig:LeftHandIndex4_end"],
+        parents=np.append(scene.parents, tip),
+        rest_translation=np.vstack([scene.rest_translation, np.zeros(3)]),
+        rest_rotation=np.vstack([scene.rest_rotation, [0.0, 0.0, 0.0, 1.0]]),
+        rest_scale=np.vstack([scene.rest_scale, np.ones(3)]),
+        world_rest=np.concatenate([scene.world_rest, end_world[None]]),
+    )
+    rec = register_scene(scene)
+    assert rec.hands["left"].fingers[3].tip == "mixamorig:LeftHandIndex4"
+    assert n + 1 == len(rec.nodes.names)
