@@ -8,7 +8,7 @@ HOST    ?= 127.0.0.1
 PORT    ?= 8000
 
 .DEFAULT_GOAL := help
-.PHONY: help venv venv-train serve openapi test lint typecheck pytest fmt bench bench-geometry lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot
+.PHONY: help venv venv-train serve openapi test lint typecheck pytest fmt bench bench-geometry train train-smoke evaluate lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-16s %s\n", $$1, $$2}'
@@ -84,6 +84,16 @@ bench: bench-geometry ## all benchmarks
 
 bench-geometry: $(STAMP) ## frames/s of FK + TBS + ASM for one hand, T = 1000
 	$(BIN)/python bench/geometry.py
+
+train: $(TRAIN_STAMP) ## train the shipped ASRN from scratch on CPU (models/runs/full) and export it to models/
+	$(BIN)/python -m models.train --config full
+	$(BIN)/python -m models.export --ckpt models/runs/full/best.pt
+
+train-smoke: $(TRAIN_STAMP) ## a 1–2 minute training run (models/runs/smoke); exports nothing
+	$(BIN)/python -m models.train --config smoke
+
+evaluate: $(TRAIN_STAMP) ## evaluate models/asrn.onnx vs Copy / TBS Copy on held-out rigs -> models/REPORT.md
+	$(BIN)/python -m models.evaluate
 
 lock: ## re-pin requirements.lock from a fresh resolve of pyproject.toml (all extras)
 	rm -rf /tmp/s2h-lock && $(PY) -m venv /tmp/s2h-lock
