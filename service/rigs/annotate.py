@@ -80,21 +80,33 @@ def rotate_about(v: F64, axis: F64, angle: float) -> F64:
 
 
 # --------------------------------------------------------------------------------------------------- meshes
+def _norm(v: F64) -> F64:
+    out: F64 = np.sqrt(np.einsum("...i,...i->...", v, v))
+    return out
+
+
 def smooth_vertex_normals(vertices: F64, faces: I64) -> F64:
     """``(V, 3)`` angle-weighted vertex normals (§2.2 step 6), unit (zero for unreferenced vertices)."""
     tri = vertices[faces]  # (F, 3, 3)
-    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    fn = _unit(fn)
-    normals = np.zeros_like(vertices)
-    for c in range(3):
-        e1 = tri[:, (c + 1) % 3] - tri[:, c]
-        e2 = tri[:, (c + 2) % 3] - tri[:, c]
-        cosang = np.sum(_unit(e1) * _unit(e2), axis=1)
-        ang = np.arccos(np.clip(cosang, -1.0, 1.0))
-        contrib = fn * ang[:, None]
-        for k in range(3):
-            normals[:, k] += np.bincount(faces[:, c], weights=contrib[:, k], minlength=len(vertices))
-    return _unit(normals)
+    edges = np.stack(
+        [tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 1], tri[:, 0] - tri[:, 2]], axis=1
+    )  # (F, 3, 3)
+    lengths = _norm(edges)  # (F, 3)
+    fn = np.cross(edges[:, 0], -edges[:, 2])
+    fl = _norm(fn)
+    fn = fn / np.where(fl > 0, fl, 1.0)[:, None]
+    prev = np.roll(edges, 1, axis=1)  # corner c lies between edge c (outgoing) and edge c-1 (incoming)
+    denom = lengths * np.roll(lengths, 1, axis=1)
+    cosang = -np.einsum("fci,fci->fc", edges, prev) / np.where(denom > 0, denom, 1.0)
+    ang = np.arccos(np.clip(cosang, -1.0, 1.0))  # (F, 3)
+    idx = faces.reshape(-1)
+    contrib = (fn[:, None, :] * ang[:, :, None]).reshape(-1, 3)
+    normals: F64 = np.zeros((len(vertices), 3))
+    for k in range(3):
+        normals[:, k] = np.bincount(idx, weights=contrib[:, k], minlength=len(vertices))
+    nl = _norm(normals)
+    out: F64 = normals / np.where(nl > 0, nl, 1.0)[:, None]
+    return out
 
 
 @dataclass
@@ -131,9 +143,10 @@ class SkinSoup:
 
     def sub(self, nodes: Sequence[int], min_weight: float = 0.0) -> FingerMesh | None:
         """Faces whose three vertices all carry weight > ``min_weight`` on ``nodes`` (§2.2 step 1)."""
-        w = np.where(np.isin(self.joints, np.asarray(list(nodes), dtype=np.int64)), self.weights, 0.0).sum(
-            axis=1
-        )
+        ids = np.asarray(list(nodes), dtype=np.int64)
+        mask = np.zeros(int(max(self.joints.max(initial=0), ids.max(initial=0))) + 1, dtype=bool)
+        mask[ids[ids >= 0]] = True
+        w = np.where(mask[np.clip(self.joints, 0, None)] & (self.joints >= 0), self.weights, 0.0).sum(axis=1)
         keep = w > min_weight
         faces = self.faces[np.all(keep[self.faces], axis=1)]
         if len(faces) < 8:
@@ -200,24 +213,40 @@ class NumpyRayCaster:
 
 
 class FingerMesh:
-    """A triangle subset with smooth normals and a first-hit ray caster (Embree when available)."""
+    """A triangle subset with smooth normals and a first-hit ray caster (Embree when available).
+
+    For a fan (one origin, coplanar rays) only the triangles crossing the fan's plane are handed to the
+    caster, which keeps the Embree BVH (or the numpy brute force) small.
+    """
 
     def __init__(self, vertices: F64, faces: I64, normals: F64) -> None:
-        import trimesh
-
         used = np.unique(faces)
         remap = np.full(len(vertices), -1, dtype=np.int64)
         remap[used] = np.arange(len(used))
         self.vertices = vertices[used]
         self.faces = remap[faces]
         self.normals = normals[used]
-        self.mesh = trimesh.Trimesh(self.vertices, self.faces, process=False, validate=False)
-        if HAS_EMBREE and _embree is not None:
-            self.caster: Any = _embree.RayMeshIntersector(self.mesh)
-            self.engine = "embree"
-        else:
-            self.caster = NumpyRayCaster(self.vertices, self.faces)
-            self.engine = "numpy"
+        self.engine = "embree" if HAS_EMBREE and _embree is not None else "numpy"
+        self._full: Any = None
+
+    def _caster(self, faces: I64) -> Any:
+        if self.engine == "embree":
+            import trimesh
+
+            mesh = trimesh.Trimesh(self.vertices, faces, process=False, validate=False)
+            return _embree.RayMeshIntersector(mesh)
+        return NumpyRayCaster(self.vertices, faces)
+
+    def _fan_faces(self, origins: F64, dirs: F64) -> NDArray[np.int64] | None:
+        if len(dirs) <= 2 or not np.allclose(origins, origins[0]):
+            return None
+        n = np.cross(dirs[0], dirs[len(dirs) // 4])
+        nn = float(np.linalg.norm(n))
+        if nn < 1e-9 or not np.all(np.abs(dirs @ n) < 1e-9 * nn + 1e-12):
+            return None
+        d = (self.vertices - origins[0]) @ n
+        df = d[self.faces]
+        return np.flatnonzero((df.min(axis=1) <= 0) & (df.max(axis=1) >= 0))
 
     def first_hits(self, origins: F64, dirs: F64) -> tuple[F64, F64, NDArray[np.bool_]]:
         """First hit per ray: ``points (R, 3)``, interpolated unit ``normals (R, 3)``, ``hit (R,)``."""
@@ -227,11 +256,22 @@ class FingerMesh:
         pts = np.zeros((n, 3))
         nrm = np.zeros((n, 3))
         hit = np.zeros(n, dtype=bool)
-        tri, ray, loc = self.caster.intersects_id(origins, dirs, multiple_hits=False, return_locations=True)
+        subset = self._fan_faces(origins, dirs)
+        if subset is not None:
+            if len(subset) == 0:
+                return pts, nrm, hit
+            caster = self._caster(self.faces[subset])
+        else:
+            if self._full is None:
+                self._full = self._caster(self.faces)
+            caster = self._full
+        tri, ray, loc = caster.intersects_id(origins, dirs, multiple_hits=False, return_locations=True)
         if len(ray) == 0:
             return pts, nrm, hit
         ray = np.asarray(ray, dtype=np.int64)
         tri = np.asarray(tri, dtype=np.int64)
+        if subset is not None:
+            tri = subset[tri]
         loc = np.asarray(loc, dtype=np.float64)
         # keep the nearest hit per ray (the intersectors already do, this guards duplicates)
         order = np.lexsort((np.linalg.norm(loc - origins[ray], axis=1), ray))
