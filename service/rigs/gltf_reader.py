@@ -150,9 +150,6 @@ def _load_json(raw: bytes, limits: ReadLimits) -> dict[str, Any]:
         raw = raw[3:]
     if not raw.lstrip()[:1] == b"{":
         raise RigFormatError("not a glTF file: the content is neither a GLB container nor a JSON object")
-    depth = _json_depth(raw)
-    if depth > limits.max_json_depth:
-        raise RigLimitError(f"the glTF JSON nests {depth} levels deep; the limit is {limits.max_json_depth}")
     try:
         obj = json.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as exc:
@@ -165,20 +162,23 @@ def _load_json(raw: bytes, limits: ReadLimits) -> dict[str, Any]:
         raise RigLimitError("the glTF JSON nests too deeply") from None
     if not isinstance(obj, dict):
         raise RigFormatError("the glTF JSON is not an object")
+    if _json_deeper_than(obj, limits.max_json_depth):
+        raise RigLimitError(f"the glTF JSON nests more than {limits.max_json_depth} levels deep (the limit)")
     return obj
 
 
-def _json_depth(raw: bytes) -> int:
-    """Maximum bracket nesting, ignoring brackets inside strings (cheap pre-check before json.loads)."""
-    stripped = re.sub(rb'"(?:[^"\\]|\\.)*"', b'""', raw)
-    depth = best = 0
-    for ch in re.findall(rb"[\[\]{}]", stripped):
-        if ch in (b"[", b"{"):
-            depth += 1
-            best = max(best, depth)
-        else:
-            depth -= 1
-    return best
+def _json_deeper_than(obj: Any, limit: int) -> bool:
+    """True when parsed JSON nests deeper than ``limit`` (json.loads itself stops near 1000 levels)."""
+    stack: list[tuple[Any, int]] = [(obj, 1)]
+    while stack:
+        node, depth = stack.pop()
+        if depth > limit:
+            return True
+        if isinstance(node, dict):
+            stack.extend((v, depth + 1) for v in node.values() if isinstance(v, dict | list))
+        elif isinstance(node, list):
+            stack.extend((v, depth + 1) for v in node if isinstance(v, dict | list))
+    return False
 
 
 def _check_extensions(gltf: dict[str, Any]) -> None:
