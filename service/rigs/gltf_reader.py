@@ -473,6 +473,14 @@ def build_scene(doc: GltfDocument, limits: ReadLimits, fmt: RigFormat | None = N
     )
 
     acc = AccessorReader(doc, limits)
+    skin_list = _list(gltf, "skins")
+    total_joints = sum(
+        len(sk["joints"]) for sk in skin_list if isinstance(sk, dict) and isinstance(sk.get("joints"), list)
+    )
+    if total_joints > limits.max_skin_joints:
+        raise RigLimitError(
+            f"the skins list {total_joints} joints in all; the limit is {limits.max_skin_joints}"
+        )
     skins = _skins(gltf, acc, n, warnings)
     meshes = _meshes(gltf, nodes, acc, skins, world, limits, warnings)
     animations = _animations(gltf, acc, n, limits, warnings)

@@ -17,6 +17,7 @@ class ReadLimits:
     max_vertices: int = 4_000_000  # all meshes together
     max_faces: int = 8_000_000  # all meshes together
     max_accessor_elements: int = 16_000_000  # one accessor, counted in components
+    max_skin_joints: int = 200_000  # all skins together
     max_animations: int = 256
     max_keyframes: int = 20_000_000  # all animation samplers together, counted in components
     fbx_timeout_s: float = 60.0

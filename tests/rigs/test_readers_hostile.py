@@ -170,6 +170,11 @@ def test_limits_on_nodes_vertices_faces_animations() -> None:
 
     expect(RigLimitError, mutated(anims), "3 animations", max_animations=2)
 
+    def skins(g: dict) -> None:
+        g["skins"] = [copy.deepcopy(g["skins"][0]) for _ in range(50)]
+
+    expect(RigLimitError, mutated(skins), "150 joints in all", max_skin_joints=100)
+
 
 def test_index_out_of_range() -> None:
     def f(g: dict) -> None:
