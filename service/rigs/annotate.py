@@ -560,10 +560,54 @@ def finger_meshes(
     return per, hand
 
 
+def distal_apex(soup: SkinSoup | None, dip_node: int, dip: F64, pip: F64) -> F64 | None:
+    """The apex of the distal skin: among the vertices mostly bound to the DIP and within 60° of the last
+    bone, the one farthest along a direction that starts as the last bone (PIP → DIP) and is re-aimed at the
+    previous answer until it settles (a fixed point is where the skin faces away from the DIP: the tip).
+
+    On a curled finger this finds the fingertip, where a ray along the middle phalanx would leave the distal
+    phalanx on its pulp side.
+    """
+    if soup is None:
+        return None
+    seg = dip - pip
+    length = float(np.linalg.norm(seg))
+    if length <= 0:
+        return None
+    w = np.where(soup.joints == dip_node, soup.weights, 0.0).sum(axis=1)
+    cand = soup.vertices[w >= 0.5]
+    if len(cand) == 0:
+        return None
+    rel = cand - dip
+    d = _norm(rel)
+    ok = (rel @ (seg / length) > math.cos(math.radians(60.0)) * d) & (d >= 0.2 * length) & (d <= 3.0 * length)
+    if not ok.any():
+        return None
+    rel, cand = rel[ok], cand[ok]
+    direction = seg / length
+    i = -1
+    for _ in range(8):
+        j = int(np.argmax(rel @ direction))
+        if j == i:
+            break
+        i = j
+        direction = rel[i] / float(np.linalg.norm(rel[i]))
+    out: F64 = cand[i].copy()
+    return out
+
+
 def synthesise_tips(
-    scene: Any, mapping: Any, meshes: Sequence[FingerMesh | None], hand_mesh: FingerMesh | None = None
+    scene: Any,
+    mapping: Any,
+    meshes: Sequence[FingerMesh | None],
+    hand_mesh: FingerMesh | None = None,
+    soup: SkinSoup | None = None,
 ) -> tuple[F64, list[str]]:
-    """Tip positions ``(5, 3)`` and their source per finger: ``"joint"``, ``"mesh"`` or ``"extrapolated"``."""
+    """Tip positions ``(5, 3)`` and their source per finger: ``"joint"``, ``"mesh"`` or ``"extrapolated"``.
+
+    Mesh tips: the distal skin's apex (:func:`distal_apex`) when ``soup`` is given, else the skin point
+    along the last bone from the DIP (:func:`mesh_tip`), first on the finger's skin, then the hand's.
+    """
     world = scene.world_rest[:, :3, 3]
     tips = np.zeros((5, 3))
     sources: list[str] = []
@@ -573,7 +617,9 @@ def synthesise_tips(
             sources.append("joint")
             continue
         pip, dip = world[fm.joints[1]], world[fm.joints[2]]
-        hit = mesh_tip(meshes[f] if f < len(meshes) else None, dip, pip)
+        hit = distal_apex(soup, fm.joints[2], dip, pip)
+        if hit is None:
+            hit = mesh_tip(meshes[f] if f < len(meshes) else None, dip, pip)
         if hit is None and hand_mesh is not None:
             hit = mesh_tip(hand_mesh, dip, pip)
         if hit is not None:
@@ -601,7 +647,7 @@ def annotate_hand(
         soup = SkinSoup.from_meshes(getattr(scene, "meshes", []))
     per, hand = finger_meshes(scene, mapping, soup)
     if rest_pos is None:
-        tips, _src = synthesise_tips(scene, mapping, per, hand)
+        tips, _src = synthesise_tips(scene, mapping, per, hand, soup)
         rest_pos = mapping.positions(scene.world_rest[:, :3, 3], tips)
     assert rest_pos is not None
     n_palm = palm_normal(rest_pos, mapping.side)

@@ -328,7 +328,7 @@ def _register_hand(
     from service.geometry.conventions import GeometryError
 
     per, hand_mesh = finger_meshes(scene, m, soup)
-    tips, sources = synthesise_tips(scene, m, per, hand_mesh)
+    tips, sources = synthesise_tips(scene, m, per, hand_mesh, soup)
     rest_pos = m.positions(pos_w, tips)
     if not np.all(np.isfinite(rest_pos)):
         raise HandNotFoundError(f"{m.side} hand: non-finite joint positions")

@@ -127,12 +127,13 @@ def test_smooth_normals_of_a_sphere_are_radial() -> None:
 
 
 def test_mesh_tips_are_found_on_the_skin() -> None:
-    for curl, tol in ((0.0, 1e-6), (1.0, 0.1)):  # straight fingers: the dome apex; curled: near it
+    for curl, tol, apex in ((0.0, 1e-6, False), (1.0, 0.1, False), (1.0, 0.05, True)):
         h = generate_hand(12, tips=False, curl=curl)
         scene = h.to_scene()
         mapping = find_hands(scene)[h.side]
-        per, hand = A.finger_meshes(scene, mapping, A.SkinSoup.from_meshes(scene.meshes))
-        tips, src = A.synthesise_tips(scene, mapping, per, hand)
+        soup = A.SkinSoup.from_meshes(scene.meshes)
+        per, hand = A.finger_meshes(scene, mapping, soup)
+        tips, src = A.synthesise_tips(scene, mapping, per, hand, soup if apex else None)
         assert src == ["mesh"] * 5
         sigma = np.linalg.norm(h.rest_pos[1] - h.rest_pos[0])
         err = np.linalg.norm(tips - h.rest_pos[[4, 8, 12, 16, 20]], axis=1)

@@ -172,7 +172,7 @@ def test_glb_round_trip_matches_in_memory(seed: int) -> None:
     h = generate_hand(seed, joint_orient="bone", metacarpals=seed == 1, tips=seed == 0, unit="cm")
     via_file = register_rig(h.to_glb(), "hand.glb").hands[h.side]
     direct = register_scene(h.to_scene()).hands[h.side]
-    np.testing.assert_allclose(via_file.tbs_frames, direct.tbs_frames, atol=1e-6)
+    np.testing.assert_allclose(via_file.tbs_frames, direct.tbs_frames, atol=1e-5)  # float32 vertices
     np.testing.assert_allclose(via_file.rest_pos, direct.rest_pos, atol=1e-5 * direct.hand_size)
     np.testing.assert_allclose(via_file.rest_pos[:4], h.rest_pos[:4], atol=1e-9 * direct.hand_size)
     assert via_file.tip_source == (["joint"] * 5 if seed == 0 else ["mesh"] * 5)
