@@ -158,3 +158,13 @@ def test_numpy_caster_matches_embree(monkeypatch: pytest.MonkeyPatch) -> None:
         assert ann.engine == "numpy"
         cos = np.sum(ann.bend * b, axis=1)
         assert np.all(cos > np.cos(np.radians(1.5)))
+
+
+def test_near_circular_sections_hard_cases() -> None:
+    """Every section 1.05-1.15 wide/thick (§11.2 hard cases): still mostly right, worst for thumbs."""
+    errs = []
+    for h in sample_hands(20, seed=9000, hard_case_rate=1.0):
+        errs.append(_splay_errors(h, _annotate(h).bend))
+    e = np.array(errs)
+    assert (e[:, :4] < 5.0).mean() >= 0.9
+    assert (e < 5.0).mean() >= 0.85
