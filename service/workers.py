@@ -83,6 +83,17 @@ def problem_of(exc: BaseException) -> dict[str, Any]:
     }
 
 
+def _malloc_trim() -> Callable[[], object]:
+    """glibc's ``malloc_trim(0)``: hand freed heap pages back to the OS after a task (keeps RSS modest)."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6")
+        return lambda: libc.malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc
+        return lambda: None
+
+
 def _worker_main(conn: Connection, initializer: str | None, init_args: tuple[Any, ...]) -> None:
     """Entry point of a worker process: init once, then serve ``(task, args)`` messages until EOF/None."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server handles Ctrl-C and stops us
@@ -93,7 +104,9 @@ def _worker_main(conn: Connection, initializer: str | None, init_args: tuple[Any
     except BaseException as exc:
         conn.send(("init-failed", problem_of(exc)))
         return
+    trim = _malloc_trim()
     while True:
+        trim()
         try:
             message = conn.recv()
         except (EOFError, OSError):

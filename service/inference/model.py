@@ -104,6 +104,7 @@ class AsrnModel:
         options.inter_op_num_threads = 1
         options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         options.log_severity_level = 3
+        options.enable_cpu_mem_arena = False  # activations for long clips are freed after each run (RSS)
         try:
             self.session = ort.InferenceSession(
                 str(self.path), sess_options=options, providers=["CPUExecutionProvider"]
