@@ -69,37 +69,35 @@ class HandNodes:
     flat: bool = False
 
 
-def _path_nodes(tree: NodeTree, hand: HandNodes) -> list[int]:
-    """Nodes strictly below the wrist on the paths to the hand's joint nodes, parents before children."""
-    wrist = int(hand.joint_nodes[0])
-    paths: dict[int, int] = {}
-    for node in hand.joint_nodes[1:]:
+def _chain_nodes(tree: NodeTree, hand: HandNodes) -> list[int]:
+    """The hand's joint nodes and all their ancestors, parents before children."""
+    depth: dict[int, int] = {}
+    for node in hand.joint_nodes:
         chain: list[int] = []
         m = int(node)
-        while m >= 0 and m != wrist:
+        while m >= 0 and m not in depth:
             chain.append(m)
             m = int(tree.parents[m])
-        if m != wrist and node >= 0:
-            raise ValueError(f"node {tree.names[int(node)]!r} is not below the wrist")
-        for depth, c in enumerate(reversed(chain)):
-            paths.setdefault(c, depth)
-    return sorted(paths, key=lambda c: paths[c])
+        base = -1 if m < 0 else depth[m]
+        for i, c in enumerate(reversed(chain)):
+            depth[c] = base + 1 + i
+    return sorted(depth, key=lambda c: depth[c])
 
 
 def hand_local_rotations(tree: NodeTree, hand: HandNodes, node_rot: dict[int, Array], frames: int) -> Array:
     """Hand-local rotations of one hand from node-local rotations.
 
-    ``node_rot``: node index → (T, 4) float64 xyzw node-local rotations (missing nodes stay at rest).
-    Returns ``L``: (T, 21, 3, 3) float64; the wrist and the tips are the identity.
+    ``node_rot``: node index → (T, 4) float64 xyzw node-local rotations (missing nodes stay at rest); the
+    motion of the wrist and of the nodes above it cancels out. Returns ``L``: (T, 21, 3, 3) float64; the
+    wrist and the tips are the identity.
     """
     rest_world = tree.rest_world_rotations()
-    wrist = int(hand.joint_nodes[0])
-    world: dict[int, Array] = {wrist: np.broadcast_to(rest_world[wrist], (frames, 3, 3))}
-    delta: dict[int, Array] = {wrist: np.broadcast_to(np.eye(3), (frames, 3, 3))}
-    for n in _path_nodes(tree, hand):
+    world: dict[int, Array] = {}
+    delta: dict[int, Array] = {}
+    for n in _chain_nodes(tree, hand):
         p = int(tree.parents[n])
         local = quat_to_matrix(node_rot[n]) if n in node_rot else quat_to_matrix(tree.rest_rotation[n])
-        world[n] = world[p] @ local  # (T, 3, 3)
+        world[n] = local if p < 0 else world[p] @ local  # (T, 3, 3) or (3, 3)
         delta[n] = world[n] @ rest_world[n].T
     L = np.zeros((frames, 21, 3, 3))
     L[:] = np.eye(3)
@@ -113,7 +111,7 @@ def node_rotations(tree: NodeTree, hand: HandNodes, L: Array) -> dict[int, Array
     """Node-local rotations that pose one hand with hand-local rotations ``L`` (inverse of the above).
 
     ``L``: (T, 21, 3, 3) float64. Returns node index → (T, 4) float64 xyzw for the 15 rotated finger joints;
-    every other node (wrist, metacarpals, tips) stays at rest.
+    every other node (wrist and the nodes above it, metacarpals, tips) stays at rest.
     """
     rest_world = tree.rest_world_rotations()
     frames = L.shape[0]
@@ -127,9 +125,12 @@ def node_rotations(tree: NodeTree, hand: HandNodes, L: Array) -> dict[int, Array
         node = int(hand.joint_nodes[h])
         parent = int(tree.parents[node])
         ancestor = parent
-        while ancestor not in joint_of_node:  # helper nodes inherit the delta of the nearest joint above
+        while (
+            ancestor >= 0 and ancestor not in joint_of_node
+        ):  # helper nodes inherit the nearest joint's delta
             ancestor = int(tree.parents[ancestor])
-        parent_delta = delta_by_joint[:, joint_of_node[ancestor]]
+        # nodes above the hand (the common parent of a flat hand) stay at rest, like the wrist
+        parent_delta = delta_by_joint[:, joint_of_node[ancestor] if ancestor >= 0 else 0]
         local = (
             rest_world[parent].T @ np.swapaxes(parent_delta, -1, -2) @ delta_by_joint[:, h] @ rest_world[node]
         )

@@ -15,7 +15,7 @@ All pairs and all frames go through the network in one batched call.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal, Protocol
+from typing import TYPE_CHECKING, Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,7 +32,6 @@ from service.geometry.tbs import local_from_tbs, tbs_from_local
 from service.retarget.errors import RetargetInputError
 from service.retarget.motion import Motion
 from service.retarget.nodes import (
-    HandNodes,
     NodeTree,
     hand_local_rotations,
     node_rotations,
@@ -46,6 +45,10 @@ from service.retarget.resample import (
     rotations_to_frames,
     to_times,
 )
+from service.retarget.rig import Rig, RigHand, rig_from_record
+
+if TYPE_CHECKING:
+    from service.rigs.register import RigRecord
 
 Array = NDArray[np.float64]
 Mode = Literal["asrn", "tbs_copy", "copy"]
@@ -59,22 +62,6 @@ class Network(Protocol):
     """
 
     def run(self, asm: NDArray[np.float32], static: NDArray[np.float32]) -> NDArray[np.float32]: ...
-
-
-@dataclass(frozen=True)
-class RigHand:
-    """One registered hand: the method's cached model and where its joints are in the rig's nodes."""
-
-    model: HandModel
-    nodes: HandNodes
-
-
-@dataclass(frozen=True)
-class Rig:
-    """What the pipeline needs of a registered rig: its node tree and its hands by side."""
-
-    tree: NodeTree
-    hands: dict[str, RigHand]
 
 
 @dataclass
@@ -183,8 +170,8 @@ def _scores(src: HandModel, L_src: Array, dst: HandModel, L_dst: Array) -> dict[
 
 
 def retarget(
-    source: Rig,
-    target: Rig,
+    source: Rig | RigRecord,
+    target: Rig | RigRecord,
     motion: Motion,
     *,
     mode: Mode = "asrn",
@@ -194,12 +181,18 @@ def retarget(
 ) -> RetargetResult:
     """Retarget ``motion`` (source node-local rotations) onto ``target``'s fingers.
 
+    ``source``/``target``: a :class:`Rig` or a stored rig record (converted, never re-annotated).
+
     ``frame_policy`` (mode ``asrn`` only): run the network on the clip's own frames, or at the training
     rate and back (:mod:`service.retarget.resample`). Raises :class:`RetargetInputError` for unknown nodes,
     impossible hand mappings or an unknown mode or policy.
     """
     if frame_policy not in FRAME_POLICIES:
         raise RetargetInputError(f"frame_policy must be one of {list(FRAME_POLICIES)}, got {frame_policy!r}")
+    if not isinstance(source, Rig):
+        source = rig_from_record(source)
+    if not isinstance(target, Rig):
+        target = rig_from_record(target)
     if mode not in MODES:
         raise RetargetInputError(f"mode must be one of {list(MODES)}, got {mode!r}")
     if mode == "asrn" and model is None:

@@ -7,7 +7,7 @@ import numpy as np
 from service.geometry.hand import FINGER_JOINTS, HAND_PARENTS, HandModel
 from service.geometry.quat import matrix_to_quat, quat_to_matrix
 from service.retarget.nodes import HandNodes, NodeTree
-from service.retarget.pipeline import Rig, RigHand
+from service.retarget.rig import Rig, RigHand
 from tests.geometry.hands import random_hand, random_rotation
 
 

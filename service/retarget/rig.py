@@ -1,0 +1,48 @@
+"""The pipeline's view of a rig: its node tree and its hands (from a stored rig record)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from service.geometry.hand import HandModel
+from service.retarget.nodes import HandNodes, NodeTree
+
+if TYPE_CHECKING:
+    from service.rigs.register import RigRecord
+
+
+@dataclass(frozen=True)
+class RigHand:
+    """One registered hand: the method's cached model and where its joints are in the rig's nodes."""
+
+    model: HandModel
+    nodes: HandNodes
+
+
+@dataclass(frozen=True)
+class Rig:
+    """What the pipeline needs of a registered rig: its node tree and its hands by side."""
+
+    tree: NodeTree
+    hands: dict[str, RigHand]
+
+
+def rig_from_record(record: RigRecord) -> Rig:
+    """Node tree and per-side hands (HandModel + joint nodes) of a registered rig; nothing is re-annotated."""
+    names = tuple(record.nodes.names)
+    tree = NodeTree(
+        names=names,
+        parents=np.asarray(record.nodes.parents, dtype=np.int64),
+        rest_rotation=np.asarray(record.nodes.rotation, dtype=np.float64),
+        world_rest=np.asarray(record.nodes.world, dtype=np.float64),
+    )
+    index = {name: i for i, name in enumerate(names)}
+    hands = {}
+    for side, hand in record.hands.items():
+        joints = np.array([-1 if n is None else index[n] for n in hand.joint_names()], dtype=np.int64)
+        model = HandModel.build(hand.rest_pos, hand.bend_axes, hand.side)
+        hands[side] = RigHand(model, HandNodes(joints, flat=hand.flat))
+    return Rig(tree, hands)
