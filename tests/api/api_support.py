@@ -8,9 +8,18 @@ import os
 import time
 from pathlib import Path
 
+import httpx
 import numpy as np
 import onnx
+from fastapi import FastAPI
 from onnx import TensorProto, helper, numpy_helper
+
+from service.settings import Settings
+
+KEYS = {"alice": "alice-key-0123456789", "bob": "bob-key-9876543210"}
+SYNC_MAX_FRAMES = 40
+MAX_UPLOAD_MB = 4
+
 
 IDENTITY_6D = np.tile(np.array([1, 0, 0, 0, 1, 0], np.float32), 15).reshape(1, 90, 1)
 
@@ -103,3 +112,40 @@ def typed_error(state: PoolState) -> None:
 
 def untyped_error(state: PoolState) -> None:
     raise RuntimeError("/secret/path/file.py leaked?")
+
+
+# -- HTTP helpers ------------------------------------------------------------------------------------------
+def api_settings(data_dir: Path, model: Path, **overrides: object) -> Settings:
+    values: dict[str, object] = {
+        "data_dir": data_dir,
+        "model": model,
+        "workers": 1,
+        "queue_size": 8,
+        "api_keys": ",".join(f"{t}:{k}" for t, k in KEYS.items()),
+        "sync_max_frames": SYNC_MAX_FRAMES,
+        "max_upload_mb": MAX_UPLOAD_MB,
+    }
+    values.update(overrides)
+    return Settings(**values)  # type: ignore[arg-type]
+
+
+def client_for(app: FastAPI, tenant: str | None = "alice") -> httpx.AsyncClient:
+    headers = {"Authorization": f"Bearer {KEYS[tenant]}"} if tenant else {}
+    transport = httpx.ASGITransport(app=app, raise_app_exceptions=False)
+    return httpx.AsyncClient(transport=transport, base_url="http://test", headers=headers, timeout=120)
+
+
+def assert_problem(response: httpx.Response, status: int, *, slug: str | None = None) -> dict[str, object]:
+    assert response.status_code == status, response.text
+    assert response.headers["content-type"].startswith("application/problem+json"), response.headers
+    body = response.json()
+    assert isinstance(body, dict)
+    assert body["status"] == status
+    assert isinstance(body["title"], str) and body["title"]
+    assert isinstance(body["detail"], str) and body["detail"]
+    assert str(body["type"]).startswith("urn:s2h:problem:")
+    if slug is not None:
+        assert body["type"] == f"urn:s2h:problem:{slug}", body
+    text = response.text
+    assert "Traceback" not in text and "/work/" not in text and ".py" not in text
+    return body

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import httpx
 import pytest
-from conftest import assert_problem
+from api_support import assert_problem
 
 pytestmark = pytest.mark.anyio
 

@@ -6,7 +6,7 @@ import json
 
 import httpx
 import pytest
-from conftest import MAX_UPLOAD_MB, SYNC_MAX_FRAMES, assert_problem
+from api_support import MAX_UPLOAD_MB, SYNC_MAX_FRAMES, assert_problem
 
 pytestmark = pytest.mark.anyio
 
