@@ -1,0 +1,76 @@
+"""ASRN mode with the shipped ONNX model (models/asrn.onnx), on random rigs and on every fixture rig."""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+import pytest
+
+from service.geometry.mirror import mirror_tbs
+from service.geometry.tbs import local_from_tbs
+from service.inference import AsrnModel
+from service.retarget import Motion, retarget
+from service.retarget.nodes import node_rotations
+from tests.conftest import REPO
+from tests.geometry.hands import random_tbs
+from tests.retarget.rigs import hand_rig
+from tests.retarget.test_fixture_rigs import RIGS, godot_motion, record
+
+
+@cache
+def model() -> AsrnModel:
+    return AsrnModel(REPO / "models" / "asrn.onnx")
+
+
+def _motion_on(rig, side: str, q_tbs: np.ndarray) -> Motion:
+    hand = rig.hands[side]
+    L = local_from_tbs(q_tbs, hand.model.R, hand.model.M)
+    rot = node_rotations(rig.tree, hand.nodes, L)
+    return Motion.parse(30.0, {rig.tree.names[n]: q for n, q in rot.items()})
+
+
+def test_left_hands_are_served_exactly_as_mirrored_right_hands() -> None:
+    """The right-hand network serves a left pair through §10.3: same scores, mirrored TBS output."""
+    q = random_tbs(np.random.default_rng(4), (12,))
+    src_r, _ = hand_rig(np.random.default_rng(1), "right")
+    src_l, _ = hand_rig(np.random.default_rng(1), "left")
+    dst_r, _ = hand_rig(np.random.default_rng(2), "right")
+    dst_l, _ = hand_rig(np.random.default_rng(2), "left")
+    right = retarget(src_r, dst_r, _motion_on(src_r, "right", q), mode="asrn", model=model())
+    left = retarget(src_l, dst_l, _motion_on(src_l, "left", mirror_tbs(q)), mode="asrn", model=model())
+    for key, value in right.scores["right"].items():
+        assert left.scores["left"][key] == pytest.approx(value, abs=1e-5), key
+
+
+def test_asrn_on_the_same_rig_keeps_the_semantics() -> None:
+    rig, _ = hand_rig(np.random.default_rng(8), "right")
+    q = random_tbs(np.random.default_rng(9), (16,))
+    result = retarget(rig, rig, _motion_on(rig, "right", q), mode="asrn", model=model())
+    assert result.scores["right"]["s_finger_offdiag"] > 0.9
+
+
+@pytest.mark.parametrize("policy", ["native", "resample"])
+@pytest.mark.parametrize("rel", RIGS)
+def test_godot_poses_onto_every_fixture_with_asrn(rel: str, policy: str) -> None:
+    poses = godot_motion("left")
+    # hold each pose for two seconds: at 5 fps the jumps between unrelated poses blur over ~0.2 s
+    hold = 60 if policy == "resample" else 1
+    motion = Motion.parse(30.0, {n: np.repeat(q, hold, axis=0) for n, q in poses.rotations.items()})
+    result = retarget(
+        record("godot-xr-hand/hand_l.gltf"),
+        record(rel),
+        motion,
+        mode="asrn",
+        model=model(),
+        frame_policy=policy,
+    )
+    assert len(result.rotations) == 15
+    for q in result.rotations.values():
+        assert q.shape == (motion.frames, 4)
+        assert np.all(np.isfinite(q))
+    (scores,) = result.scores.values()
+    tbs = retarget(record("godot-xr-hand/hand_l.gltf"), record(rel), motion, mode="tbs_copy")
+    (tbs_scores,) = tbs.scores.values()
+    # the network must not fall far behind the baseline on any real rig
+    assert scores["s_finger_offdiag"] > tbs_scores["s_finger_offdiag"] - 0.1
