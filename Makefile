@@ -8,7 +8,7 @@ HOST    ?= 127.0.0.1
 PORT    ?= 8000
 
 .DEFAULT_GOAL := help
-.PHONY: help venv venv-train serve openapi test lint typecheck pytest fmt bench bench-geometry train train-smoke evaluate lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot
+.PHONY: help venv venv-train serve openapi test lint typecheck pytest fmt bench bench-geometry train train-smoke evaluate lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-16s %s\n", $$1, $$2}'
@@ -32,10 +32,11 @@ venv-train: $(TRAIN_STAMP) ## add the [train] extra (PyTorch) to .venv
 serve: $(STAMP) ## start the service on $(HOST):$(PORT) with embedded defaults
 	$(BIN)/python -m service serve --host $(HOST) --port $(PORT)
 
-openapi: $(STAMP) ## regenerate the committed API snapshot clients/openapi.json
+openapi: $(STAMP) clients/typescript/node_modules/.s2h-installed ## regenerate the committed API snapshot clients/openapi.json (+ the TS client's types)
 	$(BIN)/python -m service openapi --output clients/openapi.json
+	cd clients/typescript && npm run --silent generate
 
-test: $(TRAIN_STAMP) lint typecheck pytest ## install everything and run lint, type checks and the whole test suite
+test: $(TRAIN_STAMP) lint typecheck pytest client-ts ## install everything and run lint, type checks and the whole test suite
 
 lint: $(STAMP) ## ruff + import rules
 	$(BIN)/ruff check .
@@ -75,6 +76,13 @@ test-preview: $(STAMP) preview-deps ## browser preview: committed bundle up to d
 
 preview-screenshot: $(STAMP) preview-deps ## re-run the browser test and write docs/preview.png
 	UPDATE_SCREENSHOT=1 node --test tests/preview/preview.test.mjs
+
+client-ts: $(STAMP) clients/typescript/node_modules/.s2h-installed ## TypeScript client: types vs clients/openapi.json, build, tests on a real server
+	cd clients/typescript && npm run --silent check
+
+clients/typescript/node_modules/.s2h-installed: clients/typescript/package.json clients/typescript/package-lock.json
+	cd clients/typescript && npm ci --no-audit --no-fund --loglevel=error
+	touch $@
 
 fmt: $(STAMP) ## format the code
 	$(BIN)/ruff format .

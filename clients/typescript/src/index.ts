@@ -1,0 +1,43 @@
+/**
+ * @s2h/client — TypeScript client for the s2h hand-retargeting service.
+ *
+ * Quaternions are {@link Quat} `[x, y, z, w]` (scalar last), glTF node-local: what a glTF animation channel or
+ * three.js `bone.quaternion.toArray()` holds.
+ */
+export { S2HClient, S2H_CLIENT_DEFAULTS } from "./client.js";
+export type { Accept, JobRef, RetargetOptions, RigRef, S2HClientOptions, WaitJobOptions } from "./client.js";
+export {
+  BadRequest,
+  Conflict,
+  JobFailed,
+  JobTimeout,
+  NotFound,
+  Overloaded,
+  PayloadTooLarge,
+  S2HError,
+  ServerError,
+  Unauthorized,
+  Unprocessable,
+  parseRetryAfter,
+} from "./errors.js";
+export { motionFromPose, motionFromPoses } from "./types.js";
+export type {
+  Finger,
+  Hand,
+  Job,
+  JobStatus,
+  Mat3,
+  Mode,
+  Motion,
+  MotionAnimation,
+  MotionTracks,
+  Problem,
+  Quat,
+  RetargetResult,
+  Rig,
+  RigOverrides,
+  Scores,
+  Side,
+  Vec3,
+} from "./types.js";
+export type { components, paths } from "./generated/openapi.js";
