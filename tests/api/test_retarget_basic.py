@@ -1,0 +1,205 @@
+"""A basic retarget through the whole service (the lead's test_retarget.py covers every rig and mode)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import struct
+from pathlib import Path
+
+import httpx
+import pytest
+from api_support import api_settings, assert_problem, build_tiny_model, client_for
+from fastapi import FastAPI
+
+from service.main import create_app
+
+pytestmark = pytest.mark.anyio
+
+FIXTURES = Path(__file__).resolve().parents[2].parent / "shared" / "fixtures"
+GODOT_L = FIXTURES / "rigs" / "godot-xr-hand" / "hand_l.gltf"
+TARGET_L = FIXTURES / "rigs" / "webxr-generic-hand" / "left.glb"
+SUPERHERO = FIXTURES / "rigs" / "quaternius-superhero-male" / "Superhero_Male_FullBody.glb"
+
+
+def read(path: Path) -> bytes:
+    return path.read_bytes()
+
+
+def godot_clip(frames: int = 6) -> dict[str, object]:
+    """Interpolates nothing: holds 'Default pose' then 'Pinch Tight' (real poses, node-local xyzw)."""
+    poses = json.loads(read(FIXTURES / "motions" / "godot-xr-hand-poses" / "poses.json"))["poses"]["left"]
+    a, b = poses["Default pose"], poses["Pinch Tight"]
+    names = sorted(set(a) & set(b))
+    return {
+        "fps": 30,
+        "rotations": {n: [a[n]] * (frames // 2) + [b[n]] * (frames - frames // 2) for n in names},
+    }
+
+
+async def _register(client: httpx.AsyncClient, path: Path) -> str:
+    response = await client.post("/v1/rigs", files={"file": (path.name, read(path))})
+    assert response.status_code in (200, 201), response.text
+    return str(response.json()["id"])
+
+
+def _glb_json(data: bytes) -> dict[str, object]:
+    magic, version, _ = struct.unpack_from("<4sII", data, 0)
+    assert magic == b"glTF" and version == 2
+    length, kind = struct.unpack_from("<I4s", data, 12)
+    assert kind == b"JSON"
+    result: dict[str, object] = json.loads(data[20 : 20 + length])
+    return result
+
+
+@pytest.mark.parametrize("mode", ["copy", "tbs_copy", "asrn"])
+async def test_retarget_json_and_glb(alice: httpx.AsyncClient, mode: str) -> None:
+    source, target = await _register(alice, GODOT_L), await _register(alice, TARGET_L)
+    body = {"source_rig": source, "target_rig": target, "motion": godot_clip(), "mode": mode}
+    response = await alice.post("/v1/retarget", json=body)
+    assert response.status_code == 200, response.text
+    result = response.json()
+    assert (result["mode"], result["fps"], result["frames"]) == (mode, 30, 6)
+    assert len(result["rotations"]) == 15
+    assert all(len(track) == 6 and all(len(q) == 4 for q in track) for track in result["rotations"].values())
+    assert result["translations"], "the WebXR hand is flat: its joints need translations"
+    assert all(
+        len(track) == 6 and all(len(p) == 3 for p in track) for track in result["translations"].values()
+    )
+    assert set(result["scores"]) == {"left"}
+    assert set(result["scores"]["left"]) == {
+        "s_palm",
+        "s_finger",
+        "s_finger_offdiag",
+        "contact_precision",
+        "contact_recall",
+    }
+
+    glb = await alice.post("/v1/retarget", json=body, headers={"Accept": "model/gltf-binary"})
+    assert glb.status_code == 200, glb.text
+    assert glb.headers["content-type"] == "model/gltf-binary"
+    doc = _glb_json(glb.content)
+    animations = doc["animations"]
+    assert isinstance(animations, list) and len(animations) == 1
+
+
+async def test_full_body_rig_and_explicit_hands(alice: httpx.AsyncClient) -> None:
+    source, target = await _register(alice, GODOT_L), await _register(alice, SUPERHERO)
+    body = {"source_rig": source, "target_rig": target, "motion": godot_clip(2), "mode": "tbs_copy"}
+    result = (await alice.post("/v1/retarget", json=body)).json()
+    assert set(result["scores"]) == {"left"} and len(result["rotations"]) == 15
+    mirrored = await alice.post("/v1/retarget", json={**body, "hands": {"left": "right"}})
+    assert mirrored.status_code == 200, mirrored.text
+    assert set(mirrored.json()["scores"]) == {"right"} and mirrored.json()["warnings"]
+    missing = await alice.post("/v1/retarget", json={**body, "hands": {"right": "right"}})
+    assert_problem(missing, 422)
+    unknown = await alice.post(
+        "/v1/retarget", json={**body, "motion": {"fps": 30, "rotations": {"No_Such_Bone": [[0, 0, 0, 1]]}}}
+    )
+    assert "No_Such_Bone" in str(assert_problem(unknown, 422)["detail"])
+
+
+async def test_animation_stored_in_the_source_file(alice: httpx.AsyncClient) -> None:
+    """A GLB the service wrote (godot hand + the clip as an animation) is a source with {"animation": ...}."""
+    godot = await _register(alice, GODOT_L)
+    body = {"source_rig": godot, "target_rig": godot, "motion": godot_clip(), "mode": "copy"}
+    animated = await alice.post("/v1/retarget", json=body, headers={"Accept": "model/gltf-binary"})
+    assert animated.status_code == 200
+    upload = await alice.post("/v1/rigs", files={"file": ("animated.glb", animated.content)})
+    assert upload.status_code == 201, upload.text
+    source = upload.json()["id"]
+    target = await _register(alice, TARGET_L)
+    for selector in (0, "s2h"):
+        request = {
+            "source_rig": source,
+            "target_rig": target,
+            "motion": {"animation": selector},
+            "mode": "copy",
+        }
+        response = await alice.post("/v1/retarget", json=request)
+        assert response.status_code == 200, response.text
+        assert response.json()["frames"] == 6 and response.json()["fps"] == 30
+    missing = {"source_rig": source, "target_rig": target, "motion": {"animation": "nope"}}
+    assert_problem(await alice.post("/v1/retarget", json=missing), 404)
+    assert_problem(await alice.post("/v1/retarget", json={**missing, "motion": {"animation": 5}}), 404)
+
+
+async def test_job_to_completion(alice: httpx.AsyncClient, bob: httpx.AsyncClient) -> None:
+    source, target = await _register(alice, GODOT_L), await _register(alice, TARGET_L)
+    body = {"source_rig": source, "target_rig": target, "motion": godot_clip(60), "mode": "asrn"}
+    assert_problem(await alice.post("/v1/retarget", json=body), 413)  # over the sync limit of the test app
+    created = await alice.post("/v1/jobs", json=body)
+    assert created.status_code == 202, created.text
+    assert (
+        created.headers["location"] == f"/v1/jobs/{created.json()['id']}" and created.headers["retry-after"]
+    )
+    url = created.headers["location"]
+    assert_problem(await bob.get(url), 404)
+    for _ in range(600):
+        job = (await alice.get(url)).json()
+        if job["status"] in ("succeeded", "failed"):
+            break
+        assert_problem(await alice.get(f"{url}/result"), 409)
+        await asyncio.sleep(0.1)
+    assert job["status"] == "succeeded", job
+    assert job["frames"] == 60 and job["result"] == f"{url}/result"
+    result = await alice.get(f"{url}/result")
+    assert result.status_code == 200 and result.json()["frames"] == 60
+    glb = await alice.get(f"{url}/result", headers={"Accept": "model/gltf-binary"})
+    assert glb.status_code == 200 and glb.content[:4] == b"glTF"
+    assert_problem(await alice.get(f"{url}/result", headers={"Accept": "image/png"}), 406)
+    assert_problem(await bob.get(f"{url}/result"), 404)
+
+
+async def test_failed_job_reports_its_problem(alice: httpx.AsyncClient) -> None:
+    source = await _register(alice, GODOT_L)
+    body = {
+        "source_rig": source,
+        "target_rig": source,
+        "motion": {"fps": 30, "rotations": {"Nope": [[0, 0, 0, 1]]}},
+    }
+    created = await alice.post("/v1/jobs", json=body)
+    url = created.headers["location"]
+    for _ in range(600):
+        job = (await alice.get(url)).json()
+        if job["status"] in ("succeeded", "failed"):
+            break
+        await asyncio.sleep(0.1)
+    assert job["status"] == "failed" and job["error"]["status"] == 422 and "Nope" in job["error"]["detail"]
+    assert_problem(await alice.get(f"{url}/result"), 409)
+
+
+async def test_overload_is_503_with_retry_after(tmp_path: Path, tiny_model: Path) -> None:
+    app: FastAPI = create_app(api_settings(tmp_path, tiny_model, queue_size=0))
+    async with app.router.lifespan_context(app), client_for(app) as client:
+        data = read(FIXTURES / "rigs" / "rocketbox-male-adult-01" / "Male_Adult_01.fbx")
+
+        async def upload() -> httpx.Response:
+            return await client.post(
+                "/v1/rigs", content=data, headers={"Content-Type": "application/octet-stream"}
+            )
+
+        responses = await asyncio.gather(*(upload() for _ in range(6)))
+        codes = sorted(r.status_code for r in responses)
+        assert 201 in codes and 503 in codes, codes
+        for response in responses:
+            if response.status_code == 503:
+                assert_problem(response, 503, slug="overloaded")
+                assert int(response.headers["retry-after"]) >= 1
+        assert (await upload()).status_code == 200  # recovered
+        metrics = (await client.get("/metrics")).text
+        assert 's2h_http_requests_total{method="POST",route="/v1/rigs",status="503"}' in metrics
+
+
+async def test_model_missing_means_not_ready_and_asrn_503(tmp_path: Path) -> None:
+    model_dir = tmp_path / "model"
+    build_tiny_model(model_dir)
+    (model_dir / "manifest.json").unlink()
+    app = create_app(api_settings(tmp_path / "data", model_dir / "asrn.onnx"))
+    async with app.router.lifespan_context(app), client_for(app) as client:
+        ready = await client.get("/readyz")
+        assert ready.status_code == 503 and ready.json()["checks"]["model"] is False
+        source = await _register(client, GODOT_L)
+        body = {"source_rig": source, "target_rig": source, "motion": godot_clip(2)}
+        assert_problem(await client.post("/v1/retarget", json=body), 503, slug="model-unavailable")
+        assert (await client.post("/v1/retarget", json={**body, "mode": "copy"})).status_code == 200
