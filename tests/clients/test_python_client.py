@@ -182,6 +182,16 @@ def test_retarget_pose_left_to_right_json(alice: S2HClient, rigs: dict[str, Rig]
     assert_unit_quats(result)
 
 
+def test_retarget_onto_a_flat_webxr_hand_carries_translations(alice: S2HClient, rigs: dict[str, Rig]) -> None:
+    target = alice.register_rig(WEBXR / "right.glb")
+    result = alice.retarget(rigs["godot_l"], target, left_pose("Pinch Tight"), mode="tbs_copy")
+    assert set(result.rotations) == finger_nodes(target, "right")
+    assert result.translations, "WebXR joints are not parented along the finger: positions come too"
+    for node, track in result.translations.items():
+        assert len(track) == result.frames and all(len(p) == 3 for p in track), node
+    assert_unit_quats(result)
+
+
 def test_retarget_clip_as_glb(alice: S2HClient, rigs: dict[str, Rig]) -> None:
     glb = alice.retarget(rigs["godot_l"], rigs["godot_r"], left_clip(12), mode="copy", accept="glb")
     assert isinstance(glb, bytes) and glb[:4] == b"glTF"

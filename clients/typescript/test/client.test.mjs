@@ -92,6 +92,15 @@ describe("S2HClient against a real server", () => {
     });
   }
 
+  test("a flat WebXR target hand gets translations too", async () => {
+    const webxr = await alice.registerRig(await readFile(join(FIXTURES, "rigs", "webxr-generic-hand", "right.glb")), { filename: "right.glb" });
+    const result = await alice.retarget(source, webxr, leftPose("Pinch Tight"), { mode: "tbs_copy" });
+    assert.deepEqual(new Set(Object.keys(result.rotations)), fingerNodes(webxr, "right"));
+    assert.ok(result.translations && Object.keys(result.translations).length > 0, "positions for flat hands");
+    for (const track of Object.values(result.translations)) assert.ok(track.every((p) => p.length === 3));
+    assertUnitQuats(result);
+  });
+
   test("retargets a clip as GLB", async () => {
     const glb = await alice.retarget(source.id, target.id, leftClip(6), { mode: "copy", accept: "glb" });
     assert.ok(glb instanceof Uint8Array);
