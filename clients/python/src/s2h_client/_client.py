@@ -66,7 +66,8 @@ class S2HClient(_Base):
     ``http`` injects a configured ``httpx.Client`` (its ``base_url`` points at the service; e.g. FastAPI's
     ``TestClient(app)``); the client then does not close it. ``transport`` injects an httpx transport into
     the client built here (``base_url``, ``timeout`` apply). ``retry`` is a :class:`Retry`, a number of
-    retries, or ``None``; only idempotent calls are retried (see :class:`Retry`).
+    retries (``0``: never retry) or ``None`` (the default ``Retry()``); only idempotent calls are retried
+    (see :class:`Retry`).
     """
 
     def __init__(
