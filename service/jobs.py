@@ -62,6 +62,7 @@ async def task_payload(
         "motion": motion,
         "mode": request.get("mode", "asrn"),
         "hands": request.get("hands"),
+        "frame_policy": request.get("frame_policy", "native"),
         "outputs": outputs,
         "max_frames": max_frames,
     }

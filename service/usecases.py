@@ -178,7 +178,8 @@ def retarget(state: WorkerState, request: dict[str, Any]) -> dict[str, Any]:
 
         {"source": {"key": [id, etag], "record": {...}, "file": bytes | None, "filename": str | None},
          "target": {... same ...}, "motion": {...wire motion...}, "mode": str, "hands": {...} | None,
-         "outputs": ["json"] | ["glb"] | ["json", "glb"], "max_frames": int}
+         "frame_policy": "native" | "resample", "outputs": ["json"] | ["glb"] | ["json", "glb"],
+         "max_frames": int}
 
     Returns ``{"frames": T, "json": bytes | None, "glb": bytes | None, "glb_warnings": [...],
     "glb_error": problem | None}``.
@@ -205,7 +206,15 @@ def retarget(state: WorkerState, request: dict[str, Any]) -> dict[str, Any]:
         )
     src = state.rig(tuple(source["key"]), source["record"])
     dst = state.rig(tuple(target["key"]), target["record"])
-    result = run_retarget(src, dst, motion, mode=mode, hands=request.get("hands"), model=state.model)
+    result = run_retarget(
+        src,
+        dst,
+        motion,
+        mode=mode,
+        hands=request.get("hands"),
+        model=state.model,
+        frame_policy=request.get("frame_policy", "native"),
+    )
     out: dict[str, Any] = {"frames": int(result.frames), "json": None, "glb": None, "glb_warnings": []}
     outputs = request["outputs"]
     if "glb" in outputs:

@@ -187,6 +187,11 @@ class RetargetRequest(BaseModel):
         description="asrn: the network (semantics-preserving); tbs_copy: copy twist-bend-splay angles; "
         "copy: copy hand-local rotations",
     )
+    frame_policy: Literal["native", "resample"] = Field(
+        default="native",
+        description="mode asrn only: run the network on the clip's own frames (native), or resample to the "
+        "network's 5 fps training rate and slerp back (resample); the result always has the request's frames",
+    )
     hands: dict[Side, Side] | None = Field(
         default=None,
         description="source side → target side; default: same side where both rigs have it, a one-hand rig "

@@ -203,3 +203,28 @@ async def test_model_missing_means_not_ready_and_asrn_503(tmp_path: Path) -> Non
         body = {"source_rig": source, "target_rig": source, "motion": godot_clip(2)}
         assert_problem(await client.post("/v1/retarget", json=body), 503, slug="model-unavailable")
         assert (await client.post("/v1/retarget", json={**body, "mode": "copy"})).status_code == 200
+
+
+async def test_frame_policy_keeps_the_request_frames(alice: httpx.AsyncClient) -> None:
+    source, target = await _register(alice, GODOT_L), await _register(alice, TARGET_L)
+    body = {"source_rig": source, "target_rig": target, "motion": godot_clip(30), "frame_policy": "resample"}
+    response = await alice.post("/v1/retarget", json=body)
+    assert response.status_code == 200, response.text
+    assert response.json()["frames"] == 30
+    assert_problem(await alice.post("/v1/retarget", json={**body, "frame_policy": "fast"}), 422)
+
+
+async def test_task_timeout_is_504_and_the_worker_comes_back(tmp_path: Path, tiny_model: Path) -> None:
+    app = create_app(api_settings(tmp_path, tiny_model, request_timeout_s=0.01))
+    async with app.router.lifespan_context(app), client_for(app) as client:
+        data = read(FIXTURES / "rigs" / "rocketbox-male-adult-01" / "Male_Adult_01.fbx")
+        response = await client.post(
+            "/v1/rigs", content=data, headers={"Content-Type": "application/octet-stream"}
+        )
+        assert_problem(response, 504, slug="timeout")
+        for _ in range(600):
+            if (await client.get("/readyz")).status_code == 200:
+                break
+            await asyncio.sleep(0.1)
+        assert (await client.get("/readyz")).status_code == 200
+        assert app.state.pool.restarts == 1
