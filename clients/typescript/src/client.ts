@@ -1,6 +1,6 @@
 /** `S2HClient`: the s2h HTTP contract as typed, promise-returning methods over `fetch`. */
 import { JobFailed, JobTimeout, errorFromResponse, parseRetryAfter } from "./errors.js";
-import type { Job, Mode, Motion, RetargetResult, Rig, RigOverrides, Side } from "./types.js";
+import type { FramePolicy, Job, Mode, Motion, RetargetResult, Rig, RigOverrides, Side } from "./types.js";
 
 /** Options of {@link S2HClient}; every field has a default in {@link S2H_CLIENT_DEFAULTS}. */
 export interface S2HClientOptions {
@@ -44,6 +44,11 @@ export interface RetargetOptions {
   mode?: Mode;
   /** source side → target side (default: the service's mapping). */
   hands?: Partial<Record<Side, Side>>;
+  /**
+   * Mode asrn only: `"native"` runs the network on the clip's own frames, `"resample"` at its 5 fps training
+   * rate and slerps back (default: the service's).
+   */
+  framePolicy?: FramePolicy;
 }
 
 export interface WaitJobOptions {
@@ -291,6 +296,7 @@ function retargetBody(sourceRig: RigRef, targetRig: RigRef, motion: Motion, opti
     mode: options.mode ?? "asrn",
   };
   if (options.hands !== undefined) body["hands"] = options.hands;
+  if (options.framePolicy !== undefined) body["frame_policy"] = options.framePolicy;
   return body;
 }
 

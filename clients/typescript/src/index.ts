@@ -23,6 +23,7 @@ export {
 export { motionFromPose, motionFromPoses } from "./types.js";
 export type {
   Finger,
+  FramePolicy,
   Hand,
   Job,
   JobStatus,

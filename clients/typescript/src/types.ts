@@ -20,6 +20,8 @@ export type Mat3 = [Vec3, Vec3, Vec3];
 export type Side = "left" | "right";
 export type Finger = "thumb" | "index" | "middle" | "ring" | "pinky";
 export type Mode = Schemas["RetargetRequest"]["mode"] & string;
+/** How mode asrn handles the frame rate: the clip's own frames, or resampled to the 5 fps training rate. */
+export type FramePolicy = "native" | "resample";
 export type JobStatus = Schemas["Job"]["status"];
 /** An RFC 9457 problem body; extension members may follow. */
 export type Problem = Schemas["Problem"];

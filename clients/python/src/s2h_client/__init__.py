@@ -22,6 +22,7 @@ from s2h_client._errors import (
 from s2h_client._models import (
     Finger,
     FingerOverride,
+    FramePolicy,
     Hand,
     Hands,
     Job,
@@ -48,6 +49,7 @@ __all__ = [
     "Conflict",
     "Finger",
     "FingerOverride",
+    "FramePolicy",
     "Hand",
     "Hands",
     "Job",

@@ -18,6 +18,7 @@ from pydantic import BaseModel
 
 from s2h_client._models import (
     FingerOverride,
+    FramePolicy,
     Job,
     Mode,
     Motion,
@@ -138,6 +139,7 @@ def retarget_body(
     motion: Motion | Mapping[str, Any],
     mode: Mode,
     hands: Mapping[Side, Side] | None,
+    frame_policy: FramePolicy | None = None,
 ) -> dict[str, Any]:
     body: dict[str, Any] = {
         "source_rig": source_rig.id if isinstance(source_rig, Rig) else source_rig,
@@ -147,6 +149,8 @@ def retarget_body(
     }
     if hands is not None:
         body["hands"] = dict(hands)
+    if frame_policy is not None:
+        body["frame_policy"] = frame_policy
     return body
 
 

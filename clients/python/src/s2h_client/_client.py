@@ -14,7 +14,7 @@ from s2h_client import _calls
 from s2h_client._calls import Accept, Call, FileSource, JobRef, RigRef
 from s2h_client._config import DEFAULT_BASE_URL, DEFAULT_TIMEOUT, Retry
 from s2h_client._errors import JobFailed, JobTimeout, error_from_response, parse_retry_after
-from s2h_client._models import FingerOverride, Job, Mode, Motion, RetargetResult, Rig, Side
+from s2h_client._models import FingerOverride, FramePolicy, Job, Mode, Motion, RetargetResult, Rig, Side
 from s2h_client._version import __version__
 
 __all__ = ["AsyncS2HClient", "S2HClient"]
@@ -161,6 +161,7 @@ class S2HClient(_Base):
         *,
         mode: Mode = ...,
         hands: Mapping[Side, Side] | None = ...,
+        frame_policy: FramePolicy | None = ...,
         accept: Literal["json"] = ...,
     ) -> RetargetResult: ...
     @overload
@@ -172,6 +173,7 @@ class S2HClient(_Base):
         *,
         mode: Mode = ...,
         hands: Mapping[Side, Side] | None = ...,
+        frame_policy: FramePolicy | None = ...,
         accept: Literal["glb"],
     ) -> bytes: ...
     def retarget(
@@ -182,14 +184,17 @@ class S2HClient(_Base):
         *,
         mode: Mode = "asrn",
         hands: Mapping[Side, Side] | None = None,
+        frame_policy: FramePolicy | None = None,
         accept: Accept = "json",
     ) -> RetargetResult | bytes:
         """Retarget a clip synchronously: a :class:`RetargetResult` (``accept="json"``) or GLB bytes.
 
-        ``hands`` maps source side → target side (default: the service's). Not retried. Clips longer than
+        ``hands`` maps source side → target side (default: the service's). ``frame_policy`` (mode asrn):
+        ``"native"`` runs the network on the clip's frames, ``"resample"`` at its 5 fps training rate and
+        slerps back (default: the service's). Not retried. Clips longer than
         the service's synchronous limit raise :class:`PayloadTooLarge`: use :meth:`submit_job`.
         """
-        body = _calls.retarget_body(source_rig, target_rig, motion, mode, hands)
+        body = _calls.retarget_body(source_rig, target_rig, motion, mode, hands, frame_policy)
         return _calls.result(self._send(_calls.retarget(body, accept)), accept)
 
     # -- jobs ----------------------------------------------------------------------------------------------
@@ -201,9 +206,10 @@ class S2HClient(_Base):
         *,
         mode: Mode = "asrn",
         hands: Mapping[Side, Side] | None = None,
+        frame_policy: FramePolicy | None = None,
     ) -> Job:
         """Start an asynchronous retarget (same arguments as :meth:`retarget`). Not retried."""
-        body = _calls.retarget_body(source_rig, target_rig, motion, mode, hands)
+        body = _calls.retarget_body(source_rig, target_rig, motion, mode, hands, frame_policy)
         return _calls.job(self._send(_calls.submit_job(body)))
 
     def get_job(self, job: JobRef) -> Job:
@@ -326,6 +332,7 @@ class AsyncS2HClient(_Base):
         *,
         mode: Mode = ...,
         hands: Mapping[Side, Side] | None = ...,
+        frame_policy: FramePolicy | None = ...,
         accept: Literal["json"] = ...,
     ) -> RetargetResult: ...
     @overload
@@ -337,6 +344,7 @@ class AsyncS2HClient(_Base):
         *,
         mode: Mode = ...,
         hands: Mapping[Side, Side] | None = ...,
+        frame_policy: FramePolicy | None = ...,
         accept: Literal["glb"],
     ) -> bytes: ...
     async def retarget(
@@ -347,9 +355,10 @@ class AsyncS2HClient(_Base):
         *,
         mode: Mode = "asrn",
         hands: Mapping[Side, Side] | None = None,
+        frame_policy: FramePolicy | None = None,
         accept: Accept = "json",
     ) -> RetargetResult | bytes:
-        body = _calls.retarget_body(source_rig, target_rig, motion, mode, hands)
+        body = _calls.retarget_body(source_rig, target_rig, motion, mode, hands, frame_policy)
         return _calls.result(await self._send(_calls.retarget(body, accept)), accept)
 
     # -- jobs ----------------------------------------------------------------------------------------------
@@ -361,8 +370,9 @@ class AsyncS2HClient(_Base):
         *,
         mode: Mode = "asrn",
         hands: Mapping[Side, Side] | None = None,
+        frame_policy: FramePolicy | None = None,
     ) -> Job:
-        body = _calls.retarget_body(source_rig, target_rig, motion, mode, hands)
+        body = _calls.retarget_body(source_rig, target_rig, motion, mode, hands, frame_policy)
         return _calls.job(await self._send(_calls.submit_job(body)))
 
     async def get_job(self, job: JobRef) -> Job:

@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field
 __all__ = [
     "Finger",
     "FingerOverride",
+    "FramePolicy",
     "Hand",
     "Hands",
     "Job",
@@ -46,6 +47,8 @@ Mat3: TypeAlias = tuple[Vec3, Vec3, Vec3]
 Side: TypeAlias = Literal["left", "right"]
 Finger: TypeAlias = Literal["thumb", "index", "middle", "ring", "pinky"]
 Mode: TypeAlias = Literal["asrn", "tbs_copy", "copy"]
+#: How mode asrn handles the frame rate: the clip's own frames, or resampled to the 5 fps training rate.
+FramePolicy: TypeAlias = Literal["native", "resample"]
 JobStatus: TypeAlias = Literal["queued", "running", "succeeded", "failed"]
 
 
