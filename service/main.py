@@ -7,6 +7,7 @@ the job runner; everything lives on ``app.state`` and is reached through :mod:`s
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from typing import Any
@@ -48,6 +49,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        cores = os.cpu_count() or 1
+        if settings.workers * settings.intra_op_threads > cores:
+            log.warning(
+                "S2H_WORKERS x S2H_INTRA_OP_THREADS = %d exceeds the %d CPU cores: expect oversubscription",
+                settings.workers * settings.intra_op_threads,
+                cores,
+            )
         store = await run_in_threadpool(SQLiteStore, settings.data_dir)
         pool = WorkerPool(
             settings.workers,

@@ -117,3 +117,22 @@ async def test_upload_size_limit_by_header_and_while_streaming(alice: httpx.Asyn
         "/v1/retarget", content=chunks(), headers={"Content-Type": "application/json"}
     )
     assert_problem(response, 413)
+
+
+async def test_unexpected_errors_are_bare_500s() -> None:
+    """An injected failure (dependency override) answers a 500 problem that names no path or exception."""
+    from service.api.deps import get_store
+    from service.main import create_app
+    from service.settings import Settings
+
+    def broken_store() -> None:
+        raise RuntimeError("/var/secret/s2h.sqlite3 exploded at service/store/sqlite.py:42")
+
+    app = create_app(Settings(api_keys=""))
+    app.dependency_overrides[get_store] = broken_store
+    transport = httpx.ASGITransport(app=app, raise_app_exceptions=False)
+    async with httpx.AsyncClient(transport=transport, base_url="http://test") as client:
+        response = await client.get("/v1/rigs")
+    problem = assert_problem(response, 500, slug="internal")
+    assert "exploded" not in response.text and "RuntimeError" not in response.text
+    assert problem["instance"] == "/v1/rigs"
