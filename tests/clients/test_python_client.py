@@ -192,6 +192,13 @@ def test_retarget_onto_a_flat_webxr_hand_carries_translations(alice: S2HClient, 
     assert_unit_quats(result)
 
 
+@pytest.mark.parametrize("frame_policy", ["native", "resample"])
+def test_asrn_frame_policy(alice: S2HClient, rigs: dict[str, Rig], frame_policy: str) -> None:
+    clip = left_clip(8)
+    result = alice.retarget(rigs["godot_l"], rigs["godot_r"], clip, frame_policy=frame_policy)  # type: ignore[arg-type]
+    assert result.mode == "asrn" and result.frames == 8
+
+
 def test_retarget_clip_as_glb(alice: S2HClient, rigs: dict[str, Rig]) -> None:
     glb = alice.retarget(rigs["godot_l"], rigs["godot_r"], left_clip(12), mode="copy", accept="glb")
     assert isinstance(glb, bytes) and glb[:4] == b"glTF"

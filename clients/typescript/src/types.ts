@@ -21,7 +21,7 @@ export type Side = "left" | "right";
 export type Finger = "thumb" | "index" | "middle" | "ring" | "pinky";
 export type Mode = Schemas["RetargetRequest"]["mode"] & string;
 /** How mode asrn handles the frame rate: the clip's own frames, or resampled to the 5 fps training rate. */
-export type FramePolicy = "native" | "resample";
+export type FramePolicy = NonNullable<Schemas["RetargetRequest"]["frame_policy"]>;
 export type JobStatus = Schemas["Job"]["status"];
 /** An RFC 9457 problem body; extension members may follow. */
 export type Problem = Schemas["Problem"];

@@ -101,6 +101,13 @@ describe("S2HClient against a real server", () => {
     assertUnitQuats(result);
   });
 
+  test("asrn takes a frame policy", async () => {
+    for (const framePolicy of ["native", "resample"]) {
+      const result = await alice.retarget(source, target, leftClip(8), { mode: "asrn", framePolicy });
+      assert.equal(result.frames, 8, `${framePolicy}: the result has the request's frames`);
+    }
+  });
+
   test("retargets a clip as GLB", async () => {
     const glb = await alice.retarget(source.id, target.id, leftClip(6), { mode: "copy", accept: "glb" });
     assert.ok(glb instanceof Uint8Array);

@@ -3,6 +3,7 @@ import {
   S2HClient,
   S2H_CLIENT_DEFAULTS,
   motionFromPose,
+  type FramePolicy,
   type Hand,
   type Quat,
   type RetargetResult,
@@ -26,6 +27,7 @@ const rigAsGenerated = (r: Rig): Schemas["Rig"] => r;
 check<Equal<keyof Hand, keyof Schemas["Hand"]>>();
 check<Equal<keyof Rig, keyof Schemas["Rig"]>>();
 check<Equal<keyof RetargetResult, keyof Schemas["RetargetResponse"]>>();
+check<Equal<FramePolicy, "native" | "resample">>();
 
 // Overloads: JSON gives a result, GLB gives bytes.
 async function overloads(client: S2HClient): Promise<void> {

@@ -383,6 +383,13 @@ export type components = {
          */
         RetargetRequest: {
             /**
+             * Frame Policy
+             * @description mode asrn only: run the network on the clip's own frames (native), or resample to the network's 5 fps training rate and slerp back (resample); the result always has the request's frames
+             * @default native
+             * @enum {string}
+             */
+            frame_policy: "native" | "resample";
+            /**
              * Hands
              * @description source side → target side; default: same side where both rigs have it, a one-hand rig maps to the other rig's single hand (mirrored when the sides differ)
              */
