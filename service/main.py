@@ -67,8 +67,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         pool.start()
         app.state.store = store
         app.state.pool = pool
-        metrics.workers.set(settings.workers)
-        metrics.bind_pool(lambda: pool.queue_depth, lambda: pool.busy, lambda: pool.restarts)
+        metrics.bind_pool(pool)
         runner = JobRunner(store, pool, settings)
         app.state.jobs = runner
         readiness: dict[str, Callable[[], bool]] = {

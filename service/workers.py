@@ -134,6 +134,7 @@ class _Task:
     dotted: str
     args: tuple[Any, ...]
     timeout_s: float
+    queued_at: float = 0.0
 
 
 @dataclass
@@ -174,6 +175,9 @@ class WorkerPool:
         self.worker_info: dict[str, Any] = {}
         self.init_error: dict[str, Any] | None = None
         self.on_restart: Callable[[], None] | None = None
+        #: called from the slot threads as ``on_task_done(task, seconds)`` (seconds include queueing)
+        self.on_task_done: Callable[[str, float], None] | None = None
+        self.on_overload: Callable[[], None] | None = None
 
     # -- lifecycle --------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -243,9 +247,11 @@ class WorkerPool:
                 full = False
                 self._outstanding += 1
         if full:
+            if self.on_overload is not None:
+                self.on_overload()
             raise Overloaded(retry_after=self.retry_after_s())
         future: concurrent.futures.Future[Any] = concurrent.futures.Future()
-        self._queue.put(_Task(future, dotted, args, timeout_s or self.default_timeout_s))
+        self._queue.put(_Task(future, dotted, args, timeout_s or self.default_timeout_s, time.monotonic()))
         return future
 
     async def run(self, dotted: str, *args: Any, timeout_s: float | None = None) -> Any:
@@ -336,6 +342,11 @@ class WorkerPool:
             finally:
                 elapsed = time.monotonic() - started
                 self._avg_task_s = 0.8 * self._avg_task_s + 0.2 * elapsed
+                if self.on_task_done is not None:
+                    try:
+                        self.on_task_done(task.dotted.rpartition(":")[2], time.monotonic() - task.queued_at)
+                    except Exception:  # a metrics hook never breaks the pool
+                        log.exception("on_task_done hook failed")
                 with self._lock:
                     self._running -= 1
                     self._outstanding -= 1

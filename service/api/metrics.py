@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
+
+from service.workers import WorkerPool
 
 LATENCY_BUCKETS = (0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 120.0)
 
@@ -40,11 +40,12 @@ class Metrics:
         self.restarts = Gauge(
             "s2h_pool_worker_restarts", "workers replaced after dying", registry=self.registry
         )
-        self.jobs = Gauge("s2h_jobs_active", "jobs queued or running", registry=self.registry)
 
-    def bind_pool(
-        self, queue_depth: Callable[[], float], busy: Callable[[], float], restarts: Callable[[], float]
-    ) -> None:
-        self.queue_depth.set_function(queue_depth)
-        self.busy.set_function(busy)
-        self.restarts.set_function(restarts)
+    def bind_pool(self, pool: WorkerPool) -> None:
+        """Gauges read the pool live; task latency and refusals are pushed by the pool's hooks."""
+        self.workers.set(pool.size)
+        self.queue_depth.set_function(lambda: pool.queue_depth)
+        self.busy.set_function(lambda: pool.busy)
+        self.restarts.set_function(lambda: pool.restarts)
+        pool.on_task_done = lambda task, seconds: self.task_latency.labels(task).observe(seconds)
+        pool.on_overload = self.overloaded.inc

@@ -189,6 +189,9 @@ async def test_overload_is_503_with_retry_after(tmp_path: Path, tiny_model: Path
         assert (await upload()).status_code == 200  # recovered
         metrics = (await client.get("/metrics")).text
         assert 's2h_http_requests_total{method="POST",route="/v1/rigs",status="503"}' in metrics
+        assert 's2h_task_duration_seconds_count{task="register"}' in metrics
+        overloaded = next(line for line in metrics.splitlines() if line.startswith("s2h_overloaded_total"))
+        assert float(overloaded.split()[-1]) >= 1
 
 
 async def test_model_missing_means_not_ready_and_asrn_503(tmp_path: Path) -> None:
