@@ -12,6 +12,7 @@ import pytest
 from api_support import api_settings, assert_problem, build_tiny_model, client_for
 from fastapi import FastAPI
 
+from service.api.schemas import Job, RetargetResponse
 from service.main import create_app
 
 pytestmark = pytest.mark.anyio
@@ -59,6 +60,7 @@ async def test_retarget_json_and_glb(alice: httpx.AsyncClient, mode: str) -> Non
     response = await alice.post("/v1/retarget", json=body)
     assert response.status_code == 200, response.text
     result = response.json()
+    RetargetResponse.model_validate(result)  # the body matches the published schema
     assert (result["mode"], result["fps"], result["frames"]) == (mode, 30, 6)
     assert len(result["rotations"]) == 15
     assert all(len(track) == 6 and all(len(q) == 4 for q in track) for track in result["rotations"].values())
@@ -143,6 +145,7 @@ async def test_job_to_completion(alice: httpx.AsyncClient, bob: httpx.AsyncClien
         await asyncio.sleep(0.1)
     assert job["status"] == "succeeded", job
     assert job["frames"] == 60 and job["result"] == f"{url}/result"
+    Job.model_validate(job)
     result = await alice.get(f"{url}/result")
     assert result.status_code == 200 and result.json()["frames"] == 60
     glb = await alice.get(f"{url}/result", headers={"Accept": "model/gltf-binary"})

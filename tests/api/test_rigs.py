@@ -10,6 +10,8 @@ import pytest
 from api_support import KEYS, assert_problem, client_for
 from fastapi import FastAPI
 
+from service.api.schemas import Rig
+
 pytestmark = pytest.mark.anyio
 
 RIGS = Path(__file__).resolve().parents[2].parent / "shared" / "fixtures" / "rigs"
@@ -36,6 +38,7 @@ async def test_register_every_fixture_rig(alice: httpx.AsyncClient, path: Path) 
     assert first.headers["etag"].startswith('"')
     assert rig["format"] == FORMATS[path.suffix] and rig["name"] == path.stem
     assert set(rig) == {"id", "name", "format", "created_at", "hands", "warnings"}
+    Rig.model_validate(rig)  # the body matches the published schema
     hands = [h for h in rig["hands"].values() if h is not None]
     assert hands, rig["hands"]
     for hand in hands:
