@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
+import signal
 import struct
 from pathlib import Path
 
@@ -234,3 +236,40 @@ async def test_task_timeout_is_504_and_the_worker_comes_back(tmp_path: Path, tin
             await asyncio.sleep(0.1)
         assert (await client.get("/readyz")).status_code == 200
         assert app.state.pool.restarts == 1
+
+
+async def _wait_busy(app: FastAPI) -> int:
+    for _ in range(600):
+        if app.state.pool.busy:
+            await asyncio.sleep(0.3)  # well inside the task, which takes seconds
+            (pid,) = app.state.pool.pids()
+            return int(pid)
+        await asyncio.sleep(0.02)
+    raise AssertionError("the task never started")
+
+
+async def test_worker_killed_mid_request_fails_cleanly_then_jobs_retry(
+    tmp_path: Path, tiny_model: Path
+) -> None:
+    app = create_app(api_settings(tmp_path, tiny_model, sync_max_frames=10_000, max_upload_mb=32))
+    async with app.router.lifespan_context(app), client_for(app) as client:
+        source = await _register(client, GODOT_L)
+        body = {"source_rig": source, "target_rig": source, "motion": godot_clip(5000), "mode": "tbs_copy"}
+        request = asyncio.ensure_future(client.post("/v1/retarget", json=body))
+        os.kill(await _wait_busy(app), signal.SIGKILL)
+        response = await request
+        assert_problem(response, 503, slug="worker-crashed")
+        assert response.headers["retry-after"]
+        small = {**body, "motion": godot_clip(2)}
+        assert (await client.post("/v1/retarget", json=small)).status_code == 200  # a fresh worker serves
+
+        created = await client.post("/v1/jobs", json=body)
+        url = created.headers["location"]
+        os.kill(await _wait_busy(app), signal.SIGKILL)
+        for _ in range(1200):
+            job = (await client.get(url)).json()
+            if job["status"] in ("succeeded", "failed"):
+                break
+            await asyncio.sleep(0.1)
+        assert job["status"] == "succeeded", job  # retried once on a fresh worker
+        assert app.state.pool.restarts == 2
