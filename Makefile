@@ -36,7 +36,7 @@ openapi: $(STAMP) clients/typescript/node_modules/.s2h-installed ## regenerate t
 	$(BIN)/python -m service openapi --output clients/openapi.json
 	cd clients/typescript && npm run --silent generate
 
-test: $(TRAIN_STAMP) lint typecheck pytest client-ts ## install everything and run lint, type checks and the whole test suite
+test: $(TRAIN_STAMP) lint typecheck pytest client-ts test-preview ## install everything and run lint, type checks and the whole test suite
 
 lint: $(STAMP) ## ruff + import rules
 	$(BIN)/ruff check .

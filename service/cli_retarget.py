@@ -1,4 +1,4 @@
-"""``s2h retarget SOURCE_RIG TARGET_RIG (--motion clip.json | --animation NAME) -o out.glb|out.json``.
+"""``s2h retarget SOURCE_RIG TARGET_RIG (--motion CLIP.json [--pose NAME] | --animation NAME) -o OUT``.
 
 Offline by default: the two files are registered in process and the clip retargeted with the same code the
 service's workers run (:mod:`service.usecases`), the ASRN from ``models/asrn.onnx`` (or ``S2H_MODEL``).
@@ -57,10 +57,22 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "--animation", metavar="NAME", help="an animation stored in the source file (name, or index)"
     )
     p.add_argument(
+        "--pose",
+        metavar="[SIDE/]NAME",
+        help="with --motion naming a pose file (the godot-xr fixture poses.json): retarget that one pose",
+    )
+    p.add_argument(
         "-o", "--output", required=True, metavar="OUT", help="out.glb (target rig animated) or out.json"
     )
     p.add_argument("--format", choices=("glb", "json"), help="output format (default: from OUT's suffix)")
     p.add_argument("--mode", choices=MODES, default="asrn", help="default: asrn (the network)")
+    p.add_argument(
+        "--frame-policy",
+        choices=("native", "resample"),
+        default=None,
+        help="mode asrn: run the network on the clip's frames (native, the default) or resample to its "
+        "5 fps training rate and slerp back",
+    )
     p.add_argument(
         "--hands",
         metavar="SRC:DST",
@@ -115,6 +127,10 @@ def _motion(args: argparse.Namespace) -> dict[str, Any]:
         raise CliError(f"--motion {path}: not a JSON file ({exc})") from None
     if isinstance(raw, dict) and isinstance(raw.get("motion"), dict):
         raw = raw["motion"]  # a whole retarget request body is fine too
+    if isinstance(raw, dict) and isinstance(raw.get("poses"), dict):
+        raw = _pose(raw["poses"], args.pose, path)
+    elif args.pose:
+        raise CliError(f"--pose: {path} is not a pose file (no 'poses')")
     from pydantic import TypeAdapter, ValidationError
 
     from service.api.schemas import Motion
@@ -127,6 +143,20 @@ def _motion(args: argparse.Namespace) -> dict[str, Any]:
         raise CliError(f"--motion {path}: {where + ': ' if where else ''}{first['msg']}") from None
     dumped: dict[str, Any] = motion.model_dump(mode="json")
     return dumped
+
+
+def _pose(poses: dict[str, Any], wanted: str | None, path: Path) -> dict[str, Any]:
+    """One pose of a pose file (``{"poses": {side: {name: {node: [x, y, z, w]}}}}``, as the godot-xr fixture
+    poses) as a one-frame motion. ``wanted`` is ``NAME`` or ``SIDE/NAME``."""
+    names = [f"{side}/{name}" for side, group in poses.items() if isinstance(group, dict) for name in group]
+    if not wanted:
+        raise CliError(f"--motion {path} holds poses: pick one with --pose ({', '.join(names[:12])}, ...)")
+    side, _, name = wanted.rpartition("/")
+    for candidate in [side] if side else list(poses):
+        group = poses.get(candidate)
+        if isinstance(group, dict) and isinstance(group.get(name), dict):
+            return {"fps": 30, "rotations": {node: [q] for node, q in group[name].items()}}
+    raise CliError(f"--pose {wanted}: not in {path} (it has {', '.join(names[:12])}, ...)")
 
 
 def _read(path_text: str, what: str) -> tuple[bytes, str]:
@@ -254,6 +284,7 @@ def _offline(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, r
                 "motion": motion,
                 "mode": args.mode,
                 "hands": hands,
+                "frame_policy": args.frame_policy or "native",
                 "outputs": ["json", "glb"] if fmt == "glb" else ["json"],
                 "max_frames": settings.job_max_frames,
             }
@@ -313,6 +344,8 @@ def _remote(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, re
             }
             if hands:
                 body["hands"] = hands
+            if args.frame_policy:
+                body["frame_policy"] = args.frame_policy
             report.step(f"retargeting ({args.mode})")
             r = client.post("v1/retarget", json=body, headers={"Accept": accept})
             if r.status_code == 413 and _points_to_jobs(r):

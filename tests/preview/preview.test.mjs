@@ -140,3 +140,19 @@ test('the preview retargets a fixture pose in every mode and renders both rigs',
 
   assert.deepEqual(problems, [], problems.join('\n'));
 });
+
+test('a rejected upload shows the problem detail and leaves the page usable', { timeout: TIMEOUT }, async () => {
+  const junk = path.join(REPO, 'web/preview/public/License.md');
+  const before = problems.length;
+  await page.setInputFiles('#target-file', junk);
+  await waitState('error');
+  const status = await page.textContent('#status');
+  assert.match(status, /\S+: \S+/, `the status shows the problem: ${status}`);
+  assert.doesNotMatch(status, /Traceback|\.py\b/);
+  // the only complaints are the failed upload itself (Chromium logs the 4xx response as a console error)
+  const fresh = problems.slice(before);
+  assert.ok(fresh.length >= 1 && fresh.every((p) => /4\d\d/.test(p) && /v1\/rigs/.test(p) || /Failed to load resource/.test(p)), fresh.join('\n'));
+  problems.splice(before);
+  await page.click('#run');
+  await waitState('ready');
+});

@@ -46,7 +46,10 @@ function setState(state, message = '', isError = false) {
   const status = $('status');
   status.textContent = message;
   status.classList.toggle('error', isError);
-  $('run').disabled = state === 'busy';
+  const busy = state === 'busy';
+  $('run').disabled = busy;
+  for (const id of ['source-rig', 'target-rig', 'motion', 'source-file', 'target-file']) $(id).disabled = busy;
+  document.querySelectorAll('input[name="mode"]').forEach((r) => (r.disabled = busy));
 }
 
 function fail(err) {

@@ -2,13 +2,15 @@
 //
 // The service reports the paper's S_palm / S_finger per hand (`scores`), not per joint. For the colours the
 // page uses a rotation- and scale-invariant proxy of the same idea (the ASM compares where joints are
-// relative to each other): for joint j, the mean over the other joints k of
-// | |p_j - p_k| / size_source - |q_j - q_k| / size_result |, sizes = wrist to middle knuckle.
+// relative to each other, and weighs near pairs most): for joint j, the weighted mean over the other
+// joints k of | d_src(j,k) - d_dst(j,k) |, with d the joint distance over the hand size (wrist to middle
+// knuckle) and weight exp(-min(d_src, d_dst)^2 / 2 SIGMA^2), so that a lost or a new contact counts most.
 
 import * as THREE from 'three';
 import { FINGERS } from './view.js';
 
 export const ERROR_FULL_SCALE = 0.3; // a joint this far off (in hand sizes) is drawn fully red
+const SIGMA = 0.35; // hand sizes
 
 function size(p) {
   const w = p[0];
@@ -25,13 +27,17 @@ export function jointErrors(src, dst) {
   for (let j = 0; j < src.length; j += 1) {
     if (!src[j] || !dst[j]) continue;
     let total = 0;
-    let n = 0;
+    let weights = 0;
     for (let k = 0; k < src.length; k += 1) {
       if (k === j || !src[k] || !dst[k]) continue;
-      total += Math.abs(src[j].distanceTo(src[k]) / ss - dst[j].distanceTo(dst[k]) / sd);
-      n += 1;
+      const a = src[j].distanceTo(src[k]) / ss;
+      const b = dst[j].distanceTo(dst[k]) / sd;
+      const near = Math.min(a, b);
+      const w = Math.exp(-(near * near) / (2 * SIGMA * SIGMA));
+      total += w * Math.abs(a - b);
+      weights += w;
     }
-    out[j] = n ? total / n : null;
+    out[j] = weights > 0 ? total / weights : null;
   }
   return out;
 }
