@@ -2,7 +2,8 @@
 
 A job is a row in the store (queued → running → succeeded | failed), so jobs survive a restart: at start-up
 jobs left ``running`` go back to ``queued``. The runner claims the oldest queued job whenever a worker is
-free (at most ``pool.size`` jobs in flight, so synchronous requests keep a share of the queue), computes both
+free (at most ``pool.size - 1`` jobs in flight, at least one, so with two or more workers synchronous requests
+always keep a worker; with one worker a running job delays them), computes both
 representations (JSON and GLB) and stores them; a job refused by a full pool is retried, a job whose worker
 died is retried once, every other failure is stored as the job's problem body.
 """
@@ -106,7 +107,7 @@ class JobRunner:
                 await task
 
     async def _loop(self) -> None:
-        slots = asyncio.Semaphore(max(1, self.pool.size))
+        slots = asyncio.Semaphore(max(1, self.pool.size - 1))  # keep a worker for synchronous requests
         while True:
             await slots.acquire()
             try:
