@@ -1,0 +1,131 @@
+"""Retarget over HTTP with the shipped ASRN model: the godot-xr poses onto every fixture rig, every mode,
+JSON and GLB. Every GLB passes the Khronos validator and carries exactly the JSON's rotations."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import AsyncIterator
+
+import numpy as np
+import pytest
+from api_support import client_for
+from fastapi import FastAPI
+
+from service.main import create_app
+from service.rigs.readers import read_rig
+from service.settings import Settings
+from tests.conftest import FIXTURES, REPO
+from tests.rigs.gltf_validator import errors_of, validate_many
+
+pytestmark = pytest.mark.anyio
+
+SOURCE = "godot-xr-hand/hand_l.gltf"
+TARGETS = [
+    "godot-xr-hand/hand_l.gltf",
+    "godot-xr-hand/hand_r.gltf",
+    "quaternius-superhero-male/Superhero_Male_FullBody.glb",
+    "rocketbox-male-adult-01/Male_Adult_01.fbx",
+    "rocketbox-male-adult-01/Male_Adult_01.assimp.glb",
+    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Left.fbx",
+    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Left.assimp.glb",
+    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Right.fbx",
+    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Right.assimp.glb",
+    "webxr-generic-hand/left.glb",
+    "webxr-generic-hand/right.glb",
+]
+MODES = ["asrn", "tbs_copy", "copy"]
+
+
+def godot_poses() -> dict[str, object]:
+    """The 12 real left-hand poses as 12 frames (node-local xyzw; a node missing from a pose keeps the value
+    it has in 'Default pose')."""
+    poses = json.loads((FIXTURES / "motions/godot-xr-hand-poses/poses.json").read_text())["poses"]["left"]
+    default = poses["Default pose"]
+    return {"fps": 30, "rotations": {n: [p.get(n, q) for p in poses.values()] for n, q in default.items()}}
+
+
+@pytest.fixture(scope="module")
+async def app(tmp_path_factory: pytest.TempPathFactory) -> AsyncIterator[FastAPI]:
+    settings = Settings(data_dir=tmp_path_factory.mktemp("data"), model=REPO / "models" / "asrn.onnx")
+    app = create_app(settings)
+    async with app.router.lifespan_context(app):
+        yield app
+
+
+@pytest.fixture(scope="module")
+async def rig_ids(app: FastAPI) -> dict[str, str]:
+    async with client_for(app, None) as client:
+        ids = {}
+        for rel in sorted({SOURCE, *TARGETS}):
+            path = FIXTURES / "rigs" / rel
+            response = await client.post("/v1/rigs", files={"file": (path.name, path.read_bytes())})
+            assert response.status_code == 201, response.text
+            ids[rel] = response.json()["id"]
+        return ids
+
+
+@pytest.fixture(scope="module")
+def glbs() -> dict[str, bytes]:
+    return {}
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("target", TARGETS)
+async def test_retarget_json_and_glb(
+    app: FastAPI, rig_ids: dict[str, str], glbs: dict[str, bytes], target: str, mode: str
+) -> None:
+    body = {
+        "source_rig": rig_ids[SOURCE],
+        "target_rig": rig_ids[target],
+        "motion": godot_poses(),
+        "mode": mode,
+    }
+    async with client_for(app, None) as client:
+        rig = (await client.get(f"/v1/rigs/{rig_ids[target]}")).json()
+        response = await client.post("/v1/retarget", json=body)
+        assert response.status_code == 200, response.text
+        result = response.json()
+        glb = await client.post("/v1/retarget", json=body, headers={"Accept": "model/gltf-binary"})
+    assert glb.status_code == 200, glb.text
+
+    (side,) = result["scores"]
+    finger_nodes = {n for chain in rig["hands"][side]["fingers"].values() for n in chain[:3]}
+    assert set(result["rotations"]) == finger_nodes
+    assert result["frames"] == 12 and result["mode"] == mode
+    scores = result["scores"][side]
+    assert 0.0 <= scores["s_finger"] <= 0.95 + 1e-9 and 0.0 <= scores["s_palm"] <= 1.0
+    if target == SOURCE and mode != "asrn":
+        assert scores["s_finger_offdiag"] == pytest.approx(1.0)
+
+    # the GLB's one animation holds the JSON's rotations (float32) on the same nodes
+    scene = read_rig(glb.content, "out.glb")
+    (animation,) = scene.animations.values()
+    for name, track in result["rotations"].items():
+        values = animation.rotations[scene.node_index(name)].values
+        expected = np.asarray(track)
+        np.testing.assert_allclose(np.abs(np.sum(values * expected, axis=-1)), 1.0, atol=1e-5)
+    for name, track in result.get("translations", {}).items():
+        np.testing.assert_allclose(animation.translations[scene.node_index(name)].values, track, atol=1e-5)
+    glbs[f"{target} {mode}"] = glb.content
+
+
+async def test_every_glb_passes_the_khronos_validator(glbs: dict[str, bytes]) -> None:
+    assert len(glbs) == len(TARGETS) * len(MODES), "run with the retarget tests above"
+    reports = validate_many(glbs)
+    failures = {name: errors_of(r) for name, r in reports.items() if r["issues"]["numErrors"]}
+    assert not failures, failures
+
+
+async def test_asrn_keeps_semantics_at_least_as_well_as_copy_on_average(
+    app: FastAPI, rig_ids: dict[str, str]
+) -> None:
+    """Averaged over the real rigs, the network is no worse than the naive copy at keeping S_finger."""
+    totals = {mode: [] for mode in ("asrn", "copy")}
+    async with client_for(app, None) as client:
+        for target in TARGETS[1:]:
+            for mode in totals:
+                body = {"source_rig": rig_ids[SOURCE], "target_rig": rig_ids[target], "motion": godot_poses()}
+                result = (await client.post("/v1/retarget", json={**body, "mode": mode})).json()
+                (scores,) = result["scores"].values()
+                totals[mode].append(scores["s_finger_offdiag"])
+    assert np.mean(totals["asrn"]) >= np.mean(totals["copy"]) - 0.01, totals
