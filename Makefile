@@ -8,7 +8,7 @@ HOST    ?= 127.0.0.1
 PORT    ?= 8000
 
 .DEFAULT_GOAL := help
-.PHONY: help venv venv-train serve openapi test lint typecheck pytest fmt bench bench-geometry train train-smoke evaluate lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts
+.PHONY: help venv venv-train serve openapi test lint typecheck pytest fmt bench bench-geometry bench-suite train train-smoke evaluate lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-16s %s\n", $$1, $$2}'
@@ -88,10 +88,13 @@ fmt: $(STAMP) ## format the code
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
-bench: bench-geometry ## all benchmarks
+bench: bench-geometry bench-suite ## all benchmarks
 
 bench-geometry: $(STAMP) ## frames/s of FK + TBS + ASM for one hand, T = 1000
 	$(BIN)/python bench/geometry.py
+
+bench-suite: $(TRAIN_STAMP) ## network vs pipeline vs HTTP, T = 30/300/3000, two hands -> docs/performance.md + .png
+	$(BIN)/python bench/suite.py --write
 
 train: $(TRAIN_STAMP) ## train the shipped ASRN from scratch on CPU (models/runs/full) and export it to models/
 	$(BIN)/python -m models.train --config full

@@ -15,6 +15,7 @@ fingers' MCP the metacarpal's motion is folded into the MCP, as §1.1 prescribes
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,7 +41,13 @@ class NodeTree:
     world_rest: Array
 
     def rest_world_rotations(self) -> Array:
-        """(N, 3, 3) rest world rotations composed from node-local rest rotations (scale ignored)."""
+        """(N, 3, 3) rest world rotations composed from node-local rest rotations (scale ignored).
+
+        Computed once per tree (read-only array)."""
+        return self._rest_world
+
+    @cached_property
+    def _rest_world(self) -> Array:
         local = quat_to_matrix(self.rest_rotation)
         world = np.zeros_like(local)
         done = np.zeros(len(self.names), dtype=bool)
@@ -54,6 +61,7 @@ class NodeTree:
                 p = int(self.parents[c])
                 world[c] = local[c] if p < 0 else world[p] @ local[c]
                 done[c] = True
+        world.flags.writeable = False
         return world
 
 
@@ -120,8 +128,10 @@ def node_rotations(tree: NodeTree, hand: HandNodes, L: Array) -> dict[int, Array
     for h in range(1, 21):
         delta_by_joint[:, h] = delta_by_joint[:, HAND_PARENTS[h]] @ L[:, h]
     joint_of_node = {int(n): h for h, n in enumerate(hand.joint_nodes) if n >= 0}
-    out: dict[int, Array] = {}
-    for h in ROTATED:
+    # joint-major, so that each joint's quaternions come out of one matrix_to_quat call contiguous
+    local = np.zeros((len(ROTATED), frames, 3, 3))
+    nodes = []
+    for i, h in enumerate(ROTATED):
         node = int(hand.joint_nodes[h])
         parent = int(tree.parents[node])
         ancestor = parent
@@ -131,11 +141,12 @@ def node_rotations(tree: NodeTree, hand: HandNodes, L: Array) -> dict[int, Array
             ancestor = int(tree.parents[ancestor])
         # nodes above the hand (the common parent of a flat hand) stay at rest, like the wrist
         parent_delta = delta_by_joint[:, joint_of_node[ancestor] if ancestor >= 0 else 0]
-        local = (
+        local[i] = (
             rest_world[parent].T @ np.swapaxes(parent_delta, -1, -2) @ delta_by_joint[:, h] @ rest_world[node]
         )
-        out[node] = matrix_to_quat(local.reshape(frames, 3, 3))
-    return out
+        nodes.append(node)
+    quats = matrix_to_quat(local)  # one call for the 15 joints: (15, T, 4)
+    return {node: quats[i] for i, node in enumerate(nodes)}
 
 
 def node_translations(tree: NodeTree, hand: HandNodes, pos: Array) -> dict[int, Array]:

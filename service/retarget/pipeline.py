@@ -20,13 +20,13 @@ from typing import TYPE_CHECKING, Literal, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from service.geometry.asm import asm, asm_flat
+from service.geometry.asm import asm_features
 from service.geometry.baselines import copy_retarget
-from service.geometry.canonical import CANONICAL_MIRROR, canonical_frame, static_input
+from service.geometry.canonical import CANONICAL_MIRROR, canonical_frame
 from service.geometry.contact import contact_scores
+from service.geometry.conventions import TOL
 from service.geometry.hand import HandModel
-from service.geometry.metrics import s_finger, s_palm
-from service.geometry.mirror import mirror_asm, mirror_asm_flat, mirror_tbs
+from service.geometry.mirror import mirror_asm_flat, mirror_tbs
 from service.geometry.quat import sixd_to_matrix
 from service.geometry.tbs import local_from_tbs, tbs_from_local
 from service.retarget.errors import RetargetInputError
@@ -122,23 +122,37 @@ def _mirror_world(L: Array, src: HandModel, dst: HandModel) -> Array:
     return to_dst @ L @ to_dst.T
 
 
+@dataclass
+class _Features:
+    """One hand's posed features, computed once and shared by the network input and the scores."""
+
+    pos: Array  # (T, 21, 3) hand FK positions (wrist-relative, rig units)
+    flat: Array  # (T, 1740) flat ASM (§5.1) of this hand, unmirrored
+
+    @classmethod
+    def of(cls, model: HandModel, L: Array) -> _Features:
+        g, p = model.fk(L)
+        return cls(p, asm_features(g, p, model.M))
+
+
 def _asrn(
-    pairs: list[tuple[RigHand, RigHand, Array]], network: Network, fps: float, frame_policy: FramePolicy
+    pairs: list[tuple[RigHand, RigHand, Array]],
+    features: list[_Features],
+    network: Network,
+    fps: float,
+    frame_policy: FramePolicy,
 ) -> list[Array]:
     """Run the network once over every pair and frame. Returns one L_B (T, 21, 3, 3) per pair."""
     frames = pairs[0][2].shape[0]
     times = network_times(frames, fps) if frame_policy == "resample" and fps > NETWORK_FPS else None
-    asm_in, static_in = [], []
-    for src, dst, L_src in pairs:
-        g, p = src.model.fk(L_src)
-        flat = asm_flat(*asm(g, p, src.model.M))  # (T, 1740)
-        if src.model.side == "left":
-            flat = mirror_asm_flat(flat)
-        if times is not None:
-            flat = to_times(flat, fps, times)  # (T', 1740)
-        asm_in.append(flat.T)  # (1740, T)
-        static_in.append(static_input(dst.model))
-    out = network.run(np.stack(asm_in).astype(np.float32), np.stack(static_in).astype(np.float32))
+    steps = frames if times is None else len(times)
+    asm_in = np.zeros((len(pairs), 1740, steps), dtype=np.float32)  # written once, in the network's layout
+    for b, ((src, _, _), feat) in enumerate(zip(pairs, features, strict=True)):
+        asm_in[b] = (feat.flat if times is None else to_times(feat.flat, fps, times)).T  # (1740, T) float32
+        if src.model.side == "left":  # §10.3 as mirror_asm_flat: negate every channel with c = 1 (exact)
+            np.negative(asm_in[b, 1::3], out=asm_in[b, 1::3])
+    static_in = np.stack([dst.static for _, dst, _ in pairs])
+    out = network.run(asm_in, static_in)
     results = []
     for (_, dst, _), rot6d in zip(pairs, out, strict=True):
         d6 = rot6d.astype(np.float64).T.reshape(-1, 5, 3, 6)  # (T, 5, 3, 6), channel (f·3 + j)·6 + d
@@ -151,19 +165,36 @@ def _asrn(
     return results
 
 
-def _scores(src: HandModel, L_src: Array, dst: HandModel, L_dst: Array) -> dict[str, float]:
-    g_a, p_a = src.fk(L_src)
-    g_b, p_b = dst.fk(L_dst)
-    df_a, dp_a = asm(g_a, p_a, src.M)
-    if src.side != dst.side:
-        df_a, dp_a = mirror_asm(df_a, dp_a)
-    df_b, dp_b = asm(g_b, p_b, dst.M)
-    code, offdiag = s_finger(df_a, df_b)
-    precision, recall = contact_scores(p_a, p_b)
+def _cosines(a: Array, b: Array) -> Array:
+    """Cosine of every ASM vector pair of two flat ASMs (T, 1740) → (T, 580): the 400 D^F entries, then
+    the 180 D^P entries. The formula of :func:`service.geometry.metrics.cosine_similarity`
+    (``x/max(|x|, ε) · y/max(|y|, ε)``, a zero vector giving 0) with ``einsum`` reductions over the
+    contiguous buffers (≈ 5× faster than on the strided D^F/D^P views; equal to ~1e-16)."""
+    eps = TOL.normalize_eps
+    x = a.reshape(a.shape[0], 580, 3)
+    y = b.reshape(b.shape[0], 580, 3)
+    dot = np.einsum("tki,tki->tk", x, y)
+    nx = np.sqrt(np.einsum("tki,tki->tk", x, x))
+    ny = np.sqrt(np.einsum("tki,tki->tk", y, y))
+    out: Array = dot / (np.maximum(nx, eps) * np.maximum(ny, eps))
+    return out
+
+
+def _scores(src: HandModel, feat_a: _Features, dst: HandModel, L_dst: Array) -> dict[str, float]:
+    """S_palm, S_finger (both forms) and contact precision/recall (§7.1) of the result against the source;
+    the same values as :func:`service.geometry.metrics.s_finger` / ``s_palm`` on the two ASMs."""
+    flat_a = feat_a.flat if src.side == dst.side else mirror_asm_flat(feat_a.flat)
+    feat_b = _Features.of(dst, L_dst)
+    frames = flat_a.shape[0]
+    c = _cosines(flat_a, feat_b.flat)
+    c_f, c_p = c[:, :400].reshape(frames, 20, 20), c[:, 400:]
+    total = float(np.sum(c_f))
+    diagonal = float(np.einsum("tkk->", c_f))
+    precision, recall = contact_scores(feat_a.pos, feat_b.pos)
     return {
-        "s_palm": s_palm(dp_a, dp_b),
-        "s_finger": code,
-        "s_finger_offdiag": offdiag,
+        "s_palm": float(np.mean(c_p)),
+        "s_finger": total / c_f.size,
+        "s_finger_offdiag": (total - diagonal) / (frames * 380),
         "contact_precision": precision,
         "contact_recall": recall,
     }
@@ -206,9 +237,10 @@ def retarget(
         L_src = hand_local_rotations(source.tree, src.nodes, node_rot, frames)
         prepared.append((src, dst, L_src))
 
+    features = [_Features.of(src.model, L_src) for src, _, L_src in prepared]
     if mode == "asrn":
         assert model is not None
-        outputs = _asrn(prepared, model, motion.fps, frame_policy)
+        outputs = _asrn(prepared, features, model, motion.fps, frame_policy)
     elif mode == "tbs_copy":
         outputs = []
         for src, dst, L_src in prepared:
@@ -223,7 +255,7 @@ def retarget(
         ]
 
     result = RetargetResult(mode=mode, fps=motion.fps, frames=frames)
-    for (s, d), (src, dst, L_src), L_dst in zip(pairs, prepared, outputs, strict=True):
+    for (s, d), (src, dst, _), feat, L_dst in zip(pairs, prepared, features, outputs, strict=True):
         names = target.tree.names
         for node, q in node_rotations(target.tree, dst.nodes, L_dst).items():
             result.rotations[names[node]] = q
@@ -231,7 +263,7 @@ def retarget(
             _, pos = dst.model.fk(L_dst)
             for node, t in node_translations(target.tree, dst.nodes, pos).items():
                 result.translations[names[node]] = t
-        result.scores[d] = _scores(src.model, L_src, dst.model, L_dst)
+        result.scores[d] = _scores(src.model, feat, dst.model, L_dst)
         if s != d:
             result.warnings.append(f"the source's {s} hand was mirrored onto the target's {d} hand")
     return result

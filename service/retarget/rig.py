@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import threading
+import weakref
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
+from service.geometry.canonical import static_input
 from service.geometry.hand import HandModel
 from service.retarget.nodes import HandNodes, NodeTree
 
@@ -21,6 +27,13 @@ class RigHand:
     model: HandModel
     nodes: HandNodes
 
+    @cached_property
+    def static(self) -> NDArray[np.float32]:
+        """(243,) float32: the network's static input for this hand as a target (§10.2), computed once."""
+        out: NDArray[np.float32] = static_input(self.model).astype(np.float32)
+        out.flags.writeable = False
+        return out
+
 
 @dataclass(frozen=True)
 class Rig:
@@ -30,8 +43,44 @@ class Rig:
     hands: dict[str, RigHand]
 
 
+#: id(record) -> (weak reference to the record, its Rig); entries go when the record is collected
+_CACHE: dict[int, tuple[weakref.ref[RigRecord], Rig]] = {}
+_LOCK = threading.Lock()
+
+
 def rig_from_record(record: RigRecord) -> Rig:
-    """Node tree and per-side hands (HandModel + joint nodes) of a registered rig; nothing is re-annotated."""
+    """Node tree and per-side hands (HandModel + joint nodes) of a registered rig; nothing is re-annotated.
+
+    The result is cached for as long as ``record`` is alive (records are treated as immutable: a changed rig
+    is a new record, as :func:`service.rigs.register.apply_override` returns one), so a worker that keeps
+    its parsed records builds each rig's hand models once, not once per request.
+    """
+    key = id(record)
+    with _LOCK:
+        hit = _CACHE.get(key)
+        if hit is not None and hit[0]() is record:
+            return hit[1]
+    rig = _build(record)
+    try:
+        ref = weakref.ref(record, _forgetter(key))
+    except TypeError:  # not weak-referenceable: no caching
+        return rig
+    with _LOCK:
+        _CACHE[key] = (ref, rig)
+    return rig
+
+
+def _forgetter(key: int) -> Callable[[weakref.ref[RigRecord]], None]:
+    def forget(_: weakref.ref[RigRecord]) -> None:
+        with _LOCK:
+            hit = _CACHE.get(key)
+            if hit is not None and hit[0]() is None:
+                del _CACHE[key]
+
+    return forget
+
+
+def _build(record: RigRecord) -> Rig:
     names = tuple(record.nodes.names)
     tree = NodeTree(
         names=names,

@@ -1,0 +1,121 @@
+"""cProfile of the in-process pipeline and of the worker's HTTP task at one clip length (default T = 3000).
+
+``.venv/bin/python bench/profile_paths.py [--frames 3000] [--top 25] [--what pipeline|usecase|server]``
+
+* ``pipeline``: ``service.retarget.retarget`` (asrn) on the suite's rigs and generated motion;
+* ``usecase``: ``service.usecases.retarget`` — what a worker runs for ``POST /v1/retarget`` (wire motion →
+  ``Motion.parse``, record cache, pipeline, orjson body), JSON and GLB outputs;
+* ``server``: the server process's share of a request: pydantic validation of the JSON body, ``model_dump``
+  and the pickling of the task payload to the worker.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import pickle
+import pstats
+import time
+from pathlib import Path
+
+import orjson
+import suite
+
+from service.retarget import Motion, retarget, rig_from_record
+from service.rigs.register import register_rig
+
+
+def show(prof: cProfile.Profile, top: int, title: str) -> None:
+    s = io.StringIO()
+    stats = pstats.Stats(prof, stream=s).strip_dirs()
+    stats.sort_stats("cumulative").print_stats(top)
+    s.write("\n--- by own time ---\n")
+    stats.sort_stats("tottime").print_stats(top)
+    print(f"=== {title} ===")
+    print(s.getvalue())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--frames", type=int, default=3000)
+    ap.add_argument("--top", type=int, default=25)
+    ap.add_argument("--what", choices=["pipeline", "usecase", "server", "all"], default="all")
+    args = ap.parse_args()
+
+    from service.inference import AsrnModel
+
+    src_rec = register_rig(suite.SOURCE.read_bytes(), suite.SOURCE.name)
+    dst_rec = register_rig(suite.TARGET.read_bytes(), suite.TARGET.name)
+    source = rig_from_record(src_rec)
+    model = AsrnModel(suite.MODEL)
+    model.warmup()
+    rotations = suite.generated_motion(source, args.frames)
+    motion = Motion.parse(suite.FPS, rotations)
+
+    if args.what in ("pipeline", "all"):
+        retarget(src_rec, dst_rec, motion, mode="asrn", model=model)
+        prof = cProfile.Profile()
+        t0 = time.perf_counter()
+        prof.enable()
+        retarget(src_rec, dst_rec, motion, mode="asrn", model=model)
+        prof.disable()
+        show(prof, args.top, f"pipeline T={args.frames} ({time.perf_counter() - t0:.3f} s under cProfile)")
+
+    wire = {"fps": suite.FPS, "rotations": {k: v.tolist() for k, v in rotations.items()}}
+    if args.what in ("usecase", "all"):
+        from service import usecases
+
+        state = usecases.WorkerState.__new__(usecases.WorkerState)
+        state.model, state.model_error = model, None
+        from collections import OrderedDict
+
+        state._cache = OrderedDict()
+
+        def side(rec: object, path: Path, key: str) -> dict[str, object]:
+            return {
+                "key": [key, "e1"],
+                "record": rec.to_json(),
+                "file": path.read_bytes(),
+                "filename": path.name,
+            }  # type: ignore[attr-defined]
+
+        for outputs in (["json"], ["glb"]):
+            request = {
+                "source": side(src_rec, suite.SOURCE, "src"),
+                "target": side(dst_rec, suite.TARGET, "dst"),
+                "motion": wire,
+                "mode": "asrn",
+                "hands": None,
+                "frame_policy": "native",
+                "outputs": outputs,
+                "max_frames": 10**6,
+            }
+            usecases.retarget(state, request)
+            prof = cProfile.Profile()
+            t0 = time.perf_counter()
+            prof.enable()
+            usecases.retarget(state, request)
+            prof.disable()
+            show(
+                prof,
+                args.top,
+                f"usecases.retarget {outputs} T={args.frames} ({time.perf_counter() - t0:.3f} s)",
+            )
+
+    if args.what in ("server", "all"):
+        from service.api.schemas import RetargetRequest
+
+        body = orjson.dumps({"source_rig": "a", "target_rig": "b", "mode": "asrn", "motion": wire})
+        prof = cProfile.Profile()
+        t0 = time.perf_counter()
+        prof.enable()
+        req = RetargetRequest.model_validate_json(body)
+        dumped = req.model_dump(mode="json", exclude_none=True)
+        pickle.dumps(dumped)
+        prof.disable()
+        show(prof, args.top, f"server share T={args.frames} ({time.perf_counter() - t0:.3f} s)")
+
+
+if __name__ == "__main__":
+    main()
