@@ -358,6 +358,9 @@ $('scrub').addEventListener('input', () => {
   clock.t = Number($('scrub').value) / current.fps;
   showTime(clock.t);
 });
+$('clay').addEventListener('change', () => {
+  for (const v of Object.values(views)) v.setClay($('clay').checked);
+});
 $('hand-pair').addEventListener('change', () => current && frameCameras(Number($('hand-pair').value)));
 
 requestAnimationFrame(loop);

@@ -4,10 +4,14 @@
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { RoomEnvironment } from 'three/addons/environments/RoomEnvironment.js';
 import { gltfJson } from './motion.js';
 
 export const FINGERS = ['thumb', 'index', 'middle', 'ring', 'pinky'];
 const NEUTRAL = new THREE.Color(0xe8ecf4);
+// One uniform material for every mesh ("clay"): poses compare best without textures, and converted rigs
+// often arrive with black or missing base colours.
+const CLAY = new THREE.MeshStandardMaterial({ color: 0xd9d3c7, roughness: 0.75, metalness: 0 });
 
 /** Wrist + 5 × [proximal, intermediate, distal, tip] node names of a registered hand (21, tips may be null). */
 export function handNodes(hand) {
@@ -20,11 +24,17 @@ export class View {
     this.renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
     this.renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
     this.renderer.outputColorSpace = THREE.SRGBColorSpace;
+    this.renderer.toneMapping = THREE.ACESFilmicToneMapping;
     container.appendChild(this.renderer.domElement);
     this.scene = new THREE.Scene();
     this.scene.background = new THREE.Color(0x2a2f3a);
-    this.scene.add(new THREE.HemisphereLight(0xffffff, 0x445066, 2.2));
-    this.key = new THREE.DirectionalLight(0xffffff, 2.0);
+    // an environment, so that metallic materials (common in converted FBX rigs) do not render black
+    const pmrem = new THREE.PMREMGenerator(this.renderer);
+    this.scene.environment = pmrem.fromScene(new RoomEnvironment(), 0.04).texture;
+    pmrem.dispose();
+    this.scene.environmentIntensity = 0.45;
+    this.scene.add(new THREE.HemisphereLight(0xffffff, 0x445066, 1.2));
+    this.key = new THREE.DirectionalLight(0xffffff, 1.5);
     this.scene.add(this.key);
     this.scene.add(this.key.target);
     this.camera = new THREE.PerspectiveCamera(35, 4 / 3, 0.001, 1000);
@@ -37,6 +47,7 @@ export class View {
     this.model = null;
     this.mixer = null;
     this.duration = 0;
+    this.clay = true;
     this.dirty = true;
     new ResizeObserver(() => this.resize()).observe(container);
     this.resize();
@@ -94,8 +105,11 @@ export class View {
     this.model = gltf.scene;
     this.scene.add(this.model);
     this.model.traverse((o) => {
-      if (o.isMesh) o.frustumCulled = false; // skinned bounds are the rest pose's
+      if (!o.isMesh) return;
+      o.frustumCulled = false; // skinned bounds are the rest pose's
+      o.userData.material = o.material;
     });
+    this.setClay(this.clay);
     if (gltf.animations.length) {
       this.mixer = new THREE.AnimationMixer(this.model);
       const action = this.mixer.clipAction(gltf.animations[0]);
@@ -112,6 +126,15 @@ export class View {
     return this;
   }
 
+  /** Show every mesh in the uniform clay material (true) or in the file's own materials (false). */
+  setClay(on) {
+    this.clay = on;
+    this.model?.traverse((o) => {
+      if (o.isMesh) o.material = on ? CLAY : o.userData.material;
+    });
+    this.dirty = true;
+  }
+
   buildMarkers() {
     this.markers.clear();
     const geometry = new THREE.SphereGeometry(1, 14, 10);
@@ -121,7 +144,13 @@ export class View {
         if (!joint) return;
         const m = new THREE.Mesh(
           geometry,
-          new THREE.MeshBasicMaterial({ color: NEUTRAL, depthTest: false, transparent: true, opacity: 0.92 }),
+          new THREE.MeshBasicMaterial({
+            color: NEUTRAL,
+            depthTest: false,
+            transparent: true,
+            opacity: 0.92,
+            toneMapped: false,
+          }),
         );
         m.renderOrder = 10;
         m.scale.setScalar(size * (j === 0 ? 0.06 : 0.04));
