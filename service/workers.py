@@ -234,6 +234,15 @@ class WorkerPool:
             waiting = max(1, self._outstanding - self._running + 1)
         return max(1, min(60, math.ceil(self._avg_task_s * waiting / self.size)))
 
+    def ensure_capacity(self) -> None:
+        """Raise :class:`Overloaded` now if a task would be refused (lets routes refuse before doing work)."""
+        with self._lock:
+            full = self._outstanding >= self.size + self.queue_size
+        if full:
+            if self.on_overload is not None:
+                self.on_overload()
+            raise Overloaded(retry_after=self.retry_after_s())
+
     def submit_nowait(
         self, dotted: str, *args: Any, timeout_s: float | None = None
     ) -> concurrent.futures.Future[Any]:

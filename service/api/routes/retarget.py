@@ -78,6 +78,7 @@ async def retarget(
     """
     representation = choose(request.headers.get("accept"))
     check_motion_size(body, settings, settings.sync_max_frames, sync=True)
+    pool.ensure_capacity()  # refuse before reading the rigs from the store
     payload = await task_payload(
         store,
         tenant,

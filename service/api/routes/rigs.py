@@ -132,6 +132,7 @@ async def create_rig(
 
     ``201`` for a new rig, ``200`` when the same bytes are already registered for this tenant (same id).
     """
+    pool.ensure_capacity()  # refuse before receiving a body we could not register now
     data, filename, form_name, _ = await _read_upload(request)
     if not data:
         raise BadRequest("the upload is empty")
