@@ -43,6 +43,7 @@ from service.geometry import quat as gquat
 from service.geometry import tbs as gtbs
 from service.geometry.baselines import copy_retarget, tbs_copy
 from service.geometry.canonical import canonical_frame
+from service.geometry.hand import HAND_PARENTS
 from service.inference.model import AsrnModel
 
 MODELS_DIR = Path(__file__).resolve().parent
@@ -58,6 +59,8 @@ class EvalConfig:
     clip_seconds: float = 8.0
     n_plans: int = 6
     seed: int = 777  # motion seed, distinct from training (9923) and validation (9924)
+    real_rigs: bool = True  # also score the REAL_TEST fixture rigs (models.data) as targets
+    split: str = "test"  # "val" scores the validation rigs instead (for decisions; never tune on test)
 
 
 def asrn_local(model: AsrnModel, asm_flat: np.ndarray, dst: mdata.Rig) -> tuple[np.ndarray, np.ndarray]:
@@ -146,27 +149,29 @@ def build_motions(
     return per_rig, on_rig
 
 
-def evaluate(cfg: EvalConfig) -> dict[str, Any]:
-    model = AsrnModel(cfg.model, intra_op_threads=2)
-    rigs = mdata.procedural_rigs("test", cfg.n_test_rigs)
-    per_rig, on_rig = build_motions(cfg, rigs)
-    rng = np.random.default_rng(cfg.seed + 1)
+def run_pairs(
+    model: AsrnModel,
+    rigs: list[mdata.Rig],
+    per_rig: list[list[tuple[str, np.ndarray, int]]],
+    on_rig: list[list[np.ndarray]],
+    targets: dict[int, list[int]],
+) -> dict[str, dict[str, float]]:
+    """Retarget every source clip of rig a onto each rig in targets[a] with every method; pooled metrics."""
     accs = {m: Accumulator() for m in METHODS}
-    n_pairs = 0
     step = motion.FPS // 5
-    for a, src in enumerate(rigs):
-        others = [b for b in range(len(rigs)) if b != a]
-        for b in rng.choice(others, size=cfg.targets_per_source, replace=False):
-            dst = rigs[int(b)]
-            n_pairs += 1
-            for kind, euler30, plan in per_rig[a]:
-                Q30 = motion.euler_to_matrix(euler30)
-                L30 = gtbs.local_from_tbs(Q30, src.model.R, src.model.M)  # (T30, 21, 3, 3)
-                L5 = L30[::step]
-                asm30 = gasm.asm_flat(*gasm.asm(*src.model.fk(L30), src.model.M)).astype(np.float32)
+    for a, dsts in targets.items():
+        src = rigs[a]
+        for kind, euler30, plan in per_rig[a]:
+            L30 = gtbs.local_from_tbs(
+                motion.euler_to_matrix(euler30), src.model.R, src.model.M
+            )  # (T, 21, 3, 3)
+            L5 = L30[::step]
+            asm30 = gasm.asm_flat(*gasm.asm(*src.model.fk(L30), src.model.M)).astype(np.float32)
+            for b in dsts:
+                dst = rigs[b]
                 truth = None
                 if plan >= 0:
-                    tQ = motion.euler_to_matrix(on_rig[plan][int(b)][::step])
+                    tQ = motion.euler_to_matrix(on_rig[plan][b][::step])
                     truth = gtbs.local_from_tbs(tQ, dst.model.R, dst.model.M)
                 outs = {
                     "Copy": copy_retarget(L5),
@@ -176,15 +181,44 @@ def evaluate(cfg: EvalConfig) -> dict[str, Any]:
                 }
                 for m, L_dst in outs.items():
                     score(accs[m], src, dst, L5, L_dst, kind, truth)
-    table = {m: accs[m].result() for m in METHODS}
+    return {m: accs[m].result() for m in METHODS}
+
+
+def evaluate(cfg: EvalConfig, threads: int = 2) -> dict[str, Any]:
+    model = AsrnModel(cfg.model, intra_op_threads=threads)
+    proc = mdata.procedural_rigs(cfg.split, cfg.n_test_rigs)
+    real = mdata.real_rigs(mdata.REAL_TEST) if cfg.real_rigs and cfg.split == "test" else []
+    rigs = proc + real
+    per_rig, on_rig = build_motions(cfg, rigs)
+    rng = np.random.default_rng(cfg.seed + 1)
+    n = len(proc)
+    proc_targets = {
+        a: [
+            int(b) for b in rng.choice([b for b in range(n) if b != a], cfg.targets_per_source, replace=False)
+        ]
+        for a in range(n)
+    }
+    tables = {"procedural": run_pairs(model, rigs, per_rig, on_rig, proc_targets)}
+    real_targets: dict[int, list[int]] = {}
+    if real:
+        # every real test rig is a target of 4 procedural test sources and of the other real test rigs
+        for b in range(n, len(rigs)):
+            for a in [*range(min(4, n)), *(r for r in range(n, len(rigs)) if r != b)]:
+                real_targets.setdefault(a, []).append(b)
+        tables["real"] = run_pairs(model, rigs, per_rig, on_rig, real_targets)
     return {
         "config": asdict(cfg),
-        "pairs": n_pairs,
+        "pairs": {
+            "procedural": sum(map(len, proc_targets.values())),
+            "real": sum(map(len, real_targets.values())),
+        },
         "rigs": [{"name": r.name, **r.meta} for r in rigs],
-        "table": table,
+        "tables": tables,
         "speed": speed(model, rigs[0], rigs[1]),
         "model_sha256": model.sha256,
-        "pictures": pictures(model, rigs, Path(cfg.out).parent / "report"),
+        "pictures": pictures(
+            model, proc[:1] + real[:2] if len(real) >= 2 else proc[:3], Path(cfg.out).parent / "report"
+        ),
     }
 
 
@@ -222,13 +256,7 @@ def pictures(model: AsrnModel, rigs: list[mdata.Rig], out_dir: Path) -> list[str
     out_dir.mkdir(parents=True, exist_ok=True)
     trio = rigs[:3]
     solved = mdata.solve_rig_contacts(trio)
-    bones = (
-        [(h, p) for h, p in enumerate(gtbs.HAND_PARENTS) if p >= 0] if hasattr(gtbs, "HAND_PARENTS") else []
-    )
-    if not bones:
-        from service.geometry.hand import HAND_PARENTS
-
-        bones = [(h, int(p)) for h, p in enumerate(HAND_PARENTS) if p >= 0]
+    bones = [(h, int(p)) for h, p in enumerate(HAND_PARENTS) if p >= 0]
     files = []
     for gesture in ("pinch_tight", "ok"):
         src = trio[0]
@@ -245,7 +273,7 @@ def pictures(model: AsrnModel, rigs: list[mdata.Rig], out_dir: Path) -> list[str
                 (f"rig {i}: ASRN", dst, asrn_local(model, asm, dst)[0]),
                 (f"rig {i}: IK truth", dst, truth),
             ]
-        fig = plt.figure(figsize=(3.2 * len(panels), 3.6))
+        fig = plt.figure(figsize=(3.2 * len(panels), 4.0))
         for j, (title, rig, L) in enumerate(panels):
             _, p = rig.model.fk(L[4])
             C = canonical_frame(rig.model.rest_pos, rig.model.side)
@@ -259,8 +287,8 @@ def pictures(model: AsrnModel, rigs: list[mdata.Rig], out_dir: Path) -> list[str
             ax.set_xlim(-0.3, 2.0), ax.set_ylim(-1.0, 1.0), ax.set_zlim(-1.0, 1.0)
             ax.view_init(elev=25, azim=-60)
             ax.set_xticks([]), ax.set_yticks([]), ax.set_zticks([])
-        fig.suptitle(f"{gesture}: source rig and two other held-out rigs (canonical frame, σ units)")
-        fig.tight_layout()
+        fig.suptitle(f"{gesture}: source {trio[0].name} → held-out targets (canonical frame, σ units)")
+        fig.subplots_adjust(left=0.01, right=0.99, bottom=0.02, top=0.78, wspace=0.05)
         path = out_dir / f"{gesture}.png"
         fig.savefig(path, dpi=80)
         plt.close(fig)
@@ -288,8 +316,34 @@ COLUMNS = [
 ]
 
 
+def table_lines(t: dict[str, dict[str, float]]) -> list[str]:
+    lines = ["| method | " + " | ".join(h for _, h in COLUMNS) + " |", "|---|" + "---|" * len(COLUMNS)]
+    for m in METHODS:
+        lines.append(f"| {m} | " + " | ".join(fmt(t[m].get(k, float("nan")), k) for k, _ in COLUMNS) + " |")
+    return lines
+
+
+def target_lines(t: dict[str, dict[str, float]]) -> list[str]:
+    """The issue's acceptance targets, PASS / FAIL."""
+    base_f1 = max(t["Copy"]["contact_f1"], t["TBS Copy"]["contact_f1"])
+    a, tc = t["ASRN"], t["TBS Copy"]
+    checks = [
+        ("S_finger (off-diag) ≥ TBS Copy + 0.03", a["s_finger_offdiag"], tc["s_finger_offdiag"] + 0.03, True),
+        ("contact F1 ≥ best baseline + 0.10", a["contact_f1"], base_f1 + 0.10, True),
+        ("anatomical violations ≤ TBS Copy", a["violation_rate"], tc["violation_rate"], False),
+    ]
+    out = []
+    for name, got, bound, higher in checks:
+        ok = got >= bound if higher else got <= bound
+        out.append(f"* {'PASS' if ok else 'FAIL'} — {name}: ASRN {got:.4f} vs bound {bound:.4f}")
+    return out
+
+
 def report(result: dict[str, Any], manifest: dict[str, Any]) -> str:
-    t = result["table"]
+    cfg, pairs = result["config"], result["pairs"]
+    proc = [r for r in result["rigs"] if r.get("style") != "real"]
+    real = [r for r in result["rigs"] if r.get("style") == "real"]
+    styles = ", ".join(sorted({str(r.get("style")) for r in proc}))
     lines = [
         "# ASRN evaluation report",
         "",
@@ -298,69 +352,49 @@ def report(result: dict[str, Any], manifest: dict[str, Any]) -> str:
         "",
         "## Setup",
         "",
-        f"* Held-out rigs: {len(result['rigs'])} procedural right hands from the *test* seed range "
-        "(disjoint from the training and validation rigs; styles "
-        + ", ".join(sorted({str(r.get("style")) for r in result["rigs"]}))
-        + "), each a source for "
-        f"{result['config']['targets_per_source']} other test rigs: {result['pairs']} ordered rig pairs.",
-        f"* Held-out motions (seed {result['config']['seed']}): per source rig one random, one synergy and "
-        f"one gesture clip of {result['config']['clip_seconds']:.0f} s, plus "
-        f"{result['config']['n_plans']} contact plans (pinches, OK, tripod, key pinch, tips to palm) solved "
-        "by IK on every rig; all scored at 5 fps.",
-        "* Real fixture rigs: **not evaluated** — the rig-registration layer (`service.rigs.register`) was "
-        "not available when this model was trained; training and evaluation use procedural rigs only.",
+        f"* Held-out procedural rigs: {len(proc)} right hands from the *test* seed range (disjoint from the "
+        f"training and validation rigs; styles {styles}), each a source for {cfg['targets_per_source']} "
+        f"other test rigs: {pairs['procedural']} ordered pairs.",
+        "* Held-out real rigs (fixtures registered by `service.rigs.register`, right hands, never used in "
+        "training or model selection): " + ", ".join(r["name"] for r in real) + ". Each is the target of 4 "
+        f"procedural test sources and of the other real test rigs: {pairs['real']} ordered pairs.",
+        f"* Held-out motions (seed {cfg['seed']}): per source rig one random, one synergy and one gesture "
+        f"clip of {cfg['clip_seconds']:.0f} s, plus {cfg['n_plans']} contact plans (pinches, OK, tripod, "
+        "key pinch, tips to palm) solved by IK on every rig; all scored at 5 fps.",
         "* Metric definitions: see the docstring of `models/evaluate.py` (S_* as spec §7.1, MSE as §7.2 in "
         "target hand-size units with the Copy ground truth, contacts via `service.geometry.contact` at "
         "0.05 σ, violations via `service.geometry.metrics.violation_rate`, 5° tolerance).",
-        "",
-        "## Table (held-out procedural rigs, held-out motions)",
-        "",
-        "| method | " + " | ".join(h for _, h in COLUMNS) + " |",
-        "|---|" + "---|" * len(COLUMNS),
     ]
-    for m in METHODS:
-        lines.append(f"| {m} | " + " | ".join(fmt(t[m].get(k, float("nan")), k) for k, _ in COLUMNS) + " |")
+    for name, title in (
+        ("procedural", "held-out procedural rigs"),
+        ("real", "held-out real rigs as targets"),
+    ):
+        if name not in result["tables"]:
+            continue
+        t = result["tables"][name]
+        lines += ["", f"## Table: {title}, held-out motions", "", *table_lines(t), "", "Targets:", ""]
+        lines += target_lines(t)
     s = result["speed"]
     lines += [
         "",
-        f"Speed (T = {int(s['frames'])} frames, this 2-core CPU): network "
-        f"{s['network_fps_1thread']:.0f} frames/s on 1 thread, {s['network_fps_2thread']:.0f} frames/s on "
-        f"2 threads; whole pipeline (ASM + network + decode + §2.7 + FK) {s['pipeline_fps_2thread']:.0f} "
-        "frames/s. Copy and TBS Copy are pure numpy and not the bottleneck.",
+        "## Speed",
         "",
-        "## Targets",
-        "",
+        f"T = {int(s['frames'])} frames on this 2-core CPU: network {s['network_fps_1thread']:.0f} frames/s "
+        f"on 1 thread, {s['network_fps_2thread']:.0f} frames/s on 2 threads; whole pipeline (ASM + network "
+        f"+ decode + §2.7 + FK) {s['pipeline_fps_2thread']:.0f} frames/s. Copy and TBS Copy are pure numpy.",
     ]
-    base_f1 = max(t["Copy"]["contact_f1"], t["TBS Copy"]["contact_f1"])
-    checks = [
-        (
-            "S_finger (off-diag) ≥ TBS Copy + 0.03",
-            t["ASRN"]["s_finger_offdiag"],
-            t["TBS Copy"]["s_finger_offdiag"] + 0.03,
-            True,
-        ),
-        ("contact F1 ≥ best baseline + 0.10", t["ASRN"]["contact_f1"], base_f1 + 0.10, True),
-        (
-            "anatomical violations ≤ TBS Copy",
-            t["ASRN"]["violation_rate"],
-            t["TBS Copy"]["violation_rate"],
-            False,
-        ),
-    ]
-    for name, got, bound, higher in checks:
-        ok = got >= bound if higher else got <= bound
-        lines.append(f"* {'PASS' if ok else 'FAIL'} — {name}: ASRN {got:.4f} vs bound {bound:.4f}")
     tr = manifest.get("training", {})
     lines += [
         "",
         "## Training (from models/manifest.json)",
         "",
-        f"* Steps {tr.get('steps')}, batch {tr.get('batch_size')} self + {tr.get('batch_size')} cross pairs, "
-        f"Adam lr {tr.get('lr')} (cosine to ×{tr.get('lr_min_ratio')}), clip {tr.get('grad_clip')}, "
-        f"λ_ana {tr.get('lambda_ana')}, λ_contact_rec {tr.get('lambda_contact_rec')}, seed {tr.get('seed')}; "
-        f"best checkpoint at step {tr.get('step')} by validation semi_rf.",
-        f"* Wall clock: {float(tr.get('wall_clock_seconds', float('nan'))) / 60:.1f} min on this 2-core CPU "
-        "(`make train` reproduces this configuration).",
+        f"* Steps {tr.get('steps')}, batch {tr.get('batch_size')} self + {tr.get('batch_size')} cross "
+        f"pairs, Adam lr {tr.get('lr')} (cosine to ×{tr.get('lr_min_ratio')}), clip {tr.get('grad_clip')}, "
+        f"λ_ana {tr.get('lambda_ana')}, λ_contact_rec {tr.get('lambda_contact_rec')}, seed "
+        f"{tr.get('seed')}; best checkpoint at step {tr.get('step')} by validation semi_rf (procedural "
+        "validation rigs).",
+        f"* Wall clock: {float(tr.get('wall_clock_seconds', float('nan'))) / 60:.1f} min on this shared "
+        "2-core CPU, data generation included (`make train` reproduces this configuration).",
         "",
         "## Pictures",
         "",
@@ -383,10 +417,22 @@ def main() -> None:
     ap.add_argument("--model", default=EvalConfig.model)
     ap.add_argument("--out", default=EvalConfig.out)
     ap.add_argument("--n_test_rigs", type=int, default=EvalConfig.n_test_rigs)
+    ap.add_argument("--targets_per_source", type=int, default=EvalConfig.targets_per_source)
+    ap.add_argument("--n_plans", type=int, default=EvalConfig.n_plans)
+    ap.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads")
+    ap.add_argument("--split", choices=["test", "val"], default="test")
     args = ap.parse_args()
-    cfg = EvalConfig(model=args.model, out=args.out, n_test_rigs=args.n_test_rigs)
+    cfg = EvalConfig(
+        model=args.model,
+        out=args.out,
+        n_test_rigs=args.n_test_rigs,
+        targets_per_source=args.targets_per_source,
+        n_plans=args.n_plans,
+        split=args.split,
+        seed=EvalConfig.seed if args.split == "test" else EvalConfig.seed + 100,
+    )
     t0 = time.time()
-    result = evaluate(cfg)
+    result = evaluate(cfg, threads=args.threads)
     result["seconds"] = time.time() - t0
     out = Path(cfg.out)
     manifest_path = Path(cfg.model).with_name("manifest.json")
@@ -394,7 +440,7 @@ def main() -> None:
     (out.parent / "report").mkdir(parents=True, exist_ok=True)
     (out.parent / "report" / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
     out.write_text(report(result, manifest))
-    print(json.dumps(result["table"], indent=2))
+    print(json.dumps(result["tables"], indent=2))
     print(f"wrote {out} in {result['seconds']:.0f} s")
 
 

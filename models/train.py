@@ -66,6 +66,7 @@ class TrainConfig:
     grad_clip: float = 0.5
     lambda_ana: float = 0.1
     lambda_contact_rec: float = 1.0
+    lambda_dist: float = 0.0  # proximity term on cross pairs (0 = off, the paper's losses only)
     cross_pairs: bool = True
     compat_asin_bug: bool = False
     eval_every: int = 200
@@ -131,7 +132,15 @@ def losses(
     rf = -(w * tk.cosine(D_F, hat_F)).sum(-1).mean()  # weighted sum over m, mean over (B, T, k)
     rp = -tk.cosine(D_P, hat_P).mean()
     ana = tk.anatomical_loss(Q, compat_asin_bug)
-    return {"rf": rf, "rp": rp, "ana": ana}
+    # proximity term (not in the paper): joints closer than CONTACT_NEAR σ in the source keep their distance
+    d_src = torch.linalg.vector_norm(D_F, dim=-1)  # (B, T, 20, 20) = ‖p_m − p_k‖ / σ_A
+    d_hat = torch.linalg.vector_norm(hat_F + (hat_F == 0) * 1e-12, dim=-1)  # safe at the zero diagonal
+    near = (d_src < CONTACT_NEAR) & ~torch.eye(20, dtype=torch.bool)
+    dist = ((d_hat - d_src) ** 2 * near).sum() / near.sum().clamp_min(1)
+    return {"rf": rf, "rp": rp, "ana": ana, "dist": dist}
+
+
+CONTACT_NEAR = 0.1  # σ units: source joint pairs this close count as (near-)contacts for the proximity term
 
 
 def gather_windows(split: mdata.Split, idx: np.ndarray, T: int = 8) -> tuple[torch.Tensor, torch.Tensor]:
@@ -194,6 +203,7 @@ def evaluate_split(
             "semi_rf": float(lx["rf"]),
             "semi_rp": float(lx["rp"]),
             "semi_ana": float(lx["ana"]),
+            "semi_dist": float(lx["dist"]),
             "semi_s_finger": float(tk.cosine(D_F, hat_F).mean()),
         }
         b = len(idx)
@@ -284,6 +294,9 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
             xt = losses(pred[B:], asm, train_rigs, torch.from_numpy(tgt), cfg.compat_asin_bug)
             loss = loss + xt["rf"] + xt["rp"] + cfg.lambda_ana * xt["ana"]
             log.update(semi_rf=xt["rf"].item(), semi_rp=xt["rp"].item(), semi_ana=xt["ana"].item())
+            if cfg.lambda_dist > 0:
+                loss = loss + cfg.lambda_dist * xt["dist"]
+                log["semi_dist"] = xt["dist"].item()
             cq6d, mask = contact_targets(train_split, idx, tgt)
             if cfg.lambda_contact_rec > 0 and bool(mask.any()):
                 crec = torch.mean((pred[B:][mask] - cq6d[mask]) ** 2)
