@@ -72,7 +72,7 @@ chromium: ## Debian's chromium for the browser tests (installed when missing; ne
 	@test -x /usr/bin/chromium || { apt-get update -q && apt-get install -y -q chromium; }
 
 test-preview: $(STAMP) preview-deps ## browser preview: committed bundle up to date + end-to-end test in headless Chromium
-	node --test tests/preview/bundle.test.mjs tests/preview/preview.test.mjs
+	node --test tests/preview/bundle.test.mjs tests/preview/preview.test.mjs tests/preview/auth.test.mjs
 
 preview-screenshot: $(STAMP) preview-deps ## re-run the browser test and write docs/preview.png
 	UPDATE_SCREENSHOT=1 node --test tests/preview/preview.test.mjs

@@ -55,12 +55,13 @@ function modelFor(tmp) {
 }
 
 /** Start `python -m service serve` on a free port; resolves once the worker pool is warm. */
-export async function startService() {
+export async function startService(extraEnv = {}) {
   const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 's2h-preview-'));
   const port = await freePort();
   const model = modelFor(tmp);
   const env = { ...process.env, S2H_DATA_DIR: path.join(tmp, 'data'), S2H_WORKERS: '1', S2H_MODEL: model };
   for (const k of Object.keys(env)) if (k === 'S2H_API_KEYS' || k === 'S2H_HOST') delete env[k];
+  Object.assign(env, extraEnv);
   const log = [];
   const proc = spawn(path.join(REPO, '.venv/bin/python'), ['-m', 'service', 'serve', '--port', String(port)], {
     cwd: REPO,

@@ -29,7 +29,9 @@ keyInput.value = sessionStorage.getItem('s2h-api-key') ?? '';
 $('key-form').addEventListener('submit', (e) => e.preventDefault());
 keyInput.addEventListener('change', () => {
   sessionStorage.setItem('s2h-api-key', keyInput.value.trim());
-  refreshRigs().catch(fail);
+  refreshRigs()
+    .then(() => setState('idle', rigs.length ? '' : 'No rigs registered yet: upload a source and a target rig.'))
+    .catch(fail);
 });
 const api = new Api(base, () => keyInput.value.trim());
 
