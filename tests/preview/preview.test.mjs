@@ -156,3 +156,37 @@ test('a rejected upload shows the problem detail and leaves the page usable', { 
   await page.click('#run');
   await waitState('ready');
 });
+
+test('an animation stored in the source file plays as the motion', { timeout: TIMEOUT }, async () => {
+  // make an animated source: the service's own GLB of the godot hand posed through two fixture poses
+  const rigs = (await (await fetch(`${service.url}/v1/rigs`)).json()).data;
+  const hand = rigs.find((r) => r.name === 'hand_l');
+  const poses = JSON.parse(fs.readFileSync(path.join(FIXTURES, 'motions/godot-xr-hand-poses/poses.json'))).poses.left;
+  const nodes = Object.keys(poses.OK);
+  const rotations = Object.fromEntries(nodes.map((n) => [n, [poses['Default pose'][n] ?? [0, 0, 0, 1], poses.OK[n], poses.Peace[n] ?? [0, 0, 0, 1]]]));
+  const res = await fetch(`${service.url}/v1/retarget`, {
+    method: 'POST',
+    headers: { 'Content-Type': 'application/json', Accept: 'model/gltf-binary' },
+    body: JSON.stringify({ source_rig: hand.id, target_rig: hand.id, mode: 'copy', motion: { fps: 4, rotations } }),
+  });
+  assert.equal(res.status, 200);
+  const buffer = Buffer.from(await res.arrayBuffer());
+
+  await page.setInputFiles('#source-file', { name: 'animated.glb', mimeType: 'model/gltf-binary', buffer });
+  await page.waitForFunction(() => /registered animated/.test(document.querySelector('#status').textContent));
+  const options = await page.$$eval('#motion option', (os) => os.map((o) => o.value));
+  const animation = options.find((v) => v.startsWith('anim:'));
+  assert.ok(animation, `an animation option among ${options}`);
+  await page.selectOption('#motion', animation);
+  const mode = await page.$eval('input[name="mode"]:checked', (r) => r.value);
+  const runs = await page.evaluate(() => window.__s2h.runs);
+  await page.click('#run');
+  await page.waitForFunction((n) => window.__s2h.runs > n || window.__s2h.state === 'error', runs);
+  await waitState('ready');
+  const result = await page.evaluate(() => window.__s2h.result);
+  assert.equal(result.mode, mode);
+  assert.ok(result.frames >= 3, `the stored clip's frames (${result.frames})`);
+  await pause();
+  await assertRendered('animation');
+  assert.deepEqual(problems, [], problems.join('\n'));
+});
