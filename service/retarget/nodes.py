@@ -102,9 +102,15 @@ def hand_local_rotations(tree: NodeTree, hand: HandNodes, node_rot: dict[int, Ar
     rest_world = tree.rest_world_rotations()
     world: dict[int, Array] = {}
     delta: dict[int, Array] = {}
-    for n in _chain_nodes(tree, hand):
+    chain = _chain_nodes(tree, hand)
+    animated = [n for n in chain if n in node_rot]
+    # one conversion for every animated node of the chain: (k, T, 3, 3)
+    posed = quat_to_matrix(np.stack([node_rot[n] for n in animated])) if animated else None
+    rest_local = quat_to_matrix(tree.rest_rotation[chain])  # (len(chain), 3, 3)
+    slot = {n: i for i, n in enumerate(animated)}
+    for i, n in enumerate(chain):
         p = int(tree.parents[n])
-        local = quat_to_matrix(node_rot[n]) if n in node_rot else quat_to_matrix(tree.rest_rotation[n])
+        local = posed[slot[n]] if posed is not None and n in slot else rest_local[i]
         world[n] = local if p < 0 else world[p] @ local  # (T, 3, 3) or (3, 3)
         delta[n] = world[n] @ rest_world[n].T
     L = np.zeros((frames, 21, 3, 3))

@@ -9,13 +9,18 @@ Per mapped pair of hands (source side → target side):
 3. ``L_B`` → target node-local rotations (and translations for flat hands);
 4. scores between source and result: S_palm, S_finger (both forms, §7.1) and contact precision/recall.
 
-All pairs and all frames go through the network in one batched call.
+Each pair (hand) goes through the whole chain — features, one network call over all its frames, decoding,
+node-local output and scores. With :data:`PAIR_THREADS` > 1 the (usually two) pairs run in parallel threads
+(numpy's array loops and onnxruntime release the GIL); see docs/performance.md for when that pays.
 """
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal, Protocol
+from typing import TYPE_CHECKING, Literal, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -135,34 +140,35 @@ class _Features:
         return cls(p, asm_features(g, p, model.M))
 
 
+_BLOCK = 256
+
+
+def _transpose_into(out: NDArray[np.float32], flat: Array) -> None:
+    """``out[:] = flat.T`` (float64 (T, C) → float32 (C, T)) in blocks of frames that stay in cache (≈ 4×
+    faster than one strided copy at T = 3000)."""
+    for start in range(0, flat.shape[0], _BLOCK):
+        out[:, start : start + _BLOCK] = flat[start : start + _BLOCK].T
+
+
 def _asrn(
-    pairs: list[tuple[RigHand, RigHand, Array]],
-    features: list[_Features],
-    network: Network,
-    fps: float,
-    frame_policy: FramePolicy,
-) -> list[Array]:
-    """Run the network once over every pair and frame. Returns one L_B (T, 21, 3, 3) per pair."""
-    frames = pairs[0][2].shape[0]
+    src: RigHand, dst: RigHand, feat: _Features, network: Network, fps: float, frame_policy: FramePolicy
+) -> Array:
+    """One network call over all frames of one pair. Returns L_B (T, 21, 3, 3)."""
+    frames = feat.flat.shape[0]
     times = network_times(frames, fps) if frame_policy == "resample" and fps > NETWORK_FPS else None
     steps = frames if times is None else len(times)
-    asm_in = np.zeros((len(pairs), 1740, steps), dtype=np.float32)  # written once, in the network's layout
-    for b, ((src, _, _), feat) in enumerate(zip(pairs, features, strict=True)):
-        asm_in[b] = (feat.flat if times is None else to_times(feat.flat, fps, times)).T  # (1740, T) float32
-        if src.model.side == "left":  # §10.3 as mirror_asm_flat: negate every channel with c = 1 (exact)
-            np.negative(asm_in[b, 1::3], out=asm_in[b, 1::3])
-    static_in = np.stack([dst.static for _, dst, _ in pairs])
-    out = network.run(asm_in, static_in)
-    results = []
-    for (_, dst, _), rot6d in zip(pairs, out, strict=True):
-        d6 = rot6d.astype(np.float64).T.reshape(-1, 5, 3, 6)  # (T, 5, 3, 6), channel (f·3 + j)·6 + d
-        q = sixd_to_matrix(d6)  # (T, 5, 3, 3, 3)
-        if times is not None:
-            q = rotations_to_frames(q, times, frames, fps)
-        if dst.model.side == "left":
-            q = mirror_tbs(q)
-        results.append(local_from_tbs(q, dst.model.R, dst.model.M))
-    return results
+    asm_in = np.zeros((1, 1740, steps), dtype=np.float32)  # written once, in the network's layout
+    _transpose_into(asm_in[0], feat.flat if times is None else to_times(feat.flat, fps, times))
+    if src.model.side == "left":  # §10.3 as mirror_asm_flat: negate every channel with c = 1 (exact)
+        np.negative(asm_in[0, 1::3], out=asm_in[0, 1::3])
+    (rot6d,) = network.run(asm_in, dst.static[None])
+    d6 = rot6d.astype(np.float64).T.reshape(-1, 5, 3, 6)  # (T, 5, 3, 6), channel (f·3 + j)·6 + d
+    q = sixd_to_matrix(d6)  # (T, 5, 3, 3, 3)
+    if times is not None:
+        q = rotations_to_frames(q, times, frames, fps)
+    if dst.model.side == "left":
+        q = mirror_tbs(q)
+    return local_from_tbs(q, dst.model.R, dst.model.M)
 
 
 def _cosines(a: Array, b: Array) -> Array:
@@ -170,13 +176,14 @@ def _cosines(a: Array, b: Array) -> Array:
     the 180 D^P entries. The formula of :func:`service.geometry.metrics.cosine_similarity`
     (``x/max(|x|, ε) · y/max(|y|, ε)``, a zero vector giving 0) with ``einsum`` reductions over the
     contiguous buffers (≈ 5× faster than on the strided D^F/D^P views; equal to ~1e-16)."""
-    eps = TOL.normalize_eps
+    eps2 = TOL.normalize_eps**2
     x = a.reshape(a.shape[0], 580, 3)
     y = b.reshape(b.shape[0], 580, 3)
     dot = np.einsum("tki,tki->tk", x, y)
-    nx = np.sqrt(np.einsum("tki,tki->tk", x, x))
-    ny = np.sqrt(np.einsum("tki,tki->tk", y, y))
-    out: Array = dot / (np.maximum(nx, eps) * np.maximum(ny, eps))
+    nx2 = np.einsum("tki,tki->tk", x, x)
+    ny2 = np.einsum("tki,tki->tk", y, y)
+    # max(|x|, ε)·max(|y|, ε) = sqrt(max(|x|², ε²)·max(|y|², ε²)): one square root instead of two
+    out: Array = dot / np.sqrt(np.maximum(nx2, eps2) * np.maximum(ny2, eps2))
     return out
 
 
@@ -198,6 +205,26 @@ def _scores(src: HandModel, feat_a: _Features, dst: HandModel, L_dst: Array) -> 
         "contact_precision": precision,
         "contact_recall": recall,
     }
+
+
+#: threads the hand pairs of one call run in (1 = one after the other)
+PAIR_THREADS = 1
+_POOL: ThreadPoolExecutor | None = None
+_POOL_LOCK = threading.Lock()
+_T = TypeVar("_T")
+_R = TypeVar("_R")
+
+
+def _map_pairs(fn: Callable[[_T], _R], items: Sequence[_T]) -> list[_R]:
+    """``[fn(x) for x in items]``, in :data:`PAIR_THREADS` threads when there is more than one item."""
+    global _POOL
+    if PAIR_THREADS < 2 or len(items) < 2:
+        return [fn(x) for x in items]
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(max_workers=PAIR_THREADS, thread_name_prefix="s2h-pair")
+        pool = _POOL
+    return list(pool.map(fn, items))
 
 
 def retarget(
@@ -231,39 +258,38 @@ def retarget(
     pairs = hand_pairs(source, target, hands)
     node_rot = _node_rotations(source.tree, motion)
     frames = motion.frames
-    prepared = []
-    for s, d in pairs:
-        src, dst = source.hands[s], target.hands[d]
-        L_src = hand_local_rotations(source.tree, src.nodes, node_rot, frames)
-        prepared.append((src, dst, L_src))
+    src_tree, dst_tree = source.tree, target.tree
 
-    features = [_Features.of(src.model, L_src) for src, _, L_src in prepared]
-    if mode == "asrn":
-        assert model is not None
-        outputs = _asrn(prepared, features, model, motion.fps, frame_policy)
-    elif mode == "tbs_copy":
-        outputs = []
-        for src, dst, L_src in prepared:
+    def one_pair(pair: tuple[str, str]) -> tuple[dict[int, Array], dict[int, Array], dict[str, float]]:
+        src, dst = source.hands[pair[0]], target.hands[pair[1]]
+        L_src = hand_local_rotations(src_tree, src.nodes, node_rot, frames)
+        feat = _Features.of(src.model, L_src)
+        if mode == "asrn":
+            assert model is not None
+            L_dst = _asrn(src, dst, feat, model, motion.fps, frame_policy)
+        elif mode == "tbs_copy":
             q = tbs_from_local(L_src, src.model.R, src.model.M)
             if src.model.side != dst.model.side:
                 q = mirror_tbs(q)
-            outputs.append(local_from_tbs(q, dst.model.R, dst.model.M))
-    else:
-        outputs = [
-            copy_retarget(L if src.model.side == dst.model.side else _mirror_world(L, src.model, dst.model))
-            for src, dst, L in prepared
-        ]
-
-    result = RetargetResult(mode=mode, fps=motion.fps, frames=frames)
-    for (s, d), (src, dst, _), feat, L_dst in zip(pairs, prepared, features, outputs, strict=True):
-        names = target.tree.names
-        for node, q in node_rotations(target.tree, dst.nodes, L_dst).items():
-            result.rotations[names[node]] = q
+            L_dst = local_from_tbs(q, dst.model.R, dst.model.M)
+        else:
+            same = src.model.side == dst.model.side
+            L_dst = copy_retarget(L_src if same else _mirror_world(L_src, src.model, dst.model))
+        rotations = node_rotations(dst_tree, dst.nodes, L_dst)
+        translations: dict[int, Array] = {}
         if dst.nodes.flat:
             _, pos = dst.model.fk(L_dst)
-            for node, t in node_translations(target.tree, dst.nodes, pos).items():
-                result.translations[names[node]] = t
-        result.scores[d] = _scores(src.model, feat, dst.model, L_dst)
+            translations = node_translations(dst_tree, dst.nodes, pos)
+        return rotations, translations, _scores(src.model, feat, dst.model, L_dst)
+
+    result = RetargetResult(mode=mode, fps=motion.fps, frames=frames)
+    names = dst_tree.names
+    for (s, d), (rotations, translations, scores) in zip(pairs, _map_pairs(one_pair, pairs), strict=True):
+        for node, q in rotations.items():
+            result.rotations[names[node]] = q
+        for node, t in translations.items():
+            result.translations[names[node]] = t
+        result.scores[d] = scores
         if s != d:
             result.warnings.append(f"the source's {s} hand was mirrored onto the target's {d} hand")
     return result
