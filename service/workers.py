@@ -364,6 +364,7 @@ class WorkerPool:
     def _execute(self, k: int, task: _Task) -> None:
         worker = self._workers[k]
         assert worker is not None
+        error: BaseException
         try:
             worker.conn.send((task.dotted, task.args))
             ready = wait([worker.conn, worker.process.sentinel], timeout=task.timeout_s)
@@ -376,23 +377,28 @@ class WorkerPool:
                 return
             if not ready:
                 log.warning("task %s ran past %.1f s; replacing worker %d", task.dotted, task.timeout_s, k)
-                task.future.set_exception(TaskTimeout(f"the task ran longer than {task.timeout_s:g} s"))
+                error = TaskTimeout(f"the task ran longer than {task.timeout_s:g} s")
             else:
                 log.warning("worker %d died (exit code %s); replacing it", k, worker.process.exitcode)
-                task.future.set_exception(WorkerCrashed())
+                error = WorkerCrashed()
         except (EOFError, OSError, ValueError) as exc:
             log.warning("worker %d pipe failed (%s); replacing it", k, type(exc).__name__)
-            if not task.future.done():
-                task.future.set_exception(WorkerCrashed())
+            error = WorkerCrashed()
         except BaseException as exc:  # unpicklable arguments and the like: the task's fault, not the worker's
-            if not task.future.done():
-                task.future.set_exception(exc)
             if worker.process.is_alive() and not isinstance(exc, (KeyboardInterrupt, SystemExit)):
+                if not task.future.done():
+                    task.future.set_exception(exc)
                 return
+            error = exc
+        # replace first, answer second: whoever gets the error sees the pool not warm until a new worker is up
         self._replace(k, worker)
+        if not task.future.done():
+            task.future.set_exception(error)
 
     def _replace(self, k: int, worker: _Worker) -> None:
         self._ready[k].clear()
+        if worker.process.is_alive():
+            worker.process.kill()  # busy or broken: no polite shutdown
         self._kill(worker)
         self._workers[k] = None
         self.restarts += 1
