@@ -8,7 +8,7 @@ HOST    ?= 127.0.0.1
 PORT    ?= 8000
 
 .DEFAULT_GOAL := help
-.PHONY: help venv venv-train serve openapi test lint typecheck pytest fmt bench bench-geometry bench-suite train train-smoke evaluate lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts
+.PHONY: help venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-suite train train-smoke evaluate lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-16s %s\n", $$1, $$2}'
@@ -36,12 +36,16 @@ openapi: $(STAMP) clients/typescript/node_modules/.s2h-installed ## regenerate t
 	$(BIN)/python -m service openapi --output clients/openapi.json
 	cd clients/typescript && npm run --silent generate
 
-test: $(TRAIN_STAMP) lint typecheck pytest client-ts test-preview ## install everything and run lint, type checks and the whole test suite
+test: $(TRAIN_STAMP) lint typecheck lint-deploy pytest client-ts test-preview ## install everything and run lint, type checks and the whole test suite
 
 lint: $(STAMP) ## ruff + import rules
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/lint-imports
+
+lint-deploy: $(STAMP) ## docker/: hadolint (Dockerfile), yamllint (compose, Kubernetes manifests); the images are not built here
+	$(BIN)/hadolint --config docker/.hadolint.yaml docker/Dockerfile
+	$(BIN)/yamllint -s -c docker/.yamllint.yaml docker
 
 typecheck: $(STAMP) ## mypy (strict for service/geometry)
 	$(BIN)/mypy
@@ -49,9 +53,10 @@ typecheck: $(STAMP) ## mypy (strict for service/geometry)
 pytest: $(STAMP) node-deps ## the test suite alone
 	$(BIN)/pytest
 
-system-deps: ## Debian tools the service needs: assimp (FBX → glTF); node/npm for the glTF validator (tests)
+system-deps: ## Debian tools the service needs: assimp (FBX → glTF); node/npm for the glTF validator, PostgreSQL for tests/scaling (tests)
 	@command -v assimp >/dev/null || { apt-get update -q && apt-get install -y -q assimp-utils; }
 	@command -v npm >/dev/null || { apt-get update -q && apt-get install -y -q nodejs npm; }
+	@command -v pg_ctl >/dev/null || ls /usr/lib/postgresql/*/bin/pg_ctl >/dev/null 2>&1 || { apt-get update -q && apt-get install -y -q postgresql; }
 
 node-deps: tools/gltf-validate/node_modules/.s2h-installed ## the Khronos glTF validator (npm ci, pinned by package-lock)
 

@@ -15,6 +15,7 @@ anything else is a 500 whose body names no file, line or exception text (the tra
     ├── TooManyFrames (413)             clip over S2H_SYNC_MAX_FRAMES; the body points to /v1/jobs
     ├── UnsupportedMediaType (415)
     ├── InvalidInput (422)              a motion or request that is well-formed JSON but unusable
+    ├── IdempotencyKeyReused (422)      an Idempotency-Key sent again with a different job body
     ├── Overloaded (503)                the worker queue is full (Retry-After)
     ├── WorkerCrashed (503)             the worker running the request died; it has been replaced
     ├── ModelUnavailable (503)          mode "asrn" without a loaded model
@@ -126,6 +127,15 @@ class UnsupportedMediaType(S2HError):
 
 class InvalidInput(S2HError):
     status, title, slug = 422, "Invalid input", "invalid-input"
+
+
+class IdempotencyKeyReused(S2HError):
+    status, title, slug = 422, "Idempotency key reused", "idempotency-key-reused"
+
+    def __init__(
+        self, detail: str = "this Idempotency-Key was already used with a different request body"
+    ) -> None:
+        super().__init__(detail)
 
 
 class Overloaded(S2HError):

@@ -25,7 +25,7 @@ from service.api.routes import health, jobs, preview, retarget, rigs
 from service.errors import install_error_handlers
 from service.jobs import JobRunner
 from service.settings import Settings
-from service.store import SQLiteStore
+from service.store import open_store
 from service.workers import WorkerPool
 
 log = logging.getLogger("s2h")
@@ -56,7 +56,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 settings.workers * settings.intra_op_threads,
                 cores,
             )
-        store = await run_in_threadpool(SQLiteStore, settings.data_dir)
+        store = await run_in_threadpool(open_store, settings)
         pool = WorkerPool(
             settings.workers,
             queue_size=settings.queue_size,

@@ -50,6 +50,13 @@ class Settings(BaseSettings):
     api_keys: SecretStr = Field(
         default=SecretStr(""), description='"tenant:key,tenant:key"; empty = open mode'
     )
+    database_url: SecretStr = Field(
+        default=SecretStr(""),
+        description="postgresql://… shared by every replica; empty = the embedded SQLite file in data_dir",
+    )
+    job_lease_s: float = Field(
+        default=30.0, gt=0, description="PostgreSQL: a running job whose replica stops renewing is retried"
+    )
     model: Path = Field(default=DEFAULT_MODEL, description="ONNX ASRN; manifest.json must sit next to it")
     cors_origins: str = Field(default="", description="comma-separated allowed origins; empty = CORS off")
 

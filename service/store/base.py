@@ -1,4 +1,5 @@
-"""The storage interface the API talks to; :class:`service.store.sqlite.SQLiteStore` implements it.
+"""The storage interface the API talks to: :class:`service.store.sqlite.SQLiteStore` (embedded default) and
+:class:`service.store.postgres.PostgresStore` (``S2H_DATABASE_URL``, shared by replicas) implement it.
 
 Every method takes the tenant first: rows of one tenant are invisible to every other tenant (a lookup of
 another tenant's id returns ``None``, which the API answers with 404). Methods are synchronous and short; the
@@ -83,8 +84,19 @@ class Store(Protocol):
     def delete_rig(self, tenant: str, rig_id: str) -> bool: ...
 
     # jobs
-    def create_job(self, tenant: str, request: dict[str, Any], *, max_active: int) -> JobRow | None:
-        """A new queued job, or ``None`` when ``max_active`` jobs are already queued or running."""
+    def create_job(
+        self,
+        tenant: str,
+        request: dict[str, Any],
+        *,
+        max_active: int,
+        idempotency_key: str | None = None,
+    ) -> JobRow | None:
+        """A new queued job, or ``None`` when ``max_active`` jobs are already queued or running.
+
+        With ``idempotency_key``: the job created earlier with that key and the same request (no new job),
+        :class:`service.errors.IdempotencyKeyReused` when the key came with a different request.
+        """
         ...
 
     def get_job(self, tenant: str, job_id: str) -> JobRow | None: ...
@@ -111,5 +123,6 @@ class Store(Protocol):
     def get_job_result(self, tenant: str, job_id: str, kind: Literal["json", "glb"]) -> bytes | None: ...
 
     def requeue_running_jobs(self) -> int:
-        """At start-up: jobs left ``running`` by a previous process go back to ``queued``."""
+        """At start-up: jobs left ``running`` by a previous process go back to ``queued`` (PostgreSQL: only
+        jobs whose lease expired, since other replicas may be running theirs)."""
         ...

@@ -26,7 +26,7 @@ from typing import Any, Literal, TypeVar, cast
 
 import orjson
 
-from service.errors import StoreUnavailable
+from service.errors import IdempotencyKeyReused, StoreUnavailable
 from service.store.base import JobRow, JobStatus, RigRow
 
 T = TypeVar("T")
@@ -64,6 +64,13 @@ CREATE TABLE IF NOT EXISTS jobs (
     PRIMARY KEY (tenant, id)
 );
 CREATE INDEX IF NOT EXISTS jobs_by_status ON jobs (status, created_at);
+CREATE TABLE IF NOT EXISTS job_keys (
+    tenant TEXT NOT NULL,
+    key TEXT NOT NULL,
+    request_sha256 TEXT NOT NULL,
+    job_id TEXT NOT NULL,
+    PRIMARY KEY (tenant, key)
+);
 """
 
 _RIG_COLUMNS = (
@@ -239,8 +246,26 @@ class SQLiteStore:
         )
 
     # -- jobs -------------------------------------------------------------------------------------------
-    def create_job(self, tenant: str, request: dict[str, Any], *, max_active: int) -> JobRow | None:
+    def create_job(
+        self,
+        tenant: str,
+        request: dict[str, Any],
+        *,
+        max_active: int,
+        idempotency_key: str | None = None,
+    ) -> JobRow | None:
+        digest = hashlib.sha256(orjson.dumps(request, option=orjson.OPT_SORT_KEYS)).hexdigest()
+
         def create(db: sqlite3.Connection) -> JobRow | None:
+            if idempotency_key is not None:
+                known = db.execute(
+                    "SELECT job_id, request_sha256 FROM job_keys WHERE tenant = ? AND key = ?",
+                    (tenant, idempotency_key),
+                ).fetchone()
+                if known is not None:
+                    if known[1] != digest:
+                        raise IdempotencyKeyReused()
+                    return self._job_row(db, tenant, known[0])
             (active,) = db.execute(
                 "SELECT COUNT(*) FROM jobs WHERE status IN ('queued', 'running')"
             ).fetchone()
@@ -252,6 +277,11 @@ class SQLiteStore:
                 "INSERT INTO jobs (tenant, id, status, created_at, updated_at, request) VALUES (?,?,?,?,?,?)",
                 (tenant, job_id, "queued", now, now, orjson.dumps(request).decode()),
             )
+            if idempotency_key is not None:
+                db.execute(
+                    "INSERT INTO job_keys (tenant, key, request_sha256, job_id) VALUES (?,?,?,?)",
+                    (tenant, idempotency_key, digest, job_id),
+                )
             return self._job_row(db, tenant, job_id)
 
         return self._run(create)

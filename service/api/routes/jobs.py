@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import re
-from typing import Any
+from typing import Annotated, Any
 
 import orjson
-from fastapi import APIRouter, Request, Response
+from fastapi import APIRouter, Header, Request, Response
 
 from service.api.deps import SettingsDep, StoreDep, TenantDep, in_thread
 from service.api.negotiation import GLB, choose
@@ -35,14 +35,35 @@ async def _job(store: Any, tenant: str, job_id: str) -> Any:
 
 @router.post("", status_code=202, response_model=Job, responses=PROBLEMS, summary="Start a retarget job")
 async def create_job(
-    body: RetargetRequest, request: Request, tenant: TenantDep, store: StoreDep, settings: SettingsDep
+    body: RetargetRequest,
+    request: Request,
+    tenant: TenantDep,
+    store: StoreDep,
+    settings: SettingsDep,
+    idempotency_key: Annotated[
+        str | None,
+        Header(
+            max_length=255,
+            pattern=r"^[\x21-\x7e]+$",
+            description="retries with the same key and body get the same job; a different body → 422",
+        ),
+    ] = None,
 ) -> Response:
-    """Same body as ``POST /v1/retarget``; clips up to ``S2H_JOB_MAX_FRAMES`` frames."""
+    """Same body as ``POST /v1/retarget``; clips up to ``S2H_JOB_MAX_FRAMES`` frames.
+
+    With ``Idempotency-Key``, a retried submission (same key, same body, same tenant) answers the job it
+    created the first time instead of starting another one, on any replica."""
     check_motion_size(body, settings, settings.job_max_frames, sync=False)
     request_json = body.model_dump(mode="json", exclude_none=True)
     await load_rig(store, tenant, body.source_rig, "source_rig")  # 404 now, not later in the job
     await load_rig(store, tenant, body.target_rig, "target_rig")
-    row = await in_thread(store.create_job, tenant, request_json, max_active=settings.max_queued_jobs)
+    row = await in_thread(
+        store.create_job,
+        tenant,
+        request_json,
+        max_active=settings.max_queued_jobs,
+        idempotency_key=idempotency_key,
+    )
     if row is None:
         raise Overloaded(f"{settings.max_queued_jobs} jobs are already queued or running", retry_after=10)
     request.app.state.jobs.wake()

@@ -74,6 +74,9 @@ export type paths = {
         /**
          * Start a retarget job
          * @description Same body as ``POST /v1/retarget``; clips up to ``S2H_JOB_MAX_FRAMES`` frames.
+         *
+         *     With ``Idempotency-Key``, a retried submission (same key, same body, same tenant) answers the job it
+         *     created the first time instead of starting another one, on any replica.
          */
         post: operations["jobs-create_job"];
         delete?: never;
@@ -617,7 +620,10 @@ export interface operations {
     "jobs-create_job": {
         parameters: {
             query?: never;
-            header?: never;
+            header?: {
+                /** @description retries with the same key and body get the same job; a different body → 422 */
+                "idempotency-key"?: string | null;
+            };
             path?: never;
             cookie?: never;
         };
