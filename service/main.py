@@ -18,7 +18,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.middleware.cors import CORSMiddleware
 
 from service import __version__
-from service.api.deps import get_tenant
+from service.api.deps import get_tenant, key_digest
 from service.api.metrics import Metrics
 from service.api.middleware import BodyLimitMiddleware, MetricsMiddleware
 from service.api.routes import health, jobs, preview, retarget, rigs
@@ -104,7 +104,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.metrics = metrics
-    app.state.api_keys = [(key.encode(), tenant) for key, tenant in settings.tenant_keys().items()]
+    app.state.api_keys = [
+        (key_digest(key.encode()), tenant) for key, tenant in settings.tenant_keys().items()
+    ]
     app.state.readiness = {"store": lambda: False, "pool": lambda: False, "model": lambda: False}
     install_error_handlers(app)
     app.include_router(health.router)

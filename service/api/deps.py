@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import hmac
 from collections.abc import Callable
 from functools import partial
@@ -41,11 +42,16 @@ def get_metrics(request: Request) -> Metrics:
     return metrics
 
 
+def key_digest(key: bytes) -> bytes:
+    """SHA-256 of a key: what the app keeps and compares (equal lengths, so no length leaks either)."""
+    return hashlib.sha256(key).digest()
+
+
 def get_tenant(request: Request) -> str:
     """The caller's tenant. Open mode (no ``S2H_API_KEYS``): everyone is ``default``.
 
-    Keys are compared with :func:`hmac.compare_digest` against every configured key (no early exit), and are
-    never logged or echoed.
+    Keys are compared as SHA-256 digests with :func:`hmac.compare_digest` against every configured key (no
+    early exit), and are never logged or echoed.
     """
     keys: list[tuple[bytes, str]] = request.app.state.api_keys
     if not keys:
@@ -54,7 +60,7 @@ def get_tenant(request: Request) -> str:
     scheme, _, token = header.partition(" ")
     if scheme.lower() != "bearer" or not token.strip():
         raise Unauthorized()
-    presented = token.strip().encode()
+    presented = key_digest(token.strip().encode())
     tenant: str | None = None
     for key, owner in keys:
         if hmac.compare_digest(presented, key):
