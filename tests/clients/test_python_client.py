@@ -314,14 +314,35 @@ def test_idempotent_calls_retry_on_503_honouring_retry_after() -> None:
     assert caught.value.retry_after == 3600 and len(seen) == 1
 
 
-def test_non_idempotent_calls_are_not_retried() -> None:
-    transport, seen = _flaky(fail=2)
-    with S2HClient("http://s2h.test", transport=transport) as client:
+def test_retarget_is_not_retried_and_jobs_are_with_one_idempotency_key() -> None:
+    keys: list[str | None] = []
+
+    def handler(request: httpx.Request) -> httpx.Response:
+        keys.append(request.headers.get("idempotency-key"))
+        if len(keys) <= 2:
+            return httpx.Response(503, headers={"Retry-After": "0"})
+        job = {"id": "j", "status": "queued", "created_at": "2026-01-01T00:00:00Z"}
+        return httpx.Response(202, json=job | {"updated_at": "2026-01-01T00:00:00Z"})
+
+    with S2HClient("http://s2h.test", transport=httpx.MockTransport(handler)) as client:
         with pytest.raises(Overloaded):
             client.retarget("a", "b", left_pose())
-        with pytest.raises(Overloaded):
-            client.submit_job("a", "b", left_pose())
-    assert seen == ["POST /v1/retarget", "POST /v1/jobs"]
+        assert client.submit_job("a", "b", left_pose()).id == "j"
+    assert keys[0] is None, "retarget carries no key and is tried once"
+    assert len(keys) == 3 and keys[1] and keys[1] == keys[2], "the job's retry reuses its key"
+
+
+def test_same_idempotency_key_same_job(alice: S2HClient, rigs: dict[str, Rig]) -> None:
+    first = alice.submit_job(
+        rigs["godot_l"], rigs["godot_r"], left_clip(2), mode="copy", idempotency_key="k-1"
+    )
+    again = alice.submit_job(
+        rigs["godot_l"], rigs["godot_r"], left_clip(2), mode="copy", idempotency_key="k-1"
+    )
+    other = alice.submit_job(rigs["godot_l"], rigs["godot_r"], left_clip(2), mode="copy")
+    assert first.id == again.id != other.id
+    with pytest.raises(Unprocessable):  # same key, different body
+        alice.submit_job(rigs["godot_l"], rigs["godot_r"], left_clip(3), mode="copy", idempotency_key="k-1")
 
 
 def test_rig_upload_is_retried_because_it_is_content_addressed() -> None:

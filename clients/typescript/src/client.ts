@@ -12,7 +12,7 @@ export interface S2HClientOptions {
   fetch?: typeof globalThis.fetch;
   /** Per-request time limit in milliseconds. */
   timeoutMs?: number;
-  /** Retries after the first try, for idempotent calls only (GET, DELETE and `registerRig`). */
+  /** Retries after the first try, for idempotent calls only (GET, DELETE, `registerRig`, `submitJob`). */
   retries?: number;
   /** First backoff in milliseconds when the server sends no `Retry-After`; doubles per retry. */
   backoffMs?: number;
@@ -64,11 +64,17 @@ const RETRY_STATUSES = new Set([502, 503, 504]);
 interface Call {
   method: "GET" | "POST" | "PATCH" | "DELETE";
   path: string;
-  /** may be retried: GET, DELETE, and POST /v1/rigs (content-addressed: a re-upload is the same rig) */
+  /** may be retried: GET, DELETE, POST /v1/rigs (content-addressed) and POST /v1/jobs (Idempotency-Key) */
   idempotent: boolean;
   ok: number[];
   body?: BodyInit;
   headers?: Record<string, string>;
+}
+
+/** 128 random bits as hex (`crypto.getRandomValues` works in insecure browser contexts too). */
+function randomKey(): string {
+  const bytes = crypto.getRandomValues(new Uint8Array(16));
+  return Array.from(bytes, (b) => b.toString(16).padStart(2, "0")).join("");
 }
 
 const sleep = (ms: number): Promise<void> => new Promise((resolve) => setTimeout(resolve, ms));
@@ -198,15 +204,19 @@ export class S2HClient {
   }
 
   // -- jobs ------------------------------------------------------------------------------------------------
-  /** Start an asynchronous retarget (same arguments as {@link retarget}). Not retried. */
-  submitJob(sourceRig: RigRef, targetRig: RigRef, motion: Motion, options: RetargetOptions = {}): Promise<Job> {
+  /**
+   * Start an asynchronous retarget (same arguments as {@link retarget}). The request carries an
+   * `Idempotency-Key` (`idempotencyKey`, or a fresh random one), so it is retried like a GET: a repeated
+   * submission answers the job the first one created.
+   */
+  submitJob(sourceRig: RigRef, targetRig: RigRef, motion: Motion, options: RetargetOptions & { idempotencyKey?: string } = {}): Promise<Job> {
     return this.json<Job>({
       method: "POST",
       path: "/v1/jobs",
-      idempotent: false,
+      idempotent: true,
       ok: [202],
       body: JSON.stringify(retargetBody(sourceRig, targetRig, motion, options)),
-      headers: { "Content-Type": "application/json" },
+      headers: { "Content-Type": "application/json", "Idempotency-Key": options.idempotencyKey ?? randomKey() },
     });
   }
 

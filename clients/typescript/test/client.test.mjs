@@ -140,6 +140,14 @@ describe("S2HClient against a real server", () => {
     assert.equal(new TextDecoder().decode(glb.subarray(0, 4)), "glTF");
   });
 
+  test("the same Idempotency-Key gives the same job", async () => {
+    const first = await alice.submitJob(source, target, leftClip(2), { mode: "copy", idempotencyKey: "ts-k-1" });
+    const again = await alice.submitJob(source, target, leftClip(2), { mode: "copy", idempotencyKey: "ts-k-1" });
+    const other = await alice.submitJob(source, target, leftClip(2), { mode: "copy" });
+    assert.equal(again.id, first.id);
+    assert.notEqual(other.id, first.id);
+  });
+
   test("a failed job throws JobFailed and its result conflicts", async () => {
     const job = await alice.submitJob(source, target, motionFromPose({ NoSuchNode: [0, 0, 0, 1] }), { mode: "copy" });
     await assert.rejects(alice.waitJob(job, { timeoutMs: 120_000, pollIntervalMs: 100 }), (error) => {
@@ -220,12 +228,21 @@ describe("retries (injected fetch)", () => {
     assert.equal(tooLong.seen.length, 1, "a Retry-After over maxRetryAfterS is not waited for");
   });
 
-  test("non-idempotent calls are not retried; rig uploads are", async () => {
-    const { seen, fetch } = flaky(3);
+  test("retarget is not retried; rig uploads and jobs (one Idempotency-Key) are", async () => {
+    const { seen, fetch } = flaky(2);
     const client = new S2HClient({ baseUrl: "http://s2h.test/", fetch });
     await assert.rejects(client.retarget("a", "b", motionFromPose({ n: [0, 0, 0, 1] })), Overloaded);
-    await assert.rejects(client.submitJob("a", "b", motionFromPose({ n: [0, 0, 0, 1] })), Overloaded);
     await client.registerRig(new Uint8Array([0x67, 0x6c, 0x54, 0x46])); // 503 once, then the fake's 200
-    assert.deepEqual(seen, ["POST /v1/retarget", "POST /v1/jobs", "POST /v1/rigs", "POST /v1/rigs"]);
+    assert.deepEqual(seen, ["POST /v1/retarget", "POST /v1/rigs", "POST /v1/rigs"]);
+    const keys = [];
+    const jobFetch = async (_url, init) => {
+      keys.push(init.headers["Idempotency-Key"]);
+      if (keys.length === 1) return new Response(null, { status: 503, headers: { "Retry-After": "0" } });
+      return Response.json({ id: "j", status: "queued" }, { status: 202 });
+    };
+    const job = await new S2HClient({ baseUrl: "http://s2h.test", fetch: jobFetch }).submitJob("a", "b", motionFromPose({ n: [0, 0, 0, 1] }));
+    assert.equal(job.id, "j");
+    assert.equal(keys.length, 2);
+    assert.ok(/^[0-9a-f]{32}$/.test(keys[0]) && keys[0] === keys[1], "the retry reuses the key");
   });
 });

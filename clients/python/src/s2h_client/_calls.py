@@ -7,6 +7,7 @@ how they send it and how they sleep.
 from __future__ import annotations
 
 import os
+import uuid
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -164,8 +165,11 @@ def retarget(body: dict[str, Any], accept: Accept) -> Call:
     return Call("POST", "/v1/retarget", idempotent=False, json=body, headers=_accept(accept))
 
 
-def submit_job(body: dict[str, Any]) -> Call:
-    return Call("POST", "/v1/jobs", idempotent=False, ok=(202,), json=body)
+def submit_job(body: dict[str, Any], idempotency_key: str | None) -> Call:
+    # With an Idempotency-Key the service answers a repeated submission with the job it already created,
+    # so the call may be retried.
+    key = idempotency_key or uuid.uuid4().hex
+    return Call("POST", "/v1/jobs", idempotent=True, ok=(202,), json=body, headers={"Idempotency-Key": key})
 
 
 def get_job(job: JobRef) -> Call:

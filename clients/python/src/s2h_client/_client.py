@@ -207,10 +207,15 @@ class S2HClient(_Base):
         mode: Mode = "asrn",
         hands: Mapping[Side, Side] | None = None,
         frame_policy: FramePolicy | None = None,
+        idempotency_key: str | None = None,
     ) -> Job:
-        """Start an asynchronous retarget (same arguments as :meth:`retarget`). Not retried."""
+        """Start an asynchronous retarget (same arguments as :meth:`retarget`).
+
+        The request carries an ``Idempotency-Key`` (``idempotency_key``, or a fresh random one), so it is
+        retried like a GET: a repeated submission answers the job the first one created.
+        """
         body = _calls.retarget_body(source_rig, target_rig, motion, mode, hands, frame_policy)
-        return _calls.job(self._send(_calls.submit_job(body)))
+        return _calls.job(self._send(_calls.submit_job(body, idempotency_key)))
 
     def get_job(self, job: JobRef) -> Job:
         return _calls.job(self._send(_calls.get_job(job)))
@@ -371,9 +376,10 @@ class AsyncS2HClient(_Base):
         mode: Mode = "asrn",
         hands: Mapping[Side, Side] | None = None,
         frame_policy: FramePolicy | None = None,
+        idempotency_key: str | None = None,
     ) -> Job:
         body = _calls.retarget_body(source_rig, target_rig, motion, mode, hands, frame_policy)
-        return _calls.job(await self._send(_calls.submit_job(body)))
+        return _calls.job(await self._send(_calls.submit_job(body, idempotency_key)))
 
     async def get_job(self, job: JobRef) -> Job:
         return _calls.job(await self._send(_calls.get_job(job)))

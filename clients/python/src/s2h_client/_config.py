@@ -14,9 +14,10 @@ DEFAULT_TIMEOUT = 60.0
 class Retry:
     """When and how long to retry. Only idempotent calls are ever retried.
 
-    Idempotent calls are ``GET``, ``DELETE``, ``PUT`` and ``POST /v1/rigs``: rig ids are derived from the
+    Idempotent calls are ``GET``, ``DELETE``, ``PUT``, ``POST /v1/rigs`` (rig ids are derived from the
     uploaded bytes, so uploading the same file again answers ``200`` with the same rig instead of creating a
-    second one. ``POST /v1/retarget``, ``POST /v1/jobs`` and ``PATCH`` are never retried.
+    second one) and ``POST /v1/jobs``, which the clients always send with an ``Idempotency-Key`` (a repeat
+    answers the job the first try created). ``POST /v1/retarget`` and ``PATCH`` are never retried.
 
     A retried call is one that failed with a transport error (connection refused or reset, timeout) or with a
     status in ``statuses``. The wait before retry ``n`` (0-based) is the response's ``Retry-After`` when it
