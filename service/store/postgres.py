@@ -287,7 +287,6 @@ class PostgresStore:
                     "INSERT INTO job_keys (tenant, key, request_sha256, job_id) VALUES (%s, %s, %s, %s)",
                     (tenant, idempotency_key, digest, job_id),
                 )
-            conn.execute("NOTIFY s2h_jobs")
             return self._job_row(conn, tenant, job_id)
 
         return self._run(create)
