@@ -9,8 +9,9 @@ the Rocketbox male, both full-body rigs with two hands), it times, as the median
    settings the workers use (1 intra-op thread, sequential, memory arena off) — the ceiling;
 2. ``torch-eager``: the same network (``models.net.TBSRecon``, same shapes; weights from the ONNX file) in
    PyTorch eager mode, called once per hand per 8-frame window with stride 4 (the research code's
-   ``window`` = 8 of the manifest, half-overlapping, each window's middle frames kept), torch's default
-   threads, ``torch.no_grad`` — the peer;
+   ``window`` = 8 of the manifest, half-overlapping, each window's middle frames kept), one torch thread
+   (as the service gives onnxruntime one intra-op thread per worker; it also keeps the peer from collapsing
+   under CPU contention, so this is the stronger peer), ``torch.no_grad`` — the peer;
 3. ``pipeline``: ``service.retarget.retarget(source_record, target_record, motion, mode="asrn")`` in
    process: node-local → hand-local, FK, ASM, network, 6D decoding, §2.7, node-local output, scores;
 4. ``http-json``: ``POST /v1/retarget`` against a ``python -m service serve`` started here (temporary
@@ -50,6 +51,7 @@ from typing import Any
 import numpy as np
 import orjson
 
+import service.retarget.pipeline as pipeline_module
 from service.geometry.quat import axis_angle_to_quat, quat_to_matrix
 from service.geometry.tbs import local_from_tbs
 from service.inference import AsrnModel
@@ -345,10 +347,16 @@ class Results:
         )
 
 
+def alt_threads(shipped: int) -> int:
+    """The other setting of ``PAIR_THREADS`` the suite measures beside the shipped one (row 3b)."""
+    return 2 if shipped < 2 else 1
+
+
 ROWS = [
     ("ort", "1. bare onnxruntime forward (ceiling)"),
     ("torch-eager", "2. PyTorch eager, per 8-frame window (peer)"),
-    ("pipeline", "3. in-process pipeline (asrn)"),
+    ("pipeline", "3. in-process pipeline (asrn), shipped PAIR_THREADS = {shipped}"),
+    ("pipeline-alt", "3b. the same with PAIR_THREADS = {alt} (not shipped)"),
     ("http-json", "4. HTTP POST /v1/retarget, JSON"),
     ("http-glb", "5. HTTP POST /v1/retarget, GLB"),
 ]
@@ -362,17 +370,25 @@ def run(frames: list[int], repeats: int, small_requests: int, http: bool) -> Res
     source, target = rig_from_record(source_rec), rig_from_record(target_rec)
     model = AsrnModel(MODEL)
     model.warmup()
+    import torch
+
+    torch.set_num_threads(1)
     net = torch_net()
     if not net.loaded_from_onnx:
         res.notes.append("PyTorch weights: random (the ONNX initializers did not match by name)")
-    import torch
-
     res.notes.append(f"PyTorch {torch.__version__}, {torch.get_num_threads()} threads")
     motions = {T: Motion.parse(FPS, generated_motion(source, T)) for T in frames}
 
     for T in frames:
         motion = motions[T]
         asm_t, static = asm_tensors(source, target, motion)
+        if T == frames[0]:
+            with torch.no_grad():
+                full = net(torch.from_numpy(asm_t), torch.from_numpy(static)).numpy()
+            res.notes.append(
+                "PyTorch weights loaded from the ONNX file: max |torch − onnxruntime| over a whole "
+                f"{T}-frame clip = {float(np.abs(full - model.run(asm_t, static)).max()):.1e}"
+            )
         res.put("ort", T, median_time(lambda a=asm_t, s=static: model.run(a, s), repeats))
         res.put("torch-eager", T, median_time(lambda a=asm_t, s=static: torch_windows(net, a, s), repeats))
         res.put(
@@ -382,6 +398,18 @@ def run(frames: list[int], repeats: int, small_requests: int, http: bool) -> Res
                 lambda m=motion: retarget(source_rec, target_rec, m, mode="asrn", model=model), repeats
             ),
         )
+        shipped = pipeline_module.PAIR_THREADS
+        pipeline_module.PAIR_THREADS = alt_threads(shipped)
+        try:
+            res.put(
+                "pipeline-alt",
+                T,
+                median_time(
+                    lambda m=motion: retarget(source_rec, target_rec, m, mode="asrn", model=model), repeats
+                ),
+            )
+        finally:
+            pipeline_module.PAIR_THREADS = shipped
     if not http:
         res.machine_end = machine_line()
         return res
@@ -468,13 +496,18 @@ def run(frames: list[int], repeats: int, small_requests: int, http: bool) -> Res
 TARGETS = "targets"
 
 
+def label(text: str) -> str:
+    shipped = pipeline_module.PAIR_THREADS
+    return text.format(shipped=shipped, alt=alt_threads(shipped))
+
+
 def table(res: Results) -> str:
     Ts = res.frames
     head = "| row | " + " | ".join(f"T = {T} frames/s | × row 1" for T in Ts) + " |"
     sep = "|---|" + "---:|---:|" * len(Ts)
     lines = [head, sep]
     ort = res.seconds.get("ort", {})
-    for key, label in ROWS:
+    for key, text in ROWS:
         if key not in res.seconds:
             continue
         cells = []
@@ -484,16 +517,16 @@ def table(res: Results) -> str:
                 cells += ["–", "–"]
                 continue
             cells += [f"{T / s:,.0f}", f"{ort[T] / s:.3f}" if T in ort else "–"]
-        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        lines.append(f"| {label(text)} | " + " | ".join(cells) + " |")
     if res.register:
         lines.append("")
         lines.append("| 6. rig registration | seconds (median) | rigs/s |")
         lines.append("|---|---:|---:|")
-        for key, label in (
+        for key, name in (
             ("cold_s", "cold (deleted, uploaded again)"),
             ("cached_s", "cached (same bytes → 200)"),
         ):
-            lines.append(f"| {label} | {res.register[key]:.3f} | {1.0 / res.register[key]:.1f} |")
+            lines.append(f"| {name} | {res.register[key]:.3f} | {1.0 / res.register[key]:.1f} |")
     return "\n".join(lines)
 
 
@@ -570,10 +603,10 @@ def plot(res: Results, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4.5), dpi=120)
-    for key, label in ROWS:
+    for key, text in ROWS:
         if key in res.seconds:
             Ts = sorted(res.seconds[key])
-            ax.plot(Ts, [T / res.seconds[key][T] for T in Ts], marker="o", label=label)
+            ax.plot(Ts, [T / res.seconds[key][T] for T in Ts], marker="o", label=label(text))
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("clip length T (frames, two hands)")
