@@ -236,13 +236,16 @@ def retarget(
     hands: dict[str, str] | None = None,
     model: Network | None = None,
     frame_policy: FramePolicy = "native",
+    scores: bool = True,
 ) -> RetargetResult:
     """Retarget ``motion`` (source node-local rotations) onto ``target``'s fingers.
 
     ``source``/``target``: a :class:`Rig` or a stored rig record (converted, never re-annotated).
 
     ``frame_policy`` (mode ``asrn`` only): run the network on the clip's own frames, or at the training
-    rate and back (:mod:`service.retarget.resample`). Raises :class:`RetargetInputError` for unknown nodes,
+    rate and back (:mod:`service.retarget.resample`). ``scores=False`` skips the scores (``result.scores``
+    stays empty): a caller that only writes an animation saves the target's FK + ASM and the metrics
+    (≈ 30 % of a long clip's pipeline time). Raises :class:`RetargetInputError` for unknown nodes,
     impossible hand mappings or an unknown mode or policy.
     """
     if frame_policy not in FRAME_POLICIES:
@@ -260,12 +263,12 @@ def retarget(
     frames = motion.frames
     src_tree, dst_tree = source.tree, target.tree
 
-    def one_pair(pair: tuple[str, str]) -> tuple[dict[int, Array], dict[int, Array], dict[str, float]]:
+    def one_pair(pair: tuple[str, str]) -> tuple[dict[int, Array], dict[int, Array], dict[str, float] | None]:
         src, dst = source.hands[pair[0]], target.hands[pair[1]]
         L_src = hand_local_rotations(src_tree, src.nodes, node_rot, frames)
-        feat = _Features.of(src.model, L_src)
+        feat = _Features.of(src.model, L_src) if mode == "asrn" or scores else None
         if mode == "asrn":
-            assert model is not None
+            assert model is not None and feat is not None
             L_dst = _asrn(src, dst, feat, model, motion.fps, frame_policy)
         elif mode == "tbs_copy":
             q = tbs_from_local(L_src, src.model.R, src.model.M)
@@ -280,16 +283,19 @@ def retarget(
         if dst.nodes.flat:
             _, pos = dst.model.fk(L_dst)
             translations = node_translations(dst_tree, dst.nodes, pos)
-        return rotations, translations, _scores(src.model, feat, dst.model, L_dst)
+        return rotations, translations, None if feat is None else _scores(src.model, feat, dst.model, L_dst)
 
     result = RetargetResult(mode=mode, fps=motion.fps, frames=frames)
     names = dst_tree.names
-    for (s, d), (rotations, translations, scores) in zip(pairs, _map_pairs(one_pair, pairs), strict=True):
+    for (s, d), (rotations, translations, pair_scores) in zip(
+        pairs, _map_pairs(one_pair, pairs), strict=True
+    ):
         for node, q in rotations.items():
             result.rotations[names[node]] = q
         for node, t in translations.items():
             result.translations[names[node]] = t
-        result.scores[d] = scores
+        if pair_scores is not None:
+            result.scores[d] = pair_scores
         if s != d:
             result.warnings.append(f"the source's {s} hand was mirrored onto the target's {d} hand")
     return result

@@ -30,3 +30,24 @@ def test_same_record_same_rig_new_record_new_rig() -> None:
     del copy, other
     gc.collect()
     assert key not in _CACHE or _CACHE[key][0]() is not None
+
+
+@pytest.mark.skipif(not RIG.is_file(), reason="fixture rigs not present")
+@pytest.mark.parametrize("mode", ["tbs_copy", "copy"])
+def test_scores_false_same_rotations_no_scores(mode: str) -> None:
+    import numpy as np
+
+    from service.retarget import Motion, retarget
+
+    record = register_rig(RIG.read_bytes(), RIG.name)
+    (hand,) = record.hands.values()
+    joint = next(n for n in hand.joint_names()[1:] if n is not None)
+    angle = np.linspace(0.0, 1.0, 7)
+    q = np.stack([np.sin(angle / 2), np.zeros(7), np.zeros(7), np.cos(angle / 2)], axis=-1)
+    motion = Motion.parse(30.0, {joint: q})
+    full = retarget(record, record, motion, mode=mode)
+    bare = retarget(record, record, motion, mode=mode, scores=False)
+    assert full.scores and not bare.scores
+    assert full.rotations.keys() == bare.rotations.keys()
+    for name, value in full.rotations.items():
+        np.testing.assert_array_equal(value, bare.rotations[name])
