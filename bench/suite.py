@@ -13,7 +13,8 @@ the Rocketbox male, both full-body rigs with two hands), it times, as the median
    (as the service gives onnxruntime one intra-op thread per worker; it also keeps the peer from collapsing
    under CPU contention, so this is the stronger peer), ``torch.no_grad`` — the peer;
 3. ``pipeline``: ``service.retarget.retarget(source_record, target_record, motion, mode="asrn")`` in
-   process: node-local → hand-local, FK, ASM, network, 6D decoding, §2.7, node-local output, scores;
+   process: node-local → hand-local, FK, ASM, network, 6D decoding, §2.7, node-local output, scores
+   (3b: the other ``PAIR_THREADS`` setting; 3c: ``scores=False``);
 4. ``http-json``: ``POST /v1/retarget`` against a ``python -m service serve`` started here (temporary
    ``S2H_DATA_DIR``, default settings: worker count, threads); the request body is encoded once before the
    clock starts, the timed part is send → full response body received;
@@ -357,6 +358,7 @@ ROWS = [
     ("torch-eager", "2. PyTorch eager, per 8-frame window (peer)"),
     ("pipeline", "3. in-process pipeline (asrn), shipped PAIR_THREADS = {shipped}"),
     ("pipeline-alt", "3b. the same with PAIR_THREADS = {alt} (not shipped)"),
+    ("pipeline-noscores", "3c. the same (shipped setting) with scores=False"),
     ("http-json", "4. HTTP POST /v1/retarget, JSON"),
     ("http-glb", "5. HTTP POST /v1/retarget, GLB"),
 ]
@@ -410,6 +412,14 @@ def run(frames: list[int], repeats: int, small_requests: int, http: bool) -> Res
             )
         finally:
             pipeline_module.PAIR_THREADS = shipped
+        res.put(
+            "pipeline-noscores",
+            T,
+            median_time(
+                lambda m=motion: retarget(source_rec, target_rec, m, mode="asrn", model=model, scores=False),
+                repeats,
+            ),
+        )
     if not http:
         res.machine_end = machine_line()
         return res
@@ -609,6 +619,8 @@ def plot(res: Results, path: Path) -> None:
             ax.plot(Ts, [T / res.seconds[key][T] for T in Ts], marker="o", label=label(text))
     ax.set_xscale("log")
     ax.set_yscale("log")
+    ax.set_xticks(res.frames, [str(T) for T in res.frames])
+    ax.minorticks_off()
     ax.set_xlabel("clip length T (frames, two hands)")
     ax.set_ylabel("frames/s (median)")
     ax.set_title("s2h: throughput vs clip length", fontsize=10)
