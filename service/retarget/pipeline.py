@@ -283,7 +283,9 @@ def retarget(
         if dst.nodes.flat:
             _, pos = dst.model.fk(L_dst)
             translations = node_translations(dst_tree, dst.nodes, pos)
-        return rotations, translations, None if feat is None else _scores(src.model, feat, dst.model, L_dst)
+        if feat is None or not scores:
+            return rotations, translations, None
+        return rotations, translations, _scores(src.model, feat, dst.model, L_dst)
 
     result = RetargetResult(mode=mode, fps=motion.fps, frames=frames)
     names = dst_tree.names

@@ -33,11 +33,15 @@ def test_same_record_same_rig_new_record_new_rig() -> None:
 
 
 @pytest.mark.skipif(not RIG.is_file(), reason="fixture rigs not present")
-@pytest.mark.parametrize("mode", ["tbs_copy", "copy"])
+@pytest.mark.parametrize("mode", ["asrn", "tbs_copy", "copy"])
 def test_scores_false_same_rotations_no_scores(mode: str) -> None:
     import numpy as np
 
+    from service.inference import AsrnModel
     from service.retarget import Motion, retarget
+    from service.settings import DEFAULT_MODEL
+
+    model = AsrnModel(DEFAULT_MODEL) if mode == "asrn" else None
 
     record = register_rig(RIG.read_bytes(), RIG.name)
     (hand,) = record.hands.values()
@@ -45,8 +49,8 @@ def test_scores_false_same_rotations_no_scores(mode: str) -> None:
     angle = np.linspace(0.0, 1.0, 7)
     q = np.stack([np.sin(angle / 2), np.zeros(7), np.zeros(7), np.cos(angle / 2)], axis=-1)
     motion = Motion.parse(30.0, {joint: q})
-    full = retarget(record, record, motion, mode=mode)
-    bare = retarget(record, record, motion, mode=mode, scores=False)
+    full = retarget(record, record, motion, mode=mode, model=model)
+    bare = retarget(record, record, motion, mode=mode, model=model, scores=False)
     assert full.scores and not bare.scores
     assert full.rotations.keys() == bare.rotations.keys()
     for name, value in full.rotations.items():
