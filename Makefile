@@ -8,7 +8,7 @@ HOST    ?= 127.0.0.1
 PORT    ?= 8000
 
 .DEFAULT_GOAL := help
-.PHONY: help venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-suite train train-smoke evaluate lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts
+.PHONY: help venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-suite train train-smoke evaluate lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts fuzz load audit audit-report
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-16s %s\n", $$1, $$2}'
@@ -36,7 +36,7 @@ openapi: $(STAMP) clients/typescript/node_modules/.s2h-installed ## regenerate t
 	$(BIN)/python -m service openapi --output clients/openapi.json
 	cd clients/typescript && npm run --silent generate
 
-test: $(TRAIN_STAMP) lint typecheck lint-deploy pytest client-ts test-preview ## install everything and run lint, type checks and the whole test suite
+test: $(TRAIN_STAMP) lint typecheck lint-deploy pytest client-ts test-preview audit-report ## install everything and run lint, type checks and the whole test suite
 
 lint: $(STAMP) ## ruff + import rules
 	$(BIN)/ruff check .
@@ -88,6 +88,19 @@ client-ts: $(STAMP) clients/typescript/node_modules/.s2h-installed ## TypeScript
 clients/typescript/node_modules/.s2h-installed: clients/typescript/package.json clients/typescript/package-lock.json
 	cd clients/typescript && npm ci --no-audit --no-fund --loglevel=error
 	touch $@
+
+fuzz: $(STAMP) ## long reliability runs: upload fuzzing (1500 examples x 2 strategies), schemathesis (150 per operation), 10 SIGKILL rounds
+	REL_FUZZ_EXAMPLES=1500 REL_FUZZ_RANDOM=1 REL_SCHEMA_EXAMPLES=150 REL_KILL_ROUNDS=10 \
+	  $(BIN)/pytest -q -s --timeout 3600 tests/reliability/test_fuzz.py tests/reliability/test_schema.py tests/reliability/test_faults.py
+
+load: $(STAMP) ## overload test on loopback: 200 concurrent clients x 30 s against one real server (1 worker)
+	$(BIN)/python bench/load.py --clients 200 --duration 30
+
+audit: $(STAMP) ## pip-audit of requirements.lock; fails loudly when a pin is vulnerable or cannot be audited
+	$(BIN)/python tools/audit.py --require
+
+audit-report: $(STAMP) ## (part of make test) the audit where its vulnerability service is reachable, a loud notice where not
+	$(BIN)/python tools/audit.py
 
 fmt: $(STAMP) ## format the code
 	$(BIN)/ruff format .
