@@ -23,7 +23,7 @@ from service.api.metrics import Metrics
 from service.api.middleware import BodyLimitMiddleware, MetricsMiddleware
 from service.api.routes import health, jobs, preview, retarget, rigs
 from service.errors import install_error_handlers
-from service.jobs import JobRunner
+from service.jobs_pg import job_runner_for
 from service.settings import Settings
 from service.store import open_store
 from service.workers import WorkerPool
@@ -68,7 +68,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.store = store
         app.state.pool = pool
         metrics.bind_pool(pool)
-        runner = JobRunner(store, pool, settings)
+        runner = job_runner_for(store, pool, settings)
         app.state.jobs = runner
         readiness: dict[str, Callable[[], bool]] = {
             "store": store.ping,

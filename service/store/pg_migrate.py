@@ -1,6 +1,7 @@
 """Versioned SQL migrations for the PostgreSQL store: ``service/store/migrations/NNN_<what>.sql``.
 
-``schema_version`` holds one row per applied file. :func:`migrate` takes a session advisory lock, so replicas
+``schema_version`` holds one row per applied file; the job queue's tables (procrastinate's schema) are
+created in the same locked section when absent. :func:`migrate` takes a session advisory lock, so replicas
 starting together apply each file exactly once (the others wait, then find nothing to do); each file runs in
 its own transaction together with its ``schema_version`` row, so a crash mid-migration leaves the previous
 version. Files are never edited once applied: a change is a new file with the next number.
@@ -36,6 +37,16 @@ def migration_files() -> list[tuple[int, str, str]]:
     return out
 
 
+def procrastinate_schema() -> str:
+    """The job queue's own schema (procrastinate, pinned in requirements.lock), applied once when absent.
+
+    Upgrading procrastinate past a schema change means applying its shipped migration files first
+    (``procrastinate schema --migrations-path``); the pin makes that a deliberate step."""
+    from procrastinate.schema import SchemaManager
+
+    return str(SchemaManager.get_schema())
+
+
 def latest_version() -> int:
     return len(migration_files())
 
@@ -64,6 +75,11 @@ def migrate(conninfo: str) -> list[str]:
                         "INSERT INTO schema_version (version, name) VALUES (%s, %s)", (version, name)
                     )
                 applied.append(name)
+            row = conn.execute("SELECT to_regclass('procrastinate_jobs') IS NULL").fetchone()
+            if row is not None and row[0]:
+                with conn.transaction():
+                    conn.execute(procrastinate_schema().encode())
+                applied.append("procrastinate schema")
         finally:
             conn.execute("SELECT pg_advisory_unlock(%s)", (_LOCK_KEY,))
     return applied

@@ -5,14 +5,17 @@ Same behaviour as :class:`service.store.sqlite.SQLiteStore`, shared by every rep
 * **Schema**: versioned SQL files (:mod:`service.store.pg_migrate`), applied at start-up under an advisory
   lock. The keyed-id secret is created once (``INSERT … ON CONFLICT DO NOTHING``) and read back, so every
   replica derives the same rig ids.
-* **Rigs**: one row per rig — record (``jsonb``) and the original upload (``bytea``) in the same row, written
-  by one ``INSERT … ON CONFLICT DO NOTHING``: a rig is fully present or absent, and two replicas registering
-  the same bytes at once produce one record (the loser gets the winner's row and ``created = False``).
-* **Jobs**: claimed with ``SELECT … FOR UPDATE SKIP LOCKED`` (any replica's runner, never twice at once)
-  under a lease: a claimed job carries ``owner`` and ``lease_until``, and a heartbeat thread of the claiming
-  store extends the lease of every job it holds until ``finish_job``/``fail_job``. A replica that dies
-  (SIGKILL, OOM, lost node) stops renewing; once the lease expires any replica claims the job again. After
-  ``max_attempts`` claims the job fails with a problem instead of looping forever.
+* **Rigs**: one row per rig — record (orjson text, key order kept) and the original upload (``bytea``) in
+  the same row, written by one ``INSERT … ON CONFLICT DO NOTHING``: a rig is fully present or absent, and two
+  replicas registering the same bytes at once produce one record (the loser gets the winner's row and
+  ``created = False``).
+* **Jobs**: the row (request, status, attempts, results) is the source of truth for the API; the queue entry
+  is procrastinate's (:mod:`service.jobs_pg`), deferred in the same transaction as the row. The replica that
+  procrastinate hands a job to marks it running with :meth:`PostgresStore.start_job` (attempt + 1; past
+  ``max_attempts`` it fails with a ``worker-lost`` problem) and holds a lease that a heartbeat thread renews
+  until ``finish_job``/``fail_job``. :meth:`claim_next_job` (``SELECT … FOR UPDATE SKIP LOCKED`` over
+  queued rows and rows whose lease expired) keeps the :class:`service.store.base.Store` contract for the
+  in-process runner and the contract tests.
 * **Idempotency**: ``job_keys`` maps ``(tenant, Idempotency-Key)`` to the job and the sha256 of its request;
   job creation is serialised by a transaction-scoped advisory lock, so the bound on active jobs and the key
   check hold across replicas.
@@ -49,6 +52,9 @@ _RIG_COLUMNS = (
 )
 _JOB_COLUMNS = "tenant, id, status, created_at, updated_at, request, error, frames, result_glb IS NOT NULL"
 _CREATE_LOCK = 0x5332485F4A4F42  # "S2H_JOB": serialises job creation (active bound, idempotency keys)
+#: procrastinate queue and task that run jobs (service.jobs_pg); deferred inside create_job's transaction
+QUEUE = "s2h"
+TASK_NAME = "s2h.retarget_job"
 
 
 def _dumps(value: dict[str, Any]) -> str:
@@ -287,6 +293,12 @@ class PostgresStore:
                     "INSERT INTO job_keys (tenant, key, request_sha256, job_id) VALUES (%s, %s, %s, %s)",
                     (tenant, idempotency_key, digest, job_id),
                 )
+            # the queue entry commits with the job row: never a job without its queue entry or vice versa
+            conn.execute(
+                "SELECT procrastinate_defer_jobs_v1(ARRAY[ROW(%s, %s, 0, NULL, NULL, %s::jsonb, NULL)"
+                "::procrastinate_job_to_defer_v1])",
+                (QUEUE, TASK_NAME, _dumps({"tenant": tenant, "job_id": job_id})),
+            )
             return self._job_row(conn, tenant, job_id)
 
         return self._run(create)
@@ -302,12 +314,7 @@ class PostgresStore:
         return self._run(lambda c: self._job_row(c, tenant, job_id))
 
     def claim_next_job(self) -> JobRow | None:
-        lost = {
-            "type": "urn:s2h:problem:worker-lost",
-            "title": "Worker lost",
-            "status": 503,
-            "detail": f"the replica running this job stopped {self.max_attempts} times; not retried again",
-        }
+        lost = self._lost_problem()
 
         def claim(conn: psycopg.Connection[Any]) -> JobRow | None:
             conn.execute(
@@ -333,6 +340,40 @@ class PostgresStore:
             return self._job_row(conn, row[0], row[1])
 
         return self._run(claim)
+
+    def start_job(self, tenant: str, job_id: str) -> JobRow | None:
+        """The queue hands this replica job ``job_id``: mark it running here (one more attempt). ``None`` when
+        there is nothing to run: unknown, already finished, or failed now because its attempts ran out."""
+
+        def start(conn: psycopg.Connection[Any]) -> JobRow | None:
+            row = conn.execute(
+                "UPDATE jobs SET status = 'running', attempts = attempts + 1, owner = %s,"
+                " lease_until = now() + make_interval(secs => %s), updated_at = now()"
+                " WHERE tenant = %s AND id = %s AND status IN ('queued', 'running') RETURNING attempts",
+                (self.owner, self.lease_s, tenant, job_id),
+            ).fetchone()
+            if row is None:
+                return None
+            if row[0] > self.max_attempts:
+                conn.execute(
+                    "UPDATE jobs SET status = 'failed', error = %s, owner = NULL, lease_until = NULL"
+                    " WHERE tenant = %s AND id = %s",
+                    (_dumps(self._lost_problem()), tenant, job_id),
+                )
+                return None
+            with self._held_lock:
+                self._held.add((tenant, job_id))
+            return self._job_row(conn, tenant, job_id)
+
+        return self._run(start)
+
+    def _lost_problem(self) -> dict[str, Any]:
+        return {
+            "type": "urn:s2h:problem:worker-lost",
+            "title": "Worker lost",
+            "status": 503,
+            "detail": f"the replica running this job stopped {self.max_attempts} times; not retried again",
+        }
 
     def _release(self, tenant: str, job_id: str) -> None:
         with self._held_lock:

@@ -75,6 +75,14 @@ def _whole_rigs(url: str) -> int:
     return len(rows)
 
 
+def _queue_status(url: str, job_id: str) -> list[str]:
+    with psycopg.connect(url) as conn:
+        rows = conn.execute(
+            "SELECT status FROM procrastinate_jobs WHERE args->>'job_id' = %s", (job_id,)
+        ).fetchall()
+    return [str(r[0]) for r in rows]
+
+
 def _body(source: str, target: str, frames: int) -> dict[str, object]:
     return {"source_rig": source, "target_rig": target, "mode": "copy", "motion": godot_clip(frames)}
 
@@ -144,6 +152,7 @@ def test_kill_9_mid_job_then_the_job_completes(replicas: tuple[str, list[Replica
         source, target = _rigs(ca)
         job_id = ca.post("/v1/jobs", json=_body(source, target, JOB_FRAMES)).json()["id"]
         wait_job(ca, job_id, until=("running",))
+        assert _queue_status(url, job_id) == ["doing"]  # procrastinate's worker holds it
     # which replica's worker is computing it? the one whose pool worker burns CPU
     before = {r.name: sum(cpu_ticks(p) for p in r.worker_pids()) for r in (a, b)}
     time.sleep(0.6)
@@ -159,6 +168,8 @@ def test_kill_9_mid_job_then_the_job_completes(replicas: tuple[str, list[Replica
                 0,
             )
         assert attempts == 2  # claimed by the killed replica, then retried by the survivor
+        assert "stopped sending heartbeats" in other.log.read_text()  # procrastinate's stalled-job retry
+        assert _queue_status(url, job_id) == []  # succeeded queue entries are deleted
 
         # kill -9 one pool worker of the surviving replica mid-job: the runner retries on a fresh worker
         second = co.post("/v1/jobs", json=_body(source, target, JOB_FRAMES)).json()["id"]

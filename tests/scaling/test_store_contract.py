@@ -187,3 +187,22 @@ def test_postgres_graceful_close_hands_jobs_back(pg_url: str) -> None:
         assert again is not None and again.id == job.id
     finally:
         staying.close()
+
+
+def test_postgres_queue_entry_commits_with_the_job(pg_url: str) -> None:
+    """Each new job row is deferred to procrastinate in the same transaction; a replay or a refusal is not."""
+    import psycopg
+
+    store = PostgresStore(pg_url)
+    try:
+        job = store.create_job("a", {"m": 1}, max_active=1, idempotency_key="k")
+        assert job is not None
+        assert store.create_job("a", {"m": 1}, max_active=1, idempotency_key="k") is not None  # replay
+        assert store.create_job("a", {"m": 2}, max_active=1) is None  # bounded: refused
+        with psycopg.connect(pg_url) as conn:
+            rows = conn.execute(
+                "SELECT task_name, queue_name, args, status FROM procrastinate_jobs"
+            ).fetchall()
+        assert rows == [("s2h.retarget_job", "s2h", {"tenant": "a", "job_id": job.id}, "todo")]
+    finally:
+        store.close()
