@@ -129,7 +129,11 @@ async def run(base: str, clients: int, duration_s: float, *, seed: int = 0) -> R
     """Drive an already running server at ``base`` (tenant alice); returns the report (not yet checked)."""
     report = Report(clients=clients, duration_s=duration_s)
     headers = {"Authorization": f"Bearer {KEYS['alice']}"}
-    limits = httpx.Limits(max_connections=clients + 4, max_keepalive_connections=clients + 4)
+    # idle connections expire on the client before uvicorn's 5 s keep-alive timeout closes them: otherwise a
+    # request sent on a connection the server is closing at that instant fails (a client-side race)
+    limits = httpx.Limits(
+        max_connections=clients + 4, max_keepalive_connections=clients + 4, keepalive_expiry=2.0
+    )
     async with httpx.AsyncClient(base_url=base, headers=headers, timeout=60, limits=limits) as http:
         source = await _register(http, RIGS / "godot-xr-hand" / "hand_r.gltf")
         target = await _register(http, RIGS / "webxr-generic-hand" / "right.glb")
@@ -169,7 +173,9 @@ async def run(base: str, clients: int, duration_s: float, *, seed: int = 0) -> R
                         kind = "retarget"
                 except httpx.HTTPError as exc:
                     report.dropped += 1
-                    report.failures.append(f"client {n}: {type(exc).__name__}")
+                    report.failures.append(
+                        f"client {n}: {type(exc).__name__} after {time.monotonic() - t0:.2f} s"
+                    )
                     continue
                 elapsed = time.monotonic() - t0
                 report.requests += 1
