@@ -3,7 +3,10 @@
 Starts a private PostgreSQL cluster and real ``python -m service serve`` replicas (shipped ASRN model, one
 worker each unless told), registers two fixture rigs, then for each configuration runs ``--clients``
 concurrent clients for ``--seconds`` against ``POST /v1/retarget`` (ASRN, a short godot clip), spreading
-requests round-robin over the replicas as a load balancer would. Bounded in time and count; only 127.0.0.1.
+requests round-robin over the replicas as a load balancer would; then submits ``--jobs`` jobs (mode copy,
+``--job-frames`` frames, JSON + GLB) to the first replica only and times them to completion (polled on the
+last replica): with two replicas both replicas' workers take jobs from the shared queue. Bounded in time
+and count; only 127.0.0.1.
 
     .venv/bin/python bench/scaling.py --seconds 30 --clients 4
 """
@@ -68,11 +71,29 @@ def run_load(bases: list[str], body: dict[str, object], clients: int, seconds: f
     }
 
 
+def run_jobs(bases: list[str], body: dict[str, object], count: int, timeout_s: float) -> dict[str, float]:
+    """Submit ``count`` jobs to the first replica only; time until all are done (any replica runs them)."""
+    with httpx.Client(headers=AUTH, timeout=60) as http:
+        t0 = time.monotonic()
+        ids = [http.post(f"{bases[0]}/v1/jobs", json=body).json()["id"] for _ in range(count)]
+        pending = set(ids)
+        while pending and time.monotonic() - t0 < timeout_s:
+            time.sleep(0.2)
+            for job_id in list(pending):
+                status = http.get(f"{bases[-1]}/v1/jobs/{job_id}").json()["status"]
+                if status in ("succeeded", "failed"):
+                    pending.discard(job_id)
+        elapsed = time.monotonic() - t0
+    return {"jobs": count - len(pending), "seconds": elapsed, "jobs_per_s": (count - len(pending)) / elapsed}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("--seconds", type=float, default=30)
     parser.add_argument("--clients", type=int, default=4)
     parser.add_argument("--frames", type=int, default=30)
+    parser.add_argument("--jobs", type=int, default=12, help="jobs submitted to the first replica")
+    parser.add_argument("--job-frames", type=int, default=1000)
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="s2h-bench-scaling-"))
     cluster = Cluster().start()
@@ -107,9 +128,12 @@ def main() -> int:
                 }
                 run_load([r.base for r in replicas], body, args.clients, min(3.0, args.seconds))  # warm-up
                 res = run_load([r.base for r in replicas], body, args.clients, args.seconds)
+                job_body = {**body, "mode": "copy", "motion": godot_clip(args.job_frames)}
+                jobs = run_jobs([r.base for r in replicas], job_body, args.jobs, timeout_s=300)
                 print(
                     f"{label:24} {res['ok']:6.0f} {res['rps']:7.2f} {res['p50_ms']:8.0f} {res['p95_ms']:8.0f}"
-                    f" {res['non_200']:8.0f}",
+                    f" {res['non_200']:8.0f}   jobs: {jobs['jobs']:.0f} in {jobs['seconds']:.1f} s"
+                    f" = {jobs['jobs_per_s']:.2f}/s",
                     flush=True,
                 )
             finally:
