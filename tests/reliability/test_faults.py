@@ -73,78 +73,101 @@ async def test_worker_killed_mid_request(fault_app: FastAPI) -> None:
 
 
 # ------------------------------------------------------------------------- service killed mid-registration
-def _upload_all(base: str, files: list[Path], acked: dict[str, int], stop: threading.Event) -> None:
+def _variant(path: Path, n: int) -> bytes:
+    """Distinct bytes of the same rig: trailing whitespace (glTF JSON) or zeros (GLB); FBX as is."""
+    data = path.read_bytes()
+    if n == 0 or path.suffix.lower() == ".fbx":
+        return data
+    return data + (b" " if path.suffix.lower() == ".gltf" else b"\0") * (4 * n)
+
+
+def _upload_all(
+    base: str, files: list[Path], salt: int, sent: dict[str, Path], acked: set[str], stop: threading.Event
+) -> None:
+    """Register fresh variants of ``files`` until the server dies (each one is a real registration)."""
     with httpx.Client(base_url=base, headers=AUTH, timeout=30) as client:
-        for path in files:
+        for n in range(1000):
+            path = files[n % len(files)]
+            data = _variant(path, salt * 1000 + n)
+            digest = hashlib.sha256(data).hexdigest()
+            sent[digest] = path
             if stop.is_set():
                 return
             try:
-                r = client.post("/v1/rigs", files={"file": (path.name, path.read_bytes())})
+                r = client.post("/v1/rigs", files={"file": (path.name, data)})
             except httpx.HTTPError:
                 return
             if r.status_code in (200, 201):
-                acked[hashlib.sha256(path.read_bytes()).hexdigest()] = r.status_code
+                acked.add(digest)
 
 
-def _verify(base: str, by_sha: dict[str, Path], acked: dict[str, int]) -> int:
+def _verify(base: str, sent: dict[str, Path], acked: set[str]) -> int:
     """Every listed rig's file is byte-identical to an upload, and every acknowledged upload is listed."""
     with httpx.Client(base_url=base, headers=AUTH, timeout=30) as client:
         present = set()
         for rig in client.get("/v1/rigs").json()["data"]:
             body = client.get(f"/v1/rigs/{rig['id']}/file").content
             digest = hashlib.sha256(body).hexdigest()
-            assert digest in by_sha, "a stored file matches no upload"
+            assert digest in sent, "a stored file matches no upload"
             present.add(digest)
-    missing = set(acked) - present
-    assert not missing, f"acknowledged rigs lost: {[by_sha[m].name for m in missing]}"
+    missing = acked - present
+    assert not missing, f"{len(missing)} acknowledged rigs lost"
     return len(present)
 
 
 def test_sigkill_during_registration_leaves_every_rig_whole_or_absent(
     tmp_path: Path, tiny_model: Path
 ) -> None:
+    """Three uploaders register fresh rigs until the server is SIGKILLed at a random instant; after each
+    restart: integrity check, every stored upload byte-identical to one sent, every 200/201 still there."""
     data_dir = tmp_path / "data"
-    files = fixture_files()
-    by_sha = {hashlib.sha256(p.read_bytes()).hexdigest(): p for p in files}
+    files = [p for p in fixture_files() if p.suffix.lower() != ".fbx"]
     rng = random.Random(8)
-    acked_total: dict[str, int] = {}
+    sent: dict[str, Path] = {}
+    acked: set[str] = set()
     figures = []
     for round_ in range(KILL_ROUNDS):
         server = Server(data_dir, tiny_model, tmp_path / f"server-{round_}.log")
         server.wait_ready()
-        before = _verify(server.base, by_sha, acked_total)  # after the previous kill: nothing acked lost
-        acked: dict[str, int] = {}
+        present = _verify(server.base, sent, acked)  # after the previous kill: nothing acked lost
+        acked_before, sent_before = len(acked), len(sent)
         stop = threading.Event()
-        order = files[:]
-        rng.shuffle(order)
         threads = [
-            threading.Thread(target=_upload_all, args=(server.base, order[k::3], acked, stop))
+            threading.Thread(
+                target=_upload_all, args=(server.base, files[k::3], round_ * 3 + k, sent, acked, stop)
+            )
             for k in range(3)
         ]
         for t in threads:
             t.start()
-        time.sleep(rng.uniform(0.2, 1.2))
+        time.sleep(rng.uniform(0.3, 1.5))
         server.kill()  # SIGKILL: no shutdown, no flush, workers killed too
         stop.set()
         for t in threads:
             t.join(30)
-        acked_total.update(acked)
         counts = store_integrity(data_dir)
-        figures.append({"present_before": before, "acked": len(acked), "stored_after_kill": counts["rigs"]})
+        figures.append(
+            {
+                "present": present,
+                "sent": len(sent) - sent_before,
+                "acked": len(acked) - acked_before,
+                "stored_after_kill": counts["rigs"],
+            }
+        )
+        # in flight at the kill = sent - acked: those are either whole or absent (checked at the next start)
     print(f"\nSIGKILL rounds: {figures}")
-    # finally: nothing acknowledged was lost, and everything can be registered (absent ones anew)
     server = Server(data_dir, tiny_model, tmp_path / "server-final.log")
     try:
         server.wait_ready()
-        _verify(server.base, by_sha, acked_total)
+        total = _verify(server.base, sent, acked)
         with httpx.Client(base_url=server.base, headers=AUTH, timeout=60) as client:
-            for path in files:
-                r = client.post("/v1/rigs", files={"file": (path.name, path.read_bytes())})
-                assert r.status_code in (200, 201), r.text
-            assert client.get("/v1/rigs").json()["count"] == len(files)
+            for path in files:  # the service registers normally after all the kills
+                r = client.post("/v1/rigs", files={"file": (path.name, _variant(path, 999_999))})
+                assert r.status_code == 201, r.text
     finally:
         server.stop()
-    assert store_integrity(data_dir)["rigs"] == len(files)
+    assert store_integrity(data_dir)["rigs"] == total + len(files)
+    assert sum(f["sent"] - f["acked"] for f in figures) >= 1, "no kill landed during a registration"
 
 
 # ------------------------------------------------------------------------------ disk full and read-only

@@ -219,7 +219,9 @@ async def slow_app(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -
 async def test_request_timeout_is_a_504_and_the_worker_is_replaced(slow_app: FastAPI) -> None:
     pool = slow_app.state.pool
     before = pool.restarts
-    fbx = RIGS / "rocketbox-male-adult-01" / "Male_Adult_01.fbx"  # conversion (assimp) + annotation: well past 20 ms
+    fbx = (
+        RIGS / "rocketbox-male-adult-01" / "Male_Adult_01.fbx"
+    )  # conversion (assimp) + annotation: well past 20 ms
     async with asgi_client(slow_app) as client:
         t0 = time.monotonic()
         r = await client.post("/v1/rigs", files={"file": (fbx.name, fbx.read_bytes())})
