@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -47,7 +48,7 @@ from service.geometry.hand import HAND_PARENTS
 from service.inference.model import AsrnModel
 
 MODELS_DIR = Path(__file__).resolve().parent
-METHODS = ("Copy", "TBS Copy", "ASRN", "ASRN (30 fps input)")
+METHODS = ("Copy", "TBS Copy", "ASRN", "ASRN (30 fps input)", "ASRN + limit clamp")
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,14 @@ def asrn_local(model: AsrnModel, asm_flat: np.ndarray, dst: mdata.Rig) -> tuple[
     d6 = rot6d.T.reshape(-1, 5, 3, 6).astype(np.float64)  # (T, 90) -> (T, 5, 3, 6)
     Q = gquat.sixd_to_matrix(d6)  # (T, 5, 3, 3, 3)
     return gtbs.local_from_tbs(Q, dst.model.R, dst.model.M), Q
+
+
+def clamp_to_limits(Q: np.ndarray, dst: mdata.Rig) -> np.ndarray:
+    """Post-processing option (not part of the ONNX model): clamp the decoded TBS Euler angles to the §6.3
+    code limits (twist ±4°, distal splay ±2°, see :func:`models.motion.clip_to_limits`) -> L_B."""
+    e = np.stack(gmetrics.tbs_euler(Q), axis=-1)  # (T, 5, 3, 3)
+    Qc = motion.euler_to_matrix(motion.clip_to_limits(e))
+    return gtbs.local_from_tbs(Qc, dst.model.R, dst.model.M)
 
 
 class Accumulator:
@@ -173,11 +182,13 @@ def run_pairs(
                 if plan >= 0:
                     tQ = motion.euler_to_matrix(on_rig[plan][b][::step])
                     truth = gtbs.local_from_tbs(tQ, dst.model.R, dst.model.M)
+                L_asrn, Q_asrn = asrn_local(model, asm30[::step], dst)
                 outs = {
                     "Copy": copy_retarget(L5),
                     "TBS Copy": tbs_copy(L5, src.model, dst.model),
-                    "ASRN": asrn_local(model, asm30[::step], dst)[0],
+                    "ASRN": L_asrn,
                     "ASRN (30 fps input)": asrn_local(model, asm30, dst)[0][::step],
+                    "ASRN + limit clamp": clamp_to_limits(Q_asrn, dst),
                 }
                 for m, L_dst in outs.items():
                     score(accs[m], src, dst, L5, L_dst, kind, truth)
@@ -243,7 +254,13 @@ def speed(model: AsrnModel, src: mdata.Rig, dst: mdata.Rig, T: int = 600) -> dic
         dst.model.fk(L_b)
     out["pipeline_fps_2thread"] = 3 * T / (time.perf_counter() - t)
     out["frames"] = float(T)
+    out["load_average_1min"] = os.getloadavg()[0]  # the machine is shared: other sessions' load
     return out
+
+
+def short(rig: mdata.Rig) -> str:
+    """A short label: ``quaternius`` for ``real-quaternius-superhero-male``, ``test-30000`` for procedural."""
+    return rig.name.removeprefix("real-").split("-")[0] if rig.name.startswith("real-") else rig.name[5:]
 
 
 def pictures(model: AsrnModel, rigs: list[mdata.Rig], out_dir: Path) -> list[str]:
@@ -263,15 +280,15 @@ def pictures(model: AsrnModel, rigs: list[mdata.Rig], out_dir: Path) -> list[str
         e = np.repeat(solved[gesture][0][None], 8, axis=0)  # hold the pose for one 8-frame window
         L_src = gtbs.local_from_tbs(motion.euler_to_matrix(e), src.model.R, src.model.M)
         asm = gasm.asm_flat(*gasm.asm(*src.model.fk(L_src), src.model.M)).astype(np.float32)
-        panels: list[tuple[str, mdata.Rig, np.ndarray]] = [("source", src, L_src)]
+        panels: list[tuple[str, mdata.Rig, np.ndarray]] = [(f"source: {short(src)}", src, L_src)]
         for i, dst in enumerate(trio[1:], start=1):
             truth = gtbs.local_from_tbs(
                 motion.euler_to_matrix(np.repeat(solved[gesture][i][None], 8, 0)), dst.model.R, dst.model.M
             )
             panels += [
-                (f"rig {i}: TBS Copy", dst, tbs_copy(L_src, src.model, dst.model)),
-                (f"rig {i}: ASRN", dst, asrn_local(model, asm, dst)[0]),
-                (f"rig {i}: IK truth", dst, truth),
+                (f"{short(dst)}: TBS Copy", dst, tbs_copy(L_src, src.model, dst.model)),
+                (f"{short(dst)}: ASRN", dst, asrn_local(model, asm, dst)[0]),
+                (f"{short(dst)}: IK truth", dst, truth),
             ]
         fig = plt.figure(figsize=(3.2 * len(panels), 4.0))
         for j, (title, rig, L) in enumerate(panels):
@@ -323,10 +340,10 @@ def table_lines(t: dict[str, dict[str, float]]) -> list[str]:
     return lines
 
 
-def target_lines(t: dict[str, dict[str, float]]) -> list[str]:
+def target_lines(t: dict[str, dict[str, float]], method: str = "ASRN") -> list[str]:
     """The issue's acceptance targets, PASS / FAIL."""
     base_f1 = max(t["Copy"]["contact_f1"], t["TBS Copy"]["contact_f1"])
-    a, tc = t["ASRN"], t["TBS Copy"]
+    a, tc = t[method], t["TBS Copy"]
     checks = [
         ("S_finger (off-diag) ≥ TBS Copy + 0.03", a["s_finger_offdiag"], tc["s_finger_offdiag"] + 0.03, True),
         ("contact F1 ≥ best baseline + 0.10", a["contact_f1"], base_f1 + 0.10, True),
@@ -335,7 +352,7 @@ def target_lines(t: dict[str, dict[str, float]]) -> list[str]:
     out = []
     for name, got, bound, higher in checks:
         ok = got >= bound if higher else got <= bound
-        out.append(f"* {'PASS' if ok else 'FAIL'} — {name}: ASRN {got:.4f} vs bound {bound:.4f}")
+        out.append(f"* {'PASS' if ok else 'FAIL'} — {name}: {method} {got:.4f} vs bound {bound:.4f}")
     return out
 
 
@@ -372,8 +389,9 @@ def report(result: dict[str, Any], manifest: dict[str, Any]) -> str:
         if name not in result["tables"]:
             continue
         t = result["tables"][name]
-        lines += ["", f"## Table: {title}, held-out motions", "", *table_lines(t), "", "Targets:", ""]
-        lines += target_lines(t)
+        lines += ["", f"## Table: {title}, held-out motions", "", *table_lines(t), ""]
+        lines += ["Targets (the shipped network alone, then with the optional clamp):", "", *target_lines(t)]
+        lines += target_lines(t, "ASRN + limit clamp")
     s = result["speed"]
     lines += [
         "",
@@ -381,7 +399,9 @@ def report(result: dict[str, Any], manifest: dict[str, Any]) -> str:
         "",
         f"T = {int(s['frames'])} frames on this 2-core CPU: network {s['network_fps_1thread']:.0f} frames/s "
         f"on 1 thread, {s['network_fps_2thread']:.0f} frames/s on 2 threads; whole pipeline (ASM + network "
-        f"+ decode + §2.7 + FK) {s['pipeline_fps_2thread']:.0f} frames/s. Copy and TBS Copy are pure numpy.",
+        f"+ decode + §2.7 + FK) {s['pipeline_fps_2thread']:.0f} frames/s. Copy and TBS Copy are pure numpy. "
+        f"Measured while other sessions loaded the machine (1-minute load average "
+        f"{s.get('load_average_1min', float('nan')):.1f}), so thread scaling is not representative.",
     ]
     tr = manifest.get("training", {})
     lines += [
@@ -405,10 +425,30 @@ def report(result: dict[str, Any], manifest: dict[str, Any]) -> str:
 
 
 NOTES = [
-    "* Copy's MSE is 0 by construction (its output *is* the copy-paired ground truth), exactly the paper's "
-    "MX2MX bias (§7.2, §11.3.6); the column is reported, not optimised for.",
+    "* **Copy's MSE is 0 by construction** (its output *is* the copy-paired ground truth), exactly the "
+    "paper's MX2MX bias (§7.2, §11.3.6); the column is reported, not optimised for.",
     "* The contact clips' semantic truth is the IK solution of the same plan on the target rig (§11.3.4); "
-    "the training rigs had their own plans and IK solutions, the test rigs and plans were never seen.",
+    "the training rigs had their own plans and IK solutions; the test rigs and plans were never seen.",
+    "* **Anatomical violations.** TBS Copy of in-range source poses is in range by construction, so the "
+    "target asks for zero violations. The network's violations are almost all *twist* beyond 5° at the "
+    "MCPs / thumb CMC (bend limits are essentially never broken; measured on the validation rigs): with "
+    "λ_ana = 0.1 (code-faithful, §6.3) the semantic terms win over the small twist penalty. The "
+    '"ASRN + limit clamp" row shows the optional decode-side fix (clamp the Euler angles to the §6.3 '
+    "limits) that the service may apply; it is not part of the ONNX model.",
+    "* **S_finger.** The network gains about +0.02 (off-diagonal) over TBS Copy on held-out rigs, short of "
+    "the +0.03 target; the paper's margin (+0.04) came from 100 epochs on real mocap. Validation S_finger "
+    "was still rising slowly at the end of the 24-minute CPU budget (training log, not committed).",
+    "* **Contacts.** The 0.05 σ threshold between joint centres is strict (a contact survives only if both "
+    "joints land within ~0.03 σ of the IK truth); recall is therefore low for every method. The network "
+    "keeps far more contacts than the baselines on procedural rigs; on the real rigs (a very low-poly "
+    "Ultraleap hand, a Rocketbox body without fingertip joints, a Quaternius body) it does not reach the "
+    "+0.10 target.",
+    "* An extra proximity loss (λ = 10 on source pairs closer than 0.1 σ) was tried and abandoned: at 600 "
+    "steps its validation semi_rf was −1.722 against −1.752 without it (validation rigs only).",
+    "* Ablation (validation rigs only, not shipped): λ_ana = 1.0 instead of the code's 0.1, in a 1200-step "
+    "run, cut the validation violation rate from 4.6 % to 0.2 % at a small semantic cost (val semi_rf "
+    "−1.755 and S_finger 0.901, against −1.770 and 0.909 for the shipped 2400-step run). A full-length "
+    "λ_ana = 1.0 run is the obvious next step if the violation target matters more than code fidelity.",
 ]
 
 
@@ -440,6 +480,14 @@ def main() -> None:
     (out.parent / "report").mkdir(parents=True, exist_ok=True)
     (out.parent / "report" / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
     out.write_text(report(result, manifest))
+    # headline test metrics into the manifest (the sha256 covers the ONNX file only)
+    keys = ("s_palm", "s_finger_code", "s_finger_offdiag", "contact_f1", "violation_rate")
+    manifest.setdefault("metrics", {})["test"] = {
+        split: {m: {k: round(t[m][k], 4) for k in keys} for m in ("Copy", "TBS Copy", "ASRN")}
+        for split, t in result["tables"].items()
+    }
+    manifest["metrics"]["test_report"] = "REPORT.md"
+    manifest_path.write_text(json.dumps(manifest, indent=2) + "\n")
     print(json.dumps(result["tables"], indent=2))
     print(f"wrote {out} in {result['seconds']:.0f} s")
 

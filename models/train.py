@@ -335,6 +335,15 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     return summary
 
 
+def data_licence(cfg: TrainConfig) -> str:
+    parts = ["procedural rigs (service.rigs.procedural) and generated motion (models.motion): our own"]
+    if cfg.real_rigs:
+        parts.append("fixture rigs godot-xr-hand (CC0-1.0) and webxr-generic-hand (MIT), right hands")
+    if cfg.real_poses:
+        parts.append("godot-xr-hand-poses (CC0-1.0): 4 right-hand poses as gesture keyframes")
+    return "; ".join(parts)
+
+
 def save_checkpoint(
     path: Path,
     model: TBSRecon,
@@ -357,7 +366,7 @@ def save_checkpoint(
         "data": {
             "train": train_split.description,
             "val": val_split.description,
-            "licence": "procedural rigs and generated motion only",
+            "licence": data_licence(cfg),
         },
         "metrics": {"val": metrics},
         "real_io": real_io,
