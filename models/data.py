@@ -69,7 +69,7 @@ def procedural_rigs(split: str, n: int) -> list[Rig]:
             "up": str(rng.choice(["y", "z"])),
             "pose": str(rng.choice(["t", "a"])),
         }
-        h = generate_hand(seed, side="right", **kw)
+        h = generate_hand(seed, side="right", unit=kw["unit"], up=kw["up"], pose=kw["pose"])
         model = HandModel.build(h.rest_pos, h.bend_axes, "right")
         rigs.append(make_rig(f"proc-{split}-{seed}", model, {"seed": seed, "style": h.style, **kw}))
     return rigs

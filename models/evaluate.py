@@ -142,7 +142,7 @@ def score(
 
 def build_motions(
     cfg: EvalConfig, rigs: list[mdata.Rig]
-) -> tuple[list[list[tuple[str, np.ndarray, int]]], list]:
+) -> tuple[list[list[tuple[str, np.ndarray, int]]], list[list[np.ndarray]]]:
     """Per source rig: [(kind, euler 30 fps (T, 5, 3, 3), plan or -1)] and the plans realised on every rig."""
     rng = np.random.default_rng(cfg.seed)
     solved = mdata.solve_rig_contacts(rigs)

@@ -178,7 +178,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(2)
     model, ckpt = load_checkpoint(args.ckpt)
-    extra = {k: ckpt[k] for k in ("training", "data", "metrics") if k in ckpt}
+    extra: dict[str, Any] = {k: ckpt[k] for k in ("training", "data", "metrics") if k in ckpt}
     manifest = export(model, args.out, real=ckpt.get("real_io"), extra=extra)
     print(json.dumps({k: manifest[k] for k in ("sha256", "params", "parity_max_abs_diff")}, indent=2))
 

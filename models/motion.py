@@ -48,7 +48,8 @@ TWIST_NOISE = 2.0
 
 def euler_to_matrix(e: np.ndarray) -> np.ndarray:
     """(..., 3) (twist, bend, splay) -> (..., 3, 3) = Rx(twist) Ry(bend) Rz(splay) (§0.2)."""
-    return tk.euler_to_matrix(torch.from_numpy(np.asarray(e, dtype=np.float64))).numpy()
+    out: np.ndarray = tk.euler_to_matrix(torch.from_numpy(np.asarray(e, dtype=np.float64))).numpy()
+    return out
 
 
 def min_jerk(t: np.ndarray) -> np.ndarray:
@@ -331,8 +332,8 @@ def solve_contacts(
         loss = loss + 0.002 * ((e - init) ** 2).sum() + 10.0 * tk.anatomical_loss(Q) * Q.shape[0] * Q.shape[1]
         loss.backward()
         opt.step()
-    e = (init + free * (theta - init)).detach().numpy()
-    return {n: clip_to_limits(e[:, g]) for g, n in enumerate(names)}
+    angles = (init + free * (theta - init)).detach().numpy()
+    return {n: clip_to_limits(angles[:, g]) for g, n in enumerate(names)}
 
 
 def contact_schedule(rng: np.random.Generator, seconds: float = 8.0) -> list[tuple[str, float, float]]:

@@ -45,7 +45,8 @@ class StaticEncoder(nn.Module):
         self.act = nn.LeakyReLU(cfg.slope)
 
     def forward(self, s: torch.Tensor) -> torch.Tensor:
-        return self.act(self.fc2(self.act(self.fc1(s))))
+        out: torch.Tensor = self.act(self.fc2(self.act(self.fc1(s))))
+        return out
 
 
 class ResBlock(nn.Module):
@@ -61,7 +62,8 @@ class ResBlock(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         h = self.act(self.conv2(self.act(self.conv1(x))))
-        return self.act(h + self.skip(x))
+        out: torch.Tensor = self.act(h + self.skip(x))
+        return out
 
 
 class TBSRecon(nn.Module):
@@ -80,7 +82,7 @@ class TBSRecon(nn.Module):
     def forward(self, asm: torch.Tensor, static: torch.Tensor) -> torch.Tensor:
         B, _, T = asm.shape  # batch, C_in, time
         s = static.unsqueeze(-1)  # (B, C_s, 1)
-        x = asm
+        x: torch.Tensor = asm
         for encode, block in zip(self.static_encoders, self.blocks, strict=True):
             e = encode(s).expand(B, -1, T)  # (B, 128, 1) -> (B, 128, T); expand keeps T dynamic in ONNX
             x = block(torch.cat([x, e], dim=1))  # (B, C + 128, T) -> (B, C', T)
