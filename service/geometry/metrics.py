@@ -23,9 +23,12 @@ __all__ = [
     "CODE_LIMITS",
     "COMPAT_ASIN_HIGH",
     "COMPAT_ASIN_LOW",
+    "PLAUSIBLE_LIMITS",
     "AnatomicalLimits",
     "anatomical_loss",
+    "clamp_to_limits",
     "cosine_similarity",
+    "euler_to_tbs",
     "limit_excess",
     "limit_violations",
     "mse_positions",
@@ -176,6 +179,49 @@ class AnatomicalLimits:
 
 CODE_LIMITS = AnatomicalLimits()
 """The limits of the released code (§6.3)."""
+
+PLAUSIBLE_LIMITS = AnatomicalLimits(twist_max=float(np.deg2rad(4.0)), distal_splay_max=float(np.deg2rad(2.0)))
+"""The code limits with the little twist and distal splay real fingers have: what :func:`clamp_to_limits`
+enforces on the network's output by default (inside the 5° tolerance of :func:`limit_violations`)."""
+
+
+def euler_to_tbs(twist: ArrayLike, bend: ArrayLike, splay: ArrayLike) -> FloatArray:
+    """``Rx(twist) Ry(bend) Rz(splay)`` (§0.2, §6.3): the inverse of :func:`tbs_euler` for |bend| < π/2.
+
+    Args:
+        twist, bend, splay: ``(...)`` radians, broadcast together.
+
+    Returns:
+        ``(..., 3, 3) float64`` TBS rotations.
+    """
+    tw, bd, sp = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in (twist, bend, splay)))
+    c0, s0, c1, s1, c2, s2 = np.cos(tw), np.sin(tw), np.cos(bd), np.sin(bd), np.cos(sp), np.sin(sp)
+    out = np.zeros((*tw.shape, 3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = c1 * c2, -c1 * s2, s1
+    out[..., 1, 0] = c0 * s2 + s0 * s1 * c2
+    out[..., 1, 1] = c0 * c2 - s0 * s1 * s2
+    out[..., 1, 2] = -s0 * c1
+    out[..., 2, 0] = s0 * s2 - c0 * s1 * c2
+    out[..., 2, 1] = s0 * c2 + c0 * s1 * s2
+    out[..., 2, 2] = c0 * c1
+    return out
+
+
+def clamp_to_limits(Q: ArrayLike, limits: AnatomicalLimits = PLAUSIBLE_LIMITS) -> FloatArray:
+    """Clamp each joint's TBS Euler angles (§6.3) into ``limits`` and recompose: a decode-side guarantee of
+    anatomically plausible output (poses inside the limits are returned unchanged).
+
+    Args:
+        Q: ``(..., 5, 3, 3, 3) float64`` TBS rotations (finger, joint j = 0..2).
+        limits: the allowed ranges (default :data:`PLAUSIBLE_LIMITS`).
+
+    Returns:
+        ``(..., 5, 3, 3, 3) float64``.
+    """
+    q = check_shape(Q, "... 5 3 3 3", "Q")
+    low, high = limits.bounds()  # (5, 3, 3) each, last axis twist/bend/splay
+    ang = np.clip(np.stack(tbs_euler(q), axis=-1), low, high)  # (..., 5, 3, 3)
+    return euler_to_tbs(ang[..., 0], ang[..., 1], ang[..., 2])
 
 
 def limit_excess(

@@ -10,8 +10,9 @@ Per mapped pair of hands (source side → target side):
 4. scores between source and result: S_palm, S_finger (both forms, §7.1) and contact precision/recall.
 
 Each pair (hand) goes through the whole chain — features, one network call over all its frames, decoding,
-node-local output and scores. With :data:`PAIR_THREADS` > 1 the (usually two) pairs run in parallel threads
-(numpy's array loops and onnxruntime release the GIL); see docs/performance.md for when that pays.
+node-local output and scores. Clips of at least :data:`PARALLEL_MIN_FRAMES` frames run their (usually two)
+pairs in :data:`PAIR_THREADS` threads (numpy's array loops and onnxruntime release the GIL, so a worker's
+second core is used); docs/performance.md has the measurements (it pays on a free core, costs on short clips).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from service.geometry.canonical import CANONICAL_MIRROR, canonical_frame
 from service.geometry.contact import contact_scores
 from service.geometry.conventions import TOL
 from service.geometry.hand import HandModel
+from service.geometry.metrics import clamp_to_limits
 from service.geometry.mirror import mirror_asm_flat, mirror_tbs
 from service.geometry.quat import sixd_to_matrix
 from service.geometry.tbs import local_from_tbs, tbs_from_local
@@ -151,9 +153,16 @@ def _transpose_into(out: NDArray[np.float32], flat: Array) -> None:
 
 
 def _asrn(
-    src: RigHand, dst: RigHand, feat: _Features, network: Network, fps: float, frame_policy: FramePolicy
+    src: RigHand,
+    dst: RigHand,
+    feat: _Features,
+    network: Network,
+    fps: float,
+    frame_policy: FramePolicy,
+    clamp: bool,
 ) -> Array:
-    """One network call over all frames of one pair. Returns L_B (T, 21, 3, 3)."""
+    """One network call over all frames of one pair (clamped to the anatomical limits if ``clamp``).
+    Returns L_B (T, 21, 3, 3)."""
     frames = feat.flat.shape[0]
     times = network_times(frames, fps) if frame_policy == "resample" and fps > NETWORK_FPS else None
     steps = frames if times is None else len(times)
@@ -166,6 +175,8 @@ def _asrn(
     q = sixd_to_matrix(d6)  # (T, 5, 3, 3, 3)
     if times is not None:
         q = rotations_to_frames(q, times, frames, fps)
+    if clamp:  # the limits are symmetric in twist and splay, so this commutes with the mirror below
+        q = clamp_to_limits(q)
     if dst.model.side == "left":
         q = mirror_tbs(q)
     return local_from_tbs(q, dst.model.R, dst.model.M)
@@ -207,18 +218,20 @@ def _scores(src: HandModel, feat_a: _Features, dst: HandModel, L_dst: Array) -> 
     }
 
 
-#: threads the hand pairs of one call run in (1 = one after the other)
-PAIR_THREADS = 1
+#: threads the hand pairs of one call run in (1 = one after the other) ...
+PAIR_THREADS = 2
+#: ... for clips of at least this many frames (shorter ones: thread hand-off costs more than it saves)
+PARALLEL_MIN_FRAMES = 256
 _POOL: ThreadPoolExecutor | None = None
 _POOL_LOCK = threading.Lock()
 _T = TypeVar("_T")
 _R = TypeVar("_R")
 
 
-def _map_pairs(fn: Callable[[_T], _R], items: Sequence[_T]) -> list[_R]:
-    """``[fn(x) for x in items]``, in :data:`PAIR_THREADS` threads when there is more than one item."""
+def _map_pairs(fn: Callable[[_T], _R], items: Sequence[_T], frames: int) -> list[_R]:
+    """``[fn(x) for x in items]``, in :data:`PAIR_THREADS` threads for more than one item of a long clip."""
     global _POOL
-    if PAIR_THREADS < 2 or len(items) < 2:
+    if PAIR_THREADS < 2 or len(items) < 2 or frames < PARALLEL_MIN_FRAMES:
         return [fn(x) for x in items]
     with _POOL_LOCK:
         if _POOL is None:
@@ -237,6 +250,7 @@ def retarget(
     model: Network | None = None,
     frame_policy: FramePolicy = "native",
     scores: bool = True,
+    anatomical_clamp: bool = True,
 ) -> RetargetResult:
     """Retarget ``motion`` (source node-local rotations) onto ``target``'s fingers.
 
@@ -245,8 +259,10 @@ def retarget(
     ``frame_policy`` (mode ``asrn`` only): run the network on the clip's own frames, or at the training
     rate and back (:mod:`service.retarget.resample`). ``scores=False`` skips the scores (``result.scores``
     stays empty): a caller that only writes an animation saves the target's FK + ASM and the metrics
-    (≈ 30 % of a long clip's pipeline time). Raises :class:`RetargetInputError` for unknown nodes,
-    impossible hand mappings or an unknown mode or policy.
+    (≈ 30 % of a long clip's pipeline time). ``anatomical_clamp`` (mode ``asrn``): clamp the network's
+    TBS Euler angles into :data:`~service.geometry.metrics.PLAUSIBLE_LIMITS` (§6.3; models/REPORT.md
+    measures it: no violations left, S_finger −0.001 to −0.004). Raises :class:`RetargetInputError` for
+    unknown nodes, impossible hand mappings or an unknown mode or policy.
     """
     if frame_policy not in FRAME_POLICIES:
         raise RetargetInputError(f"frame_policy must be one of {list(FRAME_POLICIES)}, got {frame_policy!r}")
@@ -269,7 +285,7 @@ def retarget(
         feat = _Features.of(src.model, L_src) if mode == "asrn" or scores else None
         if mode == "asrn":
             assert model is not None and feat is not None
-            L_dst = _asrn(src, dst, feat, model, motion.fps, frame_policy)
+            L_dst = _asrn(src, dst, feat, model, motion.fps, frame_policy, anatomical_clamp)
         elif mode == "tbs_copy":
             q = tbs_from_local(L_src, src.model.R, src.model.M)
             if src.model.side != dst.model.side:
@@ -290,7 +306,7 @@ def retarget(
     result = RetargetResult(mode=mode, fps=motion.fps, frames=frames)
     names = dst_tree.names
     for (s, d), (rotations, translations, pair_scores) in zip(
-        pairs, _map_pairs(one_pair, pairs), strict=True
+        pairs, _map_pairs(one_pair, pairs, frames), strict=True
     ):
         for node, q in rotations.items():
             result.rotations[names[node]] = q

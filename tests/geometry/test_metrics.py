@@ -9,9 +9,12 @@ from hypothesis import given
 from service.geometry.asm import asm_from_local
 from service.geometry.metrics import (
     CODE_LIMITS,
+    PLAUSIBLE_LIMITS,
     AnatomicalLimits,
     anatomical_loss,
+    clamp_to_limits,
     cosine_similarity,
+    euler_to_tbs,
     limit_excess,
     limit_violations,
     mse_positions,
@@ -111,3 +114,23 @@ def test_limits_and_violations() -> None:
     paper = AnatomicalLimits(mcp_bend_min=0.0, thumb_cmc_bend_min=0.0, mcp_splay_max=np.pi / 18)
     assert limit_violations(q, paper).sum() == 3
     assert CODE_LIMITS.bounds()[0].shape == (5, 3, 3)
+
+
+def test_euler_to_tbs_inverts_tbs_euler() -> None:
+    rng = np.random.default_rng(5)
+    ang = rng.uniform([-3.0, -1.5, -3.0], [3.0, 1.5, 3.0], (200, 3))
+    q = euler_to_tbs(ang[:, 0], ang[:, 1], ang[:, 2])
+    np.testing.assert_allclose(q, euler_xyz(ang[:, 0], ang[:, 1], ang[:, 2]), atol=1e-12)
+    np.testing.assert_allclose(np.stack(tbs_euler(q), axis=-1), ang, atol=1e-9)
+
+
+def test_clamp_to_limits_removes_every_violation_and_keeps_plausible_poses() -> None:
+    rng = np.random.default_rng(6)
+    wild = euler_xyz(*(rng.uniform(-1.2, 1.2, (50, 5, 3)) for _ in range(3)))  # (50, 5, 3, 3, 3)
+    assert limit_violations(wild).any()
+    clamped = clamp_to_limits(wild)
+    assert not limit_violations(clamped).any()
+    np.testing.assert_allclose(clamp_to_limits(clamped), clamped, atol=1e-9)  # idempotent
+    low, high = PLAUSIBLE_LIMITS.bounds()
+    inside = euler_xyz(*(rng.uniform(low[..., c], high[..., c], (50, 5, 3)) for c in range(3)))
+    np.testing.assert_allclose(clamp_to_limits(inside), inside, atol=1e-9)

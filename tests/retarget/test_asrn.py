@@ -74,3 +74,24 @@ def test_godot_poses_onto_every_fixture_with_asrn(rel: str, policy: str) -> None
     (tbs_scores,) = tbs.scores.values()
     # the network must not fall far behind the baseline on any real rig
     assert scores["s_finger_offdiag"] > tbs_scores["s_finger_offdiag"] - 0.1
+
+
+def test_asrn_output_is_clamped_to_the_anatomical_limits_by_default() -> None:
+    from service.geometry.metrics import limit_violations
+    from service.geometry.tbs import tbs_from_local
+    from service.retarget.nodes import hand_local_rotations
+
+    src, _ = hand_rig(np.random.default_rng(21), "right")
+    dst, _ = hand_rig(np.random.default_rng(22), "left")
+    motion = _motion_on(src, "right", random_tbs(np.random.default_rng(23), (40,)))
+    hand = dst.hands["left"]
+    index = {name: i for i, name in enumerate(dst.tree.names)}
+
+    def violations(result) -> int:
+        rot = {index[n]: q for n, q in result.rotations.items()}
+        q = tbs_from_local(hand_local_rotations(dst.tree, hand.nodes, rot, 40), hand.model.R, hand.model.M)
+        return int(limit_violations(q).sum())
+
+    assert violations(retarget(src, dst, motion, mode="asrn", model=model())) == 0
+    raw = retarget(src, dst, motion, mode="asrn", model=model(), anatomical_clamp=False)
+    assert violations(raw) > 0  # the network alone leaves some (models/REPORT.md)
