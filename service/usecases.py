@@ -214,6 +214,7 @@ def retarget(state: WorkerState, request: dict[str, Any]) -> dict[str, Any]:
         hands=request.get("hands"),
         model=state.model,
         frame_policy=request.get("frame_policy", "native"),
+        anatomical_clamp=bool(request.get("anatomical_clamp", True)),
     )
     out: dict[str, Any] = {"frames": int(result.frames), "json": None, "glb": None, "glb_warnings": []}
     outputs = request["outputs"]

@@ -192,6 +192,11 @@ class RetargetRequest(BaseModel):
         description="mode asrn only: run the network on the clip's own frames (native), or resample to the "
         "network's 5 fps training rate and slerp back (resample); the result always has the request's frames",
     )
+    anatomical_clamp: bool = Field(
+        default=True,
+        description="mode asrn only: clamp the network's twist/bend/splay angles to the anatomical limits "
+        "(spec §6.3; no implausible joints, at a small semantic cost, see models/REPORT.md)",
+    )
     hands: dict[Side, Side] | None = Field(
         default=None,
         description="source side → target side; default: same side where both rigs have it, a one-hand rig "

@@ -386,6 +386,12 @@ export type components = {
          */
         RetargetRequest: {
             /**
+             * Anatomical Clamp
+             * @description mode asrn only: clamp the network's twist/bend/splay angles to the anatomical limits (spec §6.3; no implausible joints, at a small semantic cost, see models/REPORT.md)
+             * @default true
+             */
+            anatomical_clamp: boolean;
+            /**
              * Frame Policy
              * @description mode asrn only: run the network on the clip's own frames (native), or resample to the network's 5 fps training rate and slerp back (resample); the result always has the request's frames
              * @default native
