@@ -8,6 +8,8 @@ from pathlib import Path
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from service.rigs.limits import DEFAULT_LIMITS, ReadLimits
+
 #: The model shipped in the repository (``models/asrn.onnx`` + ``models/manifest.json``).
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "asrn.onnx"
 
@@ -59,6 +61,27 @@ class Settings(BaseSettings):
     )
     model: Path = Field(default=DEFAULT_MODEL, description="ONNX ASRN; manifest.json must sit next to it")
     cors_origins: str = Field(default="", description="comma-separated allowed origins; empty = CORS off")
+    max_rig_nodes: int = Field(
+        default=DEFAULT_LIMITS.max_nodes, ge=1, description="nodes in one uploaded rig"
+    )
+    max_rig_vertices: int = Field(
+        default=DEFAULT_LIMITS.max_vertices, ge=1, description="vertices of all meshes of one rig"
+    )
+    max_rig_faces: int = Field(
+        default=DEFAULT_LIMITS.max_faces, ge=1, description="faces of all meshes of one rig"
+    )
+    max_rig_skin_joints: int = Field(
+        default=DEFAULT_LIMITS.max_skin_joints, ge=1, description="joints of all skins of one rig"
+    )
+    max_rig_animations: int = Field(
+        default=DEFAULT_LIMITS.max_animations, ge=0, description="animations in one rig"
+    )
+    max_rig_json_depth: int = Field(
+        default=DEFAULT_LIMITS.max_json_depth, ge=4, le=512, description="nesting of a rig's glTF JSON"
+    )
+    max_rig_data_uri_mb: float = Field(
+        default=DEFAULT_LIMITS.max_data_uri_bytes / 2**20, gt=0, description="decoded size of one data: URI"
+    )
 
     @field_validator("api_keys", mode="after")
     @classmethod
@@ -73,6 +96,18 @@ class Settings(BaseSettings):
     @property
     def open_mode(self) -> bool:
         return not self.tenant_keys()
+
+    def read_limits(self) -> ReadLimits:
+        """The reader limits every upload is registered under (``S2H_MAX_RIG_*``)."""
+        return ReadLimits(
+            max_nodes=self.max_rig_nodes,
+            max_vertices=self.max_rig_vertices,
+            max_faces=self.max_rig_faces,
+            max_skin_joints=self.max_rig_skin_joints,
+            max_animations=self.max_rig_animations,
+            max_json_depth=self.max_rig_json_depth,
+            max_data_uri_bytes=int(self.max_rig_data_uri_mb * 2**20),
+        )
 
     @property
     def max_upload_bytes(self) -> int:

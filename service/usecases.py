@@ -17,10 +17,25 @@ import numpy as np
 import orjson
 
 from service.errors import InvalidInput, ModelUnavailable, NotFound, TooManyFrames
+from service.rigs.limits import ReadLimits
 
 log = logging.getLogger("s2h.usecases")
 
 _CACHE_SIZE = 16
+_UNBOUNDED = 2**62
+_STORED_LIMITS = ReadLimits(
+    max_file_bytes=_UNBOUNDED,
+    max_json_bytes=_UNBOUNDED,
+    max_json_depth=512,
+    max_data_uri_bytes=_UNBOUNDED,
+    max_nodes=_UNBOUNDED,
+    max_vertices=_UNBOUNDED,
+    max_faces=_UNBOUNDED,
+    max_accessor_elements=_UNBOUNDED,
+    max_skin_joints=_UNBOUNDED,
+    max_animations=_UNBOUNDED,
+    max_keyframes=_UNBOUNDED,
+)
 
 
 class WorkerState:
@@ -68,7 +83,9 @@ class WorkerState:
         """The parsed original upload (for stored animations and GLB output), cached by id."""
         from service.rigs.readers import read_rig
 
-        return self._cached(("scene", key[0]), lambda: read_rig(data, filename))
+        # the file passed the limits in force when it was registered: re-reading it applies none of the
+        # count limits, so that changing S2H_MAX_RIG_* never makes a registered rig unreadable
+        return self._cached(("scene", key[0]), lambda: read_rig(data, filename, _STORED_LIMITS))
 
 
 def init_worker(model_path: str, intra_op_threads: int) -> WorkerState:
@@ -80,11 +97,13 @@ def ping(state: WorkerState) -> dict[str, Any]:
 
 
 # -- rigs --------------------------------------------------------------------------------------------------
-def register(state: WorkerState, data: bytes, filename: str | None) -> dict[str, Any]:
+def register(
+    state: WorkerState, data: bytes, filename: str | None, limits: ReadLimits | None = None
+) -> dict[str, Any]:
     """Parse, map, annotate: ``{"record": RigRecord.to_json(), "format": ...}``. Raises RigError (4xx)."""
     from service.rigs.register import register_rig
 
-    record = register_rig(data, filename)
+    record = register_rig(data, filename, limits)
     record_json = record.to_json()
     return {"record": record_json, "format": getattr(record, "format", None) or record_json.get("format")}
 

@@ -33,6 +33,7 @@ from service.rigs.annotate import (
 )
 from service.rigs.errors import HandNotFoundError
 from service.rigs.handfind import HandMapping, find_hands
+from service.rigs.limits import DEFAULT_LIMITS, ReadLimits
 
 F64 = NDArray[np.float64]
 
@@ -397,7 +398,7 @@ def _summary(ann: Any) -> dict[str, Any]:
     }
 
 
-def register_rig(data: bytes, filename: str | None = None) -> RigRecord:
+def register_rig(data: bytes, filename: str | None = None, limits: ReadLimits | None = None) -> RigRecord:
     """Read an uploaded rig and register its hands.
 
     Raises:
@@ -407,7 +408,7 @@ def register_rig(data: bytes, filename: str | None = None) -> RigRecord:
     from service.rigs.readers import read_rig
 
     t0 = time.perf_counter()
-    scene = read_rig(data, filename)
+    scene = read_rig(data, filename, DEFAULT_LIMITS if limits is None else limits)
     t_read = (time.perf_counter() - t0) * 1e3
     rec = register_scene(scene, filename)
     rec.timings_ms = {"read": t_read, **rec.timings_ms, "total": (time.perf_counter() - t0) * 1e3}

@@ -200,6 +200,75 @@ async def test_nodes_per_motion_limit(alice: httpx.AsyncClient, app: FastAPI) ->
     assert "nodes" in problem(r, 422)["detail"]
 
 
+# ------------------------------------------------------------------------- reader limits from S2H_MAX_RIG_*
+def test_reader_limits_are_settings(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("S2H_MAX_RIG_NODES", "30")
+    monkeypatch.setenv("S2H_MAX_RIG_DATA_URI_MB", "0.5")
+    limits = Settings().read_limits()
+    assert limits.max_nodes == 30 and limits.max_data_uri_bytes == 512 * 1024
+    assert Settings(_env_file=None).read_limits().max_vertices > 0
+
+
+@pytest.fixture(scope="module")
+async def strict_app(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> AsyncIterator[FastAPI]:
+    settings = rel_settings(
+        tmp_path_factory.mktemp("rel-strict"),
+        tiny_model,
+        max_rig_nodes=30,
+        max_rig_vertices=500,
+        max_rig_faces=500,
+        max_rig_skin_joints=200,
+        max_rig_animations=1,
+        max_rig_json_depth=8,
+        max_rig_data_uri_mb=0.01,
+    )
+    app = create_app(settings)
+    async with app.router.lifespan_context(app):
+        yield app
+
+
+def _glb(edit: Any) -> bytes:
+    gltf, data = minimal_rig()
+    edit(gltf)
+    return pack_glb(gltf, data)
+
+
+@pytest.mark.parametrize(
+    "what,body,media,says",
+    [
+        ("nodes", lambda: _with_nodes(40), "model/gltf-binary", "30"),
+        (
+            "vertices",
+            lambda: (RIGS / "webxr-generic-hand" / "right.glb").read_bytes(),
+            "model/gltf-binary",
+            "500",
+        ),
+        ("skin joints", lambda: _glb(lambda g: g.update(skins=g["skins"] * 70)), "model/gltf-binary", "200"),
+        (
+            "animations",
+            lambda: _glb(lambda g: g.update(animations=[{"samplers": [], "channels": []}] * 2)),
+            "model/gltf-binary",
+            "1",
+        ),
+        (
+            "json depth",
+            lambda: _glb(
+                lambda g: g.update(extras={"a": {"b": {"c": {"d": {"e": {"f": {"g": {"h": 1}}}}}}}})
+            ),
+            "model/gltf-binary",
+            "8",
+        ),
+        ("data uri", lambda: GODOT_R.read_bytes(), "model/gltf+json", "data"),
+    ],
+)
+async def test_configured_reader_limits_answer_413(
+    strict_app: FastAPI, what: str, body: Any, media: str, says: str
+) -> None:
+    async with asgi_client(strict_app) as client:
+        r = await client.post("/v1/rigs", content=body(), headers={"content-type": media})
+        assert says in problem(r, 413)["detail"], (what, r.text)
+
+
 # ------------------------------------------------------------------------------------------- timeouts
 @pytest.fixture(scope="module")
 async def slow_app(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> AsyncIterator[FastAPI]:

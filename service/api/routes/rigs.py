@@ -141,7 +141,11 @@ async def create_rig(
     created = False
     if row is None:
         registered = await pool.run(
-            "service.usecases:register", data, filename, timeout_s=settings.request_timeout_s
+            "service.usecases:register",
+            data,
+            filename,
+            settings.read_limits(),
+            timeout_s=settings.request_timeout_s,
         )
         fmt = str(registered.get("format") or "glb")
         row, created = await in_thread(
