@@ -55,3 +55,34 @@ def test_scores_false_same_rotations_no_scores(mode: str) -> None:
     assert full.rotations.keys() == bare.rotations.keys()
     for name, value in full.rotations.items():
         np.testing.assert_array_equal(value, bare.rotations[name])
+
+
+TWO_HANDS = RIG.parents[1] / "quaternius-superhero-male" / "Superhero_Male_FullBody.glb"
+
+
+@pytest.mark.skipif(not TWO_HANDS.is_file(), reason="fixture rigs not present")
+def test_pairs_in_threads_equal_pairs_in_sequence(monkeypatch: pytest.MonkeyPatch) -> None:
+    import numpy as np
+
+    import service.retarget.pipeline as pipeline
+    from service.inference import AsrnModel
+    from service.retarget import Motion, retarget
+    from service.settings import DEFAULT_MODEL
+
+    record = register_rig(TWO_HANDS.read_bytes(), TWO_HANDS.name)
+    assert len(record.hands) == 2
+    frames = 12
+    angle = np.linspace(0.0, 1.2, frames)
+    q = np.stack([np.zeros(frames), np.zeros(frames), np.sin(angle / 2), np.cos(angle / 2)], axis=-1)
+    joints = [n for hand in record.hands.values() for n in hand.joint_names()[1:] if n is not None]
+    motion = Motion.parse(30.0, dict.fromkeys(joints, q))
+    model = AsrnModel(DEFAULT_MODEL)
+    monkeypatch.setattr(pipeline, "PAIR_THREADS", 1)
+    sequential = retarget(record, record, motion, model=model)
+    monkeypatch.setattr(pipeline, "PAIR_THREADS", 2)
+    monkeypatch.setattr(pipeline, "PARALLEL_MIN_FRAMES", 1)
+    threaded = retarget(record, record, motion, model=model)
+    assert list(threaded.rotations) == list(sequential.rotations)
+    for name, value in sequential.rotations.items():
+        np.testing.assert_array_equal(value, threaded.rotations[name])
+    assert threaded.scores == sequential.scores
