@@ -47,8 +47,9 @@ lint-deploy: $(STAMP) ## docker/: hadolint (Dockerfile), yamllint (compose, Kube
 	$(BIN)/hadolint --config docker/.hadolint.yaml docker/Dockerfile
 	$(BIN)/yamllint -s -c docker/.yamllint.yaml docker
 
-typecheck: $(STAMP) ## mypy (strict for service/geometry)
+typecheck: $(STAMP) ## mypy (strict for service/geometry and the Python client)
 	$(BIN)/mypy
+	cd clients/python && ../../$(BIN)/mypy --strict src
 
 pytest: $(STAMP) node-deps ## the test suite alone
 	$(BIN)/pytest
@@ -106,10 +107,13 @@ fmt: $(STAMP) ## format the code
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
-bench: bench-geometry bench-suite ## all benchmarks
+bench: bench-geometry bench-rigs bench-suite ## all benchmarks
 
 bench-geometry: $(STAMP) ## frames/s of FK + TBS + ASM for one hand, T = 1000
 	$(BIN)/python bench/geometry.py
+
+bench-rigs: $(STAMP) ## registration time of a 35k-vertex procedural rig and of every fixture rig
+	$(BIN)/python bench/rigs.py --fixtures
 
 bench-suite: $(TRAIN_STAMP) ## network vs pipeline vs HTTP, T = 30/300/3000, two hands -> docs/performance.md + .png
 	$(BIN)/python bench/suite.py --write
