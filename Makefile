@@ -8,7 +8,7 @@ HOST    ?= 127.0.0.1
 PORT    ?= 8000
 
 .DEFAULT_GOAL := help
-.PHONY: help venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-suite train train-smoke evaluate lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts fuzz load audit audit-report
+.PHONY: help venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-rigs bench-suite train train-smoke evaluate lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts fuzz load audit audit-report
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-16s %s\n", $$1, $$2}'
