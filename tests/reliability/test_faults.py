@@ -8,6 +8,7 @@ import asyncio
 import hashlib
 import os
 import random
+import shutil
 import signal
 import subprocess
 import threading
@@ -173,6 +174,8 @@ def test_sigkill_during_registration_leaves_every_rig_whole_or_absent(
 # ------------------------------------------------------------------------------ disk full and read-only
 def _mount_tmpfs(path: Path, size: str) -> bool:
     path.mkdir(parents=True, exist_ok=True)
+    if shutil.which("mount") is None:
+        return False
     done = subprocess.run(
         ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True
     )
@@ -260,7 +263,10 @@ def test_read_only_data_dir_refuses_to_start_cleanly(tmp_path: Path, tiny_model:
         assert client.post("/v1/rigs", files={"file": (rig.name, rig.read_bytes())}).status_code == 201
     server.stop()
     ro.mkdir()
-    if subprocess.run(["mount", "--bind", str(src), str(ro)], capture_output=True).returncode != 0:
+    if (
+        shutil.which("mount") is None
+        or subprocess.run(["mount", "--bind", str(src), str(ro)], capture_output=True).returncode != 0
+    ):
         pytest.skip("no mount privilege for a read-only bind mount")
     try:
         _remount(ro, "bind,ro")
