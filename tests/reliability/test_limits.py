@@ -206,7 +206,7 @@ def test_reader_limits_are_settings(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("S2H_MAX_RIG_DATA_URI_MB", "0.5")
     limits = Settings().read_limits()
     assert limits.max_nodes == 30 and limits.max_data_uri_bytes == 512 * 1024
-    assert Settings(_env_file=None).read_limits().max_vertices > 0
+    assert Settings(max_rig_vertices=7).read_limits().max_vertices == 7
 
 
 @pytest.fixture(scope="module")
