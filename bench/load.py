@@ -62,6 +62,8 @@ class Report:
     recovery_ok: int = 0
     recovery_requests: int = 0
     queue_depth_after: float = -1.0
+    server_mean_retarget_s: float = -1.0  # from /metrics: time inside the server (middleware to last byte)
+    client_mean_retarget_s: float = -1.0  # the same requests as the clients saw them (includes client lag)
     failures: list[str] = field(default_factory=list)
 
     def check(self, request_timeout_s: float) -> list[str]:
@@ -155,6 +157,7 @@ async def run(base: str, clients: int, duration_s: float, *, seed: int = 0) -> R
             references.append(r.json())
 
         ok_lat: list[float] = []
+        retarget_lat: list[float] = []
         busy_lat: list[float] = []
         rng = random.Random(seed)
         stop_at = time.monotonic() + duration_s
@@ -179,6 +182,8 @@ async def run(base: str, clients: int, duration_s: float, *, seed: int = 0) -> R
                     continue
                 elapsed = time.monotonic() - t0
                 report.requests += 1
+                if kind == "retarget":
+                    retarget_lat.append(elapsed)
                 if r.status_code == 200:
                     report.ok += 1
                     ok_lat.append(elapsed)
@@ -217,6 +222,21 @@ async def run(base: str, clients: int, duration_s: float, *, seed: int = 0) -> R
         for line in metrics.splitlines():
             if line.startswith("s2h_pool_queue_depth "):
                 report.queue_depth_after = float(line.split()[-1])
+        key = 'method="POST",route="/v1/retarget"'
+        sums = [
+            float(ln.split()[-1])
+            for ln in metrics.splitlines()
+            if ln.startswith("s2h_http_request_duration_seconds_sum{") and key in ln
+        ]
+        counts = [
+            float(ln.split()[-1])
+            for ln in metrics.splitlines()
+            if ln.startswith("s2h_http_request_duration_seconds_count{") and key in ln
+        ]
+        if sums and counts and counts[0]:
+            report.server_mean_retarget_s = round(sums[0] / counts[0], 4)
+        if retarget_lat:
+            report.client_mean_retarget_s = round(statistics.fmean(retarget_lat), 4)
     return report
 
 
