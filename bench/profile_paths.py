@@ -2,7 +2,8 @@
 
 ``.venv/bin/python bench/profile_paths.py [--frames 3000] [--top 25] [--what pipeline|usecase|server]``
 
-* ``pipeline``: ``service.retarget.retarget`` (asrn) on the suite's rigs and generated motion;
+* ``pipeline``: ``service.retarget.retarget`` (asrn) on the suite's rigs and generated motion (hand pairs in
+  sequence, ``PAIR_THREADS = 1``: cProfile only sees the calling thread);
 * ``usecase``: ``service.usecases.retarget`` — what a worker runs for ``POST /v1/retarget`` (wire motion →
   ``Motion.parse``, record cache, pipeline, orjson body), JSON and GLB outputs;
 * ``server``: the server process's share of a request: pydantic validation of the JSON body, ``model_dump``
@@ -43,7 +44,10 @@ def main() -> None:
     ap.add_argument("--what", choices=["pipeline", "usecase", "server", "all"], default="all")
     args = ap.parse_args()
 
+    import service.retarget.pipeline as pipeline
     from service.inference import AsrnModel
+
+    pipeline.PAIR_THREADS = 1  # cProfile sees the calling thread only: profile the pairs in sequence
 
     src_rec = register_rig(suite.SOURCE.read_bytes(), suite.SOURCE.name)
     dst_rec = register_rig(suite.TARGET.read_bytes(), suite.TARGET.name)

@@ -378,7 +378,7 @@ def run(frames: list[int], repeats: int, small_requests: int, http: bool) -> Res
     net = torch_net()
     if not net.loaded_from_onnx:
         res.notes.append("PyTorch weights: random (the ONNX initializers did not match by name)")
-    res.notes.append(f"PyTorch {torch.__version__}, {torch.get_num_threads()} threads")
+    res.notes.append(f"PyTorch {torch.__version__}, torch threads: {torch.get_num_threads()}")
     motions = {T: Motion.parse(FPS, generated_motion(source, T)) for T in frames}
 
     for T in frames:
