@@ -45,7 +45,7 @@ class Rig:
 
 #: id(record) -> (weak reference to the record, its Rig); entries go when the record is collected
 _CACHE: dict[int, tuple[weakref.ref[RigRecord], Rig]] = {}
-_LOCK = threading.Lock()
+_LOCK = threading.RLock()  # re-entrant: a weakref callback may run (GC) while a thread holds it
 
 
 def rig_from_record(record: RigRecord) -> Rig:
