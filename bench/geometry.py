@@ -15,21 +15,11 @@ import statistics
 import time
 
 import numpy as np
+from machine import cpu_model
 
 from service.geometry.asm import asm, asm_features, asm_flat
 from service.geometry.hand import FINGER_JOINTS, HandModel
 from service.geometry.tbs import local_from_tbs, tbs_from_local
-
-
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def demo_hand() -> HandModel:

@@ -16,27 +16,17 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import statistics
 import time
 from pathlib import Path
+
+from machine import cpu_model
 
 from service.rigs.annotate import HAS_EMBREE
 from service.rigs.procedural import generate_hand
 from service.rigs.register import RigRecord, register_rig
 
 FIXTURES = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures" / "rigs"
-
-
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def timed(data: bytes, name: str, repeats: int) -> tuple[float, RigRecord]:

@@ -51,6 +51,7 @@ from typing import Any
 
 import numpy as np
 import orjson
+from machine import cpu_model, load_average
 
 import service.retarget.pipeline as pipeline_module
 from service.geometry.quat import axis_angle_to_quat, quat_to_matrix
@@ -74,21 +75,6 @@ WINDOW, STRIDE = 8, 4
 
 
 # -- machine -----------------------------------------------------------------------------------------------
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def load_average() -> str:
-    return " / ".join(f"{x:.2f}" for x in os.getloadavg())
-
-
 def other_load() -> str:
     """Whether the training run (the known other CPU user) is alive."""
     try:
