@@ -39,6 +39,22 @@ class RigFormatError(RigError):
     code = "rig-format"
 
 
+_MALFORMED = {
+    KeyError: "a required member is missing",
+    TypeError: "a member has the wrong JSON type",
+    IndexError: "an index points past the end of its array",
+    AttributeError: "a member has the wrong JSON type",
+    ValueError: "a value is out of range",
+    OverflowError: "a value is out of range",
+}
+
+
+def malformed(exc: Exception, what: str = "the glTF structure") -> RigFormatError:
+    """The error for a shape the structured checks did not foresee, in words, not an exception type name."""
+    reason = next((text for kind, text in _MALFORMED.items() if isinstance(exc, kind)), "it is inconsistent")
+    return RigFormatError(f"{what} is malformed: {reason}")
+
+
 class UnsupportedFormatError(RigFormatError):
     """The upload is none of the accepted formats."""
 

@@ -25,6 +25,7 @@ from service.rigs.errors import (
     RigFormatError,
     RigLimitError,
     UnsupportedExtensionError,
+    malformed,
 )
 from service.rigs.limits import DEFAULT_LIMITS, ReadLimits
 from service.rigs.scene import (
@@ -446,7 +447,7 @@ def read_gltf(data: bytes, limits: ReadLimits = DEFAULT_LIMITS, fmt: RigFormat |
         raise
     except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError) as exc:
         # the structured checks above cover the known cases; this keeps an unforeseen shape a 4xx
-        raise RigFormatError(f"the glTF structure is malformed ({type(exc).__name__})") from None
+        raise malformed(exc) from None
 
 
 def build_scene(doc: GltfDocument, limits: ReadLimits, fmt: RigFormat | None = None) -> Scene:

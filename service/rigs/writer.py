@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from service.rigs._transforms import sign_continuous
-from service.rigs.errors import RigError, RigFormatError
+from service.rigs.errors import RigError, malformed
 from service.rigs.gltf_reader import (
     HARMLESS_REQUIRED,
     AccessorReader,
@@ -211,7 +211,7 @@ def write_animated_glb(
     except RigError:
         raise
     except (KeyError, TypeError, IndexError, AttributeError, ValueError, OverflowError) as exc:
-        raise RigFormatError(f"the rig's glTF structure is malformed ({type(exc).__name__})") from None
+        raise malformed(exc, "the rig's glTF structure") from None
     anim = _animation_json(b, rotations, translations or {}, fps, len(scene.names), name, warnings)
     if anim is not None:
         gltf["animations"] = [anim]

@@ -32,7 +32,7 @@ API_KEYS = ",".join(f"{t}:{k}" for t, k in KEYS.items())
 _LEAKS = re.compile(
     r"Traceback|File \"|\.py\b|/work/|/tmp/|/root/|/home/|/usr/|site-packages|sqlite3|line \d+, in"
 )
-#: Not a leak of code or paths, but an implementation detail worth counting (see docs/reliability.md).
+#: Python exception type names: implementation details that error details must not show either.
 _EXCEPTION_NAMES = re.compile(
     r"\b(?:KeyError|TypeError|ValueError|AttributeError|IndexError|RuntimeError|AssertionError|"
     r"RecursionError|MemoryError|ZeroDivisionError|OverflowError)\b"
@@ -50,7 +50,6 @@ class Audit:
 
     responses: int = 0
     errors: int = 0
-    exception_names: int = 0  # error details naming a Python exception type (allowed, counted)
     by_status: dict[int, int] = field(default_factory=dict)
 
     def record(self, status: int) -> None:
@@ -73,8 +72,8 @@ def check_error_body(status: int, headers: httpx.Headers, body: bytes, *, contex
     text = body.decode("utf-8", "replace")
     leak = _LEAKS.search(text)
     assert leak is None, f"{context}: error body leaks {leak.group(0)!r}: {text[:400]}"
-    if _EXCEPTION_NAMES.search(text):
-        AUDIT.exception_names += 1
+    named = _EXCEPTION_NAMES.search(text)
+    assert named is None, f"{context}: error body names the exception {named.group(0)!r}: {text[:400]}"
     problem = orjson.loads(body)
     assert problem["status"] == status and str(problem["type"]).startswith("urn:s2h:problem:"), problem
     assert isinstance(problem["title"], str) and isinstance(problem["detail"], str)
