@@ -104,7 +104,9 @@ def quat_mul(a: F64, b: F64) -> F64:
 def sign_continuous(q: F64) -> F64:
     """(T, 4) unit quaternions with signs flipped so consecutive keys have a non-negative dot product."""
     q = np.array(q, dtype=np.float64, copy=True)
-    for i in range(1, len(q)):
-        if float(np.dot(q[i - 1], q[i])) < 0:
-            q[i] = -q[i]
+    if len(q) < 2:
+        return q
+    # key i is flipped when an odd number of the original consecutive dots up to it are negative
+    step = np.where(np.einsum("ij,ij->i", q[:-1], q[1:]) < 0, -1.0, 1.0)  # (T-1,)
+    q[1:] *= np.cumprod(step)[:, None]
     return q
