@@ -8,8 +8,11 @@ API calls them from a thread (never on the event loop).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal, Protocol
+from typing import Any, Literal, Protocol, cast
+
+import orjson
 
 JobStatus = Literal["queued", "running", "succeeded", "failed"]
 
@@ -30,6 +33,24 @@ class RigRow:
     record: dict[str, Any]  # RigRecord.to_json()
     etag: str  # quoted strong entity tag; changes whenever the record changes
 
+    @classmethod
+    def from_row(cls, row: tuple[Any, ...], ts: Callable[[Any], str] = str) -> RigRow:
+        """A row in the column order both backends select; ``ts`` renders the backend's timestamp."""
+        tenant, rig_id, name, fmt, created_at, digest, size, filename, media_type, record, etag = row
+        return cls(
+            tenant=tenant,
+            id=rig_id,
+            name=name,
+            format=fmt,
+            created_at=ts(created_at),
+            content_sha256=digest,
+            size=int(size),
+            filename=filename,
+            media_type=media_type,
+            record=orjson.loads(record),
+            etag=etag,
+        )
+
 
 @dataclass(frozen=True)
 class JobRow:
@@ -42,6 +63,22 @@ class JobRow:
     error: dict[str, Any] | None  # the problem when failed (or, when succeeded, why there is no GLB)
     frames: int | None
     has_glb: bool
+
+    @classmethod
+    def from_row(cls, row: tuple[Any, ...], ts: Callable[[Any], str] = str) -> JobRow:
+        """A row in the column order both backends select; ``ts`` renders the backend's timestamp."""
+        tenant, job_id, status, created_at, updated_at, request, error, frames, has_glb = row
+        return cls(
+            tenant=tenant,
+            id=job_id,
+            status=cast(JobStatus, status),
+            created_at=ts(created_at),
+            updated_at=ts(updated_at),
+            request=orjson.loads(request),
+            error=None if error is None else orjson.loads(error),
+            frames=None if frames is None else int(frames),
+            has_glb=bool(has_glb),
+        )
 
 
 class Store(Protocol):

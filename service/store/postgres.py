@@ -32,14 +32,14 @@ import uuid
 from collections.abc import Callable
 from datetime import UTC, datetime
 from functools import partial
-from typing import Any, Literal, TypeVar, cast
+from typing import Any, Literal, TypeVar
 
 import orjson
 import psycopg
 from psycopg_pool import ConnectionPool
 
 from service.errors import IdempotencyKeyReused, StoreUnavailable
-from service.store.base import JobRow, JobStatus, RigRow
+from service.store.base import JobRow, RigRow
 from service.store.pg_migrate import latest_version, migrate
 from service.store.sqlite import record_etag
 
@@ -214,7 +214,7 @@ class PostgresStore:
         row = conn.execute(
             f"SELECT {_RIG_COLUMNS} FROM rigs WHERE tenant = %s AND id = %s", (tenant, rig_id)
         ).fetchone()
-        return None if row is None else _to_rig(row)
+        return None if row is None else RigRow.from_row(row, _ts)
 
     def get_rig(self, tenant: str, rig_id: str) -> RigRow | None:
         return self._run(lambda c: self._rig_row(c, tenant, rig_id))
@@ -234,7 +234,7 @@ class PostgresStore:
                 f"SELECT {_RIG_COLUMNS} FROM rigs WHERE tenant = %s ORDER BY seq", (tenant,)
             ).fetchall()
         )
-        return [_to_rig(r) for r in rows]
+        return [RigRow.from_row(r, _ts) for r in rows]
 
     def update_rig_record(self, tenant: str, rig_id: str, record: dict[str, Any]) -> RigRow | None:
         def update(conn: psycopg.Connection[Any]) -> RigRow | None:
@@ -308,7 +308,7 @@ class PostgresStore:
         row = conn.execute(
             f"SELECT {_JOB_COLUMNS} FROM jobs WHERE tenant = %s AND id = %s", (tenant, job_id)
         ).fetchone()
-        return None if row is None else _to_job(row)
+        return None if row is None else JobRow.from_row(row, _ts)
 
     def get_job(self, tenant: str, job_id: str) -> JobRow | None:
         return self._run(lambda c: self._job_row(c, tenant, job_id))
@@ -457,38 +457,6 @@ class PostgresStore:
                 ).rowcount
             )
         )
-
-
-def _to_rig(row: tuple[Any, ...]) -> RigRow:
-    tenant, rig_id, name, fmt, created_at, digest, size, filename, media_type, record, etag = row
-    return RigRow(
-        tenant=tenant,
-        id=rig_id,
-        name=name,
-        format=fmt,
-        created_at=_ts(created_at),
-        content_sha256=digest,
-        size=int(size),
-        filename=filename,
-        media_type=media_type,
-        record=orjson.loads(record),
-        etag=etag,
-    )
-
-
-def _to_job(row: tuple[Any, ...]) -> JobRow:
-    tenant, job_id, status, created_at, updated_at, request, error, frames, has_glb = row
-    return JobRow(
-        tenant=tenant,
-        id=job_id,
-        status=cast(JobStatus, status),
-        created_at=_ts(created_at),
-        updated_at=_ts(updated_at),
-        request=orjson.loads(request),
-        error=None if error is None else orjson.loads(error),
-        frames=None if frames is None else int(frames),
-        has_glb=bool(has_glb),
-    )
 
 
 def _reason(exc: BaseException) -> str:

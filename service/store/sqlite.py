@@ -22,12 +22,12 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Literal, TypeVar, cast
+from typing import Any, Literal, TypeVar
 
 import orjson
 
 from service.errors import IdempotencyKeyReused, StoreUnavailable
-from service.store.base import JobRow, JobStatus, RigRow
+from service.store.base import JobRow, RigRow
 
 T = TypeVar("T")
 
@@ -203,7 +203,7 @@ class SQLiteStore:
         row = db.execute(
             f"SELECT {_RIG_COLUMNS} FROM rigs WHERE tenant = ? AND id = ?", (tenant, rig_id)
         ).fetchone()
-        return None if row is None else _to_rig(row)
+        return None if row is None else RigRow.from_row(row)
 
     def get_rig(self, tenant: str, rig_id: str) -> RigRow | None:
         return self._read(lambda db: self._rig_row(db, tenant, rig_id))
@@ -223,7 +223,7 @@ class SQLiteStore:
                 f"SELECT {_RIG_COLUMNS} FROM rigs WHERE tenant = ? ORDER BY rowid", (tenant,)
             ).fetchall()
         )
-        return [_to_rig(r) for r in rows]
+        return [RigRow.from_row(r) for r in rows]
 
     def update_rig_record(self, tenant: str, rig_id: str, record: dict[str, Any]) -> RigRow | None:
         def update(db: sqlite3.Connection) -> RigRow | None:
@@ -291,7 +291,7 @@ class SQLiteStore:
         row = db.execute(
             f"SELECT {_JOB_COLUMNS} FROM jobs WHERE tenant = ? AND id = ?", (tenant, job_id)
         ).fetchone()
-        return None if row is None else _to_job(row)
+        return None if row is None else JobRow.from_row(row)
 
     def get_job(self, tenant: str, job_id: str) -> JobRow | None:
         return self._read(lambda db: self._job_row(db, tenant, job_id))
@@ -363,38 +363,6 @@ class SQLiteStore:
                 ).rowcount
             )
         )
-
-
-def _to_rig(row: tuple[Any, ...]) -> RigRow:
-    tenant, rig_id, name, fmt, created_at, digest, size, filename, media_type, record, etag = row
-    return RigRow(
-        tenant=tenant,
-        id=rig_id,
-        name=name,
-        format=fmt,
-        created_at=created_at,
-        content_sha256=digest,
-        size=int(size),
-        filename=filename,
-        media_type=media_type,
-        record=orjson.loads(record),
-        etag=etag,
-    )
-
-
-def _to_job(row: tuple[Any, ...]) -> JobRow:
-    tenant, job_id, status, created_at, updated_at, request, error, frames, has_glb = row
-    return JobRow(
-        tenant=tenant,
-        id=job_id,
-        status=cast(JobStatus, status),
-        created_at=created_at,
-        updated_at=updated_at,
-        request=orjson.loads(request),
-        error=None if error is None else orjson.loads(error),
-        frames=None if frames is None else int(frames),
-        has_glb=bool(has_glb),
-    )
 
 
 def _reason(exc: sqlite3.Error) -> str:
