@@ -233,7 +233,7 @@ def retarget(state: WorkerState, request: dict[str, Any]) -> dict[str, Any]:
         hands=request.get("hands"),
         model=state.model,
         frame_policy=request.get("frame_policy", "native"),
-        anatomical_clamp=bool(request.get("anatomical_clamp", True)),
+        anatomical_clamp=bool(request.get("anatomical_clamp", False)),
         scores="json" in request["outputs"],  # a GLB carries no scores: skip them (docs/performance.md)
     )
     out: dict[str, Any] = {"frames": int(result.frames), "json": None, "glb": None, "glb_warnings": []}

@@ -193,9 +193,9 @@ class RetargetRequest(BaseModel):
         "network's 5 fps training rate and slerp back (resample); the result always has the request's frames",
     )
     anatomical_clamp: bool = Field(
-        default=True,
+        default=False,
         description="mode asrn only: clamp the network's twist/bend/splay angles to the anatomical limits "
-        "(spec §6.3; no implausible joints, at a small semantic cost, see models/REPORT.md)",
+        "(spec §6.3): no joint outside them, at a semantic cost (docs/api.md)",
     )
     hands: dict[Side, Side] | None = Field(
         default=None,

@@ -220,7 +220,21 @@ def clamp_to_limits(Q: ArrayLike, limits: AnatomicalLimits = PLAUSIBLE_LIMITS) -
     """
     q = check_shape(Q, "... 5 3 3 3", "Q")
     low, high = limits.bounds()  # (5, 3, 3) each, last axis twist/bend/splay
-    ang = np.clip(np.stack(tbs_euler(q), axis=-1), low, high)  # (..., 5, 3, 3)
+    ang = np.stack(tbs_euler(q), axis=-1)  # (..., 5, 3, 3), bend in [−π/2, π/2]
+    # a flexion beyond 90° (a tight fist) comes out of the decomposition as bend < 90° with twist and splay
+    # near ±π; the same rotation is also (twist ∓ π, ±π − bend, splay ∓ π): clamp whichever is closer to
+    # the limits, or a fist would be clamped into a twisted, splayed finger
+    alt = np.stack(
+        [
+            ang[..., 0] - np.pi * np.sign(ang[..., 0]),
+            np.pi * np.where(ang[..., 1] < 0, -1.0, 1.0) - ang[..., 1],
+            ang[..., 2] - np.pi * np.sign(ang[..., 2]),
+        ],
+        axis=-1,
+    )
+    excess = np.sum(np.maximum(ang - high, 0) + np.maximum(low - ang, 0), axis=-1)
+    alt_excess = np.sum(np.maximum(alt - high, 0) + np.maximum(low - alt, 0), axis=-1)
+    ang = np.clip(np.where((alt_excess < excess)[..., None], alt, ang), low, high)
     return euler_to_tbs(ang[..., 0], ang[..., 1], ang[..., 2])
 
 

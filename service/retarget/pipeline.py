@@ -250,7 +250,7 @@ def retarget(
     model: Network | None = None,
     frame_policy: FramePolicy = "native",
     scores: bool = True,
-    anatomical_clamp: bool = True,
+    anatomical_clamp: bool = False,
 ) -> RetargetResult:
     """Retarget ``motion`` (source node-local rotations) onto ``target``'s fingers.
 
@@ -259,9 +259,9 @@ def retarget(
     ``frame_policy`` (mode ``asrn`` only): run the network on the clip's own frames, or at the training
     rate and back (:mod:`service.retarget.resample`). ``scores=False`` skips the scores (``result.scores``
     stays empty): a caller that only writes an animation saves the target's FK + ASM and the metrics
-    (≈ 30 % of a long clip's pipeline time). ``anatomical_clamp`` (mode ``asrn``): clamp the network's
-    TBS Euler angles into :data:`~service.geometry.metrics.PLAUSIBLE_LIMITS` (§6.3; models/REPORT.md
-    measures it: no violations left, S_finger −0.001 to −0.004). Raises :class:`RetargetInputError` for
+    (≈ 30 % of a long clip's pipeline time). ``anatomical_clamp`` (mode ``asrn``, off by default): clamp the
+    network's TBS Euler angles into :data:`~service.geometry.metrics.PLAUSIBLE_LIMITS` (§6.3): no violations
+    left, at a semantic cost (docs/api.md has the measurements). Raises :class:`RetargetInputError` for
     unknown nodes, impossible hand mappings or an unknown mode or policy.
     """
     if frame_policy not in FRAME_POLICIES:

@@ -134,3 +134,12 @@ def test_clamp_to_limits_removes_every_violation_and_keeps_plausible_poses() -> 
     low, high = PLAUSIBLE_LIMITS.bounds()
     inside = euler_xyz(*(rng.uniform(low[..., c], high[..., c], (50, 5, 3)) for c in range(3)))
     np.testing.assert_allclose(clamp_to_limits(inside), inside, atol=1e-9)
+
+
+def test_clamp_keeps_a_fist_beyond_ninety_degrees_a_flexion() -> None:
+    """A 100° hinge flexion decomposes with twist and splay near ±π; the clamp must not twist it."""
+    fist = np.broadcast_to(euler_xyz(np.zeros(()), np.deg2rad(np.array(100.0)), np.zeros(())), (5, 3, 3, 3))
+    clamped = clamp_to_limits(fist)
+    np.testing.assert_allclose(
+        clamped, euler_xyz(np.zeros(()), np.full((), np.pi / 2), np.zeros(())) + 0 * fist, atol=1e-9
+    )

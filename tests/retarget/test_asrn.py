@@ -76,7 +76,7 @@ def test_godot_poses_onto_every_fixture_with_asrn(rel: str, policy: str) -> None
     assert scores["s_finger_offdiag"] > tbs_scores["s_finger_offdiag"] - 0.1
 
 
-def test_asrn_output_is_clamped_to_the_anatomical_limits_by_default() -> None:
+def test_asrn_output_can_be_clamped_to_the_anatomical_limits() -> None:
     from service.geometry.metrics import limit_violations
     from service.geometry.tbs import tbs_from_local
     from service.retarget.nodes import hand_local_rotations
@@ -92,6 +92,6 @@ def test_asrn_output_is_clamped_to_the_anatomical_limits_by_default() -> None:
         q = tbs_from_local(hand_local_rotations(dst.tree, hand.nodes, rot, 40), hand.model.R, hand.model.M)
         return int(limit_violations(q).sum())
 
-    assert violations(retarget(src, dst, motion, mode="asrn", model=model())) == 0
-    raw = retarget(src, dst, motion, mode="asrn", model=model(), anatomical_clamp=False)
+    assert violations(retarget(src, dst, motion, mode="asrn", model=model(), anatomical_clamp=True)) == 0
+    raw = retarget(src, dst, motion, mode="asrn", model=model())
     assert violations(raw) > 0  # the network alone leaves some (models/REPORT.md)

@@ -387,8 +387,8 @@ export type components = {
         RetargetRequest: {
             /**
              * Anatomical Clamp
-             * @description mode asrn only: clamp the network's twist/bend/splay angles to the anatomical limits (spec §6.3; no implausible joints, at a small semantic cost, see models/REPORT.md)
-             * @default true
+             * @description mode asrn only: clamp the network's twist/bend/splay angles to the anatomical limits (spec §6.3): no joint outside them, at a semantic cost (docs/api.md)
+             * @default false
              */
             anatomical_clamp: boolean;
             /**
