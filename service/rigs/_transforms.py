@@ -1,6 +1,6 @@
 """Rigid-transform helpers for the rig readers/writer (xyzw quaternions, column-vector 4×4 matrices).
 
-Kept private to :mod:`service.rigs` so the readers do not depend on the geometry core's internals.
+Quaternion maths comes from :mod:`service.geometry.quat` (the one implementation); this adds TRS ↔ 4×4.
 """
 
 from __future__ import annotations
@@ -8,47 +8,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from service.geometry.quat import matrix_to_quat, quat_canonical, quat_to_matrix
+
+__all__ = ["decompose", "sign_continuous", "trs_to_matrix"]
+
 F64 = NDArray[np.float64]
-
-
-def quat_to_matrix(q: F64) -> F64:
-    """(..., 4) xyzw → (..., 3, 3); the quaternion is normalised first."""
-    q = np.asarray(q, dtype=np.float64)
-    n = np.linalg.norm(q, axis=-1, keepdims=True)
-    q = q / np.where(n > 0, n, 1.0)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    m = np.zeros((*q.shape[:-1], 3, 3))
-    m[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    m[..., 0, 1] = 2 * (x * y - z * w)
-    m[..., 0, 2] = 2 * (x * z + y * w)
-    m[..., 1, 0] = 2 * (x * y + z * w)
-    m[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    m[..., 1, 2] = 2 * (y * z - x * w)
-    m[..., 2, 0] = 2 * (x * z - y * w)
-    m[..., 2, 1] = 2 * (y * z + x * w)
-    m[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return m
-
-
-def matrix_to_quat(m: F64) -> F64:
-    """(3, 3) proper rotation → (4,) unit xyzw with w ≥ 0 (Shepperd's method)."""
-    m = np.asarray(m, dtype=np.float64)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr > 0:
-        s = np.sqrt(tr + 1.0) * 2
-        q = np.array([(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s])
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
-        q = np.array([0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s])
-    elif m[1, 1] > m[2, 2]:
-        s = np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
-        q = np.array([(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s])
-    else:
-        s = np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
-        q = np.array([(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s])
-    q = q / np.linalg.norm(q)
-    out: F64 = -q if q[3] < 0 else q
-    return out
 
 
 def trs_to_matrix(t: F64, r: F64, s: F64) -> F64:
@@ -81,24 +45,9 @@ def decompose(m: F64) -> tuple[F64, F64, F64, float]:
     if np.linalg.det(rot_o) < 0:
         u[:, -1] = -u[:, -1]
         rot_o = u @ vt
-    r = matrix_to_quat(rot_o)
+    r = quat_canonical(matrix_to_quat(rot_o))  # unit, w ≥ 0
     resid = float(np.max(np.abs(trs_to_matrix(t, r, s) - m))) if np.all(np.isfinite(m)) else float("inf")
     return t, r, s, resid
-
-
-def quat_mul(a: F64, b: F64) -> F64:
-    """Hamilton product of xyzw quaternions, broadcasting."""
-    ax, ay, az, aw = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
-    bx, by, bz, bw = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)
-    return np.stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ],
-        axis=-1,
-    )
 
 
 def sign_continuous(q: F64) -> F64:

@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from service.rigs._transforms import decompose, quat_mul
+from service.geometry.quat import quat_mul
+from service.rigs._transforms import decompose
 from service.rigs.scene import Animation, Scene, Skin, SkinnedMesh, Track
 
 PIVOT_MARK = "_$AssimpFbx$_"

@@ -15,7 +15,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from service.rigs._transforms import quat_to_matrix
+from service.geometry.quat import quat_to_matrix
 
 RigFormat = Literal["glb", "gltf", "vrm", "fbx"]
 
