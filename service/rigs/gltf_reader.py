@@ -36,6 +36,7 @@ from service.rigs.scene import (
     SkinnedMesh,
     Track,
     compute_world,
+    topological_order,
     unique_names,
 )
 
@@ -532,15 +533,7 @@ def _parents(nodes: list[Any]) -> NDArray[np.int64]:
 
 
 def _topological(parents: NDArray[np.int64]) -> list[int]:
-    kids: dict[int, list[int]] = {}
-    for i, p in enumerate(parents.tolist()):
-        kids.setdefault(p, []).append(i)
-    order: list[int] = []
-    stack = list(reversed(kids.get(-1, [])))
-    while stack:
-        k = stack.pop()
-        order.append(k)
-        stack.extend(reversed(kids.get(k, [])))
+    order = topological_order(parents)
     if len(order) != len(parents):
         seen = set(order)
         bad = min(i for i in range(len(parents)) if i not in seen)

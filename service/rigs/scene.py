@@ -137,16 +137,7 @@ class Scene:
 
     def topological_order(self) -> list[int]:
         """Every node after its parent (depth-first from the roots, children in index order)."""
-        kids: dict[int, list[int]] = {}
-        for i, p in enumerate(self.parents.tolist()):
-            kids.setdefault(p, []).append(i)
-        out: list[int] = []
-        stack = list(reversed(kids.get(-1, [])))
-        while stack:
-            n = stack.pop()
-            out.append(n)
-            stack.extend(reversed(kids.get(n, [])))
-        return out
+        return topological_order(self.parents)
 
     def descendants(self, node: int) -> Iterator[int]:
         """All nodes below ``node`` (depth-first)."""
@@ -193,6 +184,21 @@ def _sample_track(track: Track, times: NDArray[np.float64], rotation: bool) -> N
     q = wa[:, None] * a + wb[:, None] * b
     res: NDArray[np.float64] = q / np.linalg.norm(q, axis=1, keepdims=True)
     return res
+
+
+def topological_order(parents: NDArray[np.int64]) -> list[int]:
+    """Node indices, every node after its parent: depth-first from the roots (−1 parents), children in index
+    order. Nodes on a cycle are never reached, so a result shorter than ``parents`` means a cycle."""
+    kids: dict[int, list[int]] = {}
+    for i, p in enumerate(np.asarray(parents).tolist()):
+        kids.setdefault(p, []).append(i)
+    out: list[int] = []
+    stack = list(reversed(kids.get(-1, [])))
+    while stack:
+        n = stack.pop()
+        out.append(n)
+        stack.extend(reversed(kids.get(n, [])))
+    return out
 
 
 def compute_world(

@@ -902,7 +902,7 @@ def write_rig_glb(
     Raises :class:`ValueError` on inconsistent arrays.
     """
     from service.rigs._transforms import trs_to_matrix
-    from service.rigs.scene import compute_world
+    from service.rigs.scene import compute_world, topological_order
 
     nj = len(names)
     par = np.asarray(parents, dtype=np.int64).reshape(-1)
@@ -917,15 +917,10 @@ def write_rig_glb(
     if np.any(rn < 1e-8):
         raise ValueError("rest rotations contain zero quaternions")
     r = r / rn
-    kids: dict[int, list[int]] = {}
+    kids: dict[int, list[int]] = {}  # glTF children lists, and the roots under -1
     for i, p in enumerate(par.tolist()):
         kids.setdefault(p, []).append(i)
-    order: list[int] = []
-    stack = list(reversed(kids.get(-1, [])))
-    while stack:
-        k = stack.pop()
-        order.append(k)
-        stack.extend(reversed(kids.get(k, [])))
+    order = topological_order(par)
     if len(order) != nj:
         raise ValueError("parents contain a cycle")
     world = compute_world(par, trs_to_matrix(t, r, s), order)
