@@ -14,7 +14,6 @@ only written if onnxruntime matches PyTorch to max |Δ| < 1e-4 on random and rea
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import subprocess
 import warnings
@@ -26,6 +25,7 @@ import onnxruntime as ort
 import torch
 
 from models.net import NetConfig, TBSRecon, param_count
+from service.inference.model import file_sha256
 
 OPSET = 17
 PARITY_TOL = 1e-4
@@ -36,14 +36,6 @@ LICENCE = (
     "which are CC0-1.0 / MIT / Apache-2.0 assets. No Mixamo, MANO, InterHand2.6M or other restricted "
     "data or weights were used. The model file is distributed under the project's MIT licence."
 )
-
-
-def sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def git_sha() -> str:
@@ -131,7 +123,7 @@ def export(
         "mirroring (§10.3). Output is raw 6D (first two rows of Q_tbs per joint, §0.2); decode, then "
         "apply §2.7.",
         "file": onnx_path.name,
-        "sha256": sha256(onnx_path),
+        "sha256": file_sha256(onnx_path),
         "bytes": onnx_path.stat().st_size,
         "opset": OPSET,
         "inputs": [

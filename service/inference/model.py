@@ -47,7 +47,8 @@ class ModelInfo:
     manifest: dict[str, Any]
 
 
-def _sha256(path: Path) -> str:
+def file_sha256(path: Path) -> str:
+    """Hex sha256 of a file (the manifest's ``sha256``; written by models/export.py, checked here)."""
     h = hashlib.sha256()
     with path.open("rb") as f:
         for chunk in iter(lambda: f.read(1 << 20), b""):
@@ -94,7 +95,7 @@ class AsrnModel:
             raise ModelContractError(f"manifest.json is unreadable: {exc}") from None
         if not isinstance(manifest, dict):
             raise ModelContractError("manifest.json must hold an object")
-        sha = _sha256(self.path)
+        sha = file_sha256(self.path)
         if verify_sha256 and manifest.get("sha256") != sha:
             raise ModelContractError(f"{self.path.name!r} does not match the sha256 in manifest.json")
         self._check_manifest(manifest)
