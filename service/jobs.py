@@ -64,6 +64,7 @@ async def task_payload(
         "mode": request.get("mode", "asrn"),
         "hands": request.get("hands"),
         "frame_policy": request.get("frame_policy", "native"),
+        "anatomical_clamp": request.get("anatomical_clamp", False),
         "outputs": outputs,
         "max_frames": max_frames,
     }
