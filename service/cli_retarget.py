@@ -287,6 +287,7 @@ def _offline(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, r
                 "frame_policy": args.frame_policy or "native",
                 "outputs": ["json", "glb"] if fmt == "glb" else ["json"],
                 "max_frames": settings.job_max_frames,
+                "sync": False,
             }
             out = usecases.retarget(state, request)
             report.step("writing")

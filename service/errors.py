@@ -120,6 +120,23 @@ class BodyTooLarge(StarletteHTTPException):
 class TooManyFrames(S2HError):
     status, title, slug = 413, "Clip too long for a synchronous request", "too-many-frames"
 
+    @classmethod
+    def for_clip(cls, frames: int, max_frames: int, *, sync: bool) -> TooManyFrames:
+        """The problem for a clip of ``frames`` over ``max_frames``; a synchronous one points to /v1/jobs."""
+        if sync:
+            return cls(
+                f"the clip has {frames} frames; synchronous requests take at most {max_frames}: "
+                "POST the same body to /v1/jobs",
+                jobs="/v1/jobs",
+                frames=frames,
+                max_frames=max_frames,
+            )
+        return cls(
+            f"the clip has {frames} frames; jobs take at most {max_frames}",
+            frames=frames,
+            max_frames=max_frames,
+        )
+
 
 class UnsupportedMediaType(S2HError):
     status, title, slug = 415, "Unsupported media type", "unsupported-media-type"

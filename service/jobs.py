@@ -41,7 +41,7 @@ async def load_rig(store: Store, tenant: str, rig_id: str, field: str) -> RigRow
 
 
 async def task_payload(
-    store: Store, tenant: str, request: dict[str, Any], *, outputs: list[str], max_frames: int
+    store: Store, tenant: str, request: dict[str, Any], *, outputs: list[str], max_frames: int, sync: bool
 ) -> dict[str, Any]:
     """Everything ``service.usecases.retarget`` needs: the two records, and the files only where needed."""
     source = await load_rig(store, tenant, request["source_rig"], "source_rig")
@@ -67,6 +67,7 @@ async def task_payload(
         "anatomical_clamp": request.get("anatomical_clamp", False),
         "outputs": outputs,
         "max_frames": max_frames,
+        "sync": sync,
     }
 
 
@@ -135,6 +136,7 @@ class JobRunner:
                 job.request,
                 outputs=["json", "glb"],
                 max_frames=self.settings.job_max_frames,
+                sync=False,
             )
             crashes = 0
             while True:

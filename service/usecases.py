@@ -208,14 +208,8 @@ def retarget(state: WorkerState, request: dict[str, Any]) -> dict[str, Any]:
     source, target = request["source"], request["target"]
     motion = _motion(state, request["motion"], source)
     max_frames = int(request["max_frames"])
-    if motion.frames > max_frames:
-        raise TooManyFrames(
-            f"the clip has {motion.frames} frames; synchronous requests take at most {max_frames}: "
-            "POST the same body to /v1/jobs",
-            jobs="/v1/jobs",
-            frames=motion.frames,
-            max_frames=max_frames,
-        )
+    if motion.frames > max_frames:  # known only now for {"animation": ...} motions
+        raise TooManyFrames.for_clip(motion.frames, max_frames, sync=bool(request.get("sync", True)))
     mode = request["mode"]
     if mode == "asrn" and state.model is None:
         raise ModelUnavailable(

@@ -39,19 +39,7 @@ def check_motion_size(body: RetargetRequest, settings: Settings, max_frames: int
             f"at most {settings.max_nodes_per_motion} are allowed"
         )
     if motion.frames > max_frames:
-        if sync:
-            raise TooManyFrames(
-                f"the clip has {motion.frames} frames; synchronous requests take at most {max_frames}: "
-                "POST the same body to /v1/jobs",
-                jobs="/v1/jobs",
-                frames=motion.frames,
-                max_frames=max_frames,
-            )
-        raise TooManyFrames(
-            f"the clip has {motion.frames} frames; jobs take at most {max_frames}",
-            frames=motion.frames,
-            max_frames=max_frames,
-        )
+        raise TooManyFrames.for_clip(motion.frames, max_frames, sync=sync)
 
 
 @router.post(
@@ -85,6 +73,7 @@ async def retarget(
         body.model_dump(mode="json", exclude_none=True),
         outputs=[representation],
         max_frames=settings.sync_max_frames,
+        sync=True,
     )
     out = await pool.run("service.usecases:retarget", payload, timeout_s=settings.request_timeout_s)
     metrics.frames.labels(body.mode).inc(int(out["frames"]))
