@@ -29,6 +29,8 @@ __all__ = [
     "clamp_to_limits",
     "cosine_similarity",
     "euler_to_tbs",
+    "limit_angles",
+    "limit_bounds",
     "limit_excess",
     "limit_violations",
     "mse_positions",
@@ -180,7 +182,11 @@ class AnatomicalLimits:
 CODE_LIMITS = AnatomicalLimits()
 """The limits of the released code (§6.3)."""
 
-PLAUSIBLE_LIMITS = AnatomicalLimits(twist_max=float(np.deg2rad(4.0)), distal_splay_max=float(np.deg2rad(2.0)))
+PLAUSIBLE_LIMITS = AnatomicalLimits(
+    twist_max=float(np.deg2rad(4.0)),
+    distal_splay_max=float(np.deg2rad(2.0)),
+    bend_max=float(np.pi / 2 - 1e-3),  # a hair short of the gimbal lock, where twist and splay are one angle
+)
 """The code limits with the little twist and distal splay real fingers have: what :func:`clamp_to_limits`
 enforces on the network's output by default (inside the 5° tolerance of :func:`limit_violations`)."""
 
@@ -207,23 +213,23 @@ def euler_to_tbs(twist: ArrayLike, bend: ArrayLike, splay: ArrayLike) -> FloatAr
     return out
 
 
-def clamp_to_limits(Q: ArrayLike, limits: AnatomicalLimits = PLAUSIBLE_LIMITS) -> FloatArray:
-    """Clamp each joint's TBS Euler angles (§6.3) into ``limits`` and recompose: a decode-side guarantee of
-    anatomically plausible output (poses inside the limits are returned unchanged).
+def limit_angles(Q: ArrayLike, limits: AnatomicalLimits = PLAUSIBLE_LIMITS) -> FloatArray:
+    """TBS Euler angles (§6.3) of each joint, in whichever of the two Euler solutions lies nearer ``limits``.
+
+    A flexion beyond 90° (a tight fist) comes out of :func:`tbs_euler` as bend < 90° with twist and splay
+    near ±π; the same rotation is also (twist ∓ π, ±π − bend, splay ∓ π). Judged against the limits (and
+    clamped, by :func:`clamp_to_limits`) in its plain form, a fist would become a twisted, splayed finger.
 
     Args:
         Q: ``(..., 5, 3, 3, 3) float64`` TBS rotations (finger, joint j = 0..2).
-        limits: the allowed ranges (default :data:`PLAUSIBLE_LIMITS`).
+        limits: the ranges that choose the solution.
 
     Returns:
-        ``(..., 5, 3, 3, 3) float64``.
+        ``(..., 5, 3, 3) float64`` radians (twist, bend, splay); ``euler_to_tbs`` of them gives ``Q`` back.
     """
     q = check_shape(Q, "... 5 3 3 3", "Q")
     low, high = limits.bounds()  # (5, 3, 3) each, last axis twist/bend/splay
     ang = np.stack(tbs_euler(q), axis=-1)  # (..., 5, 3, 3), bend in [−π/2, π/2]
-    # a flexion beyond 90° (a tight fist) comes out of the decomposition as bend < 90° with twist and splay
-    # near ±π; the same rotation is also (twist ∓ π, ±π − bend, splay ∓ π): clamp whichever is closer to
-    # the limits, or a fist would be clamped into a twisted, splayed finger
     alt = np.stack(
         [
             ang[..., 0] - np.pi * np.sign(ang[..., 0]),
@@ -234,7 +240,48 @@ def clamp_to_limits(Q: ArrayLike, limits: AnatomicalLimits = PLAUSIBLE_LIMITS) -
     )
     excess = np.sum(np.maximum(ang - high, 0) + np.maximum(low - ang, 0), axis=-1)
     alt_excess = np.sum(np.maximum(alt - high, 0) + np.maximum(low - alt, 0), axis=-1)
-    ang = np.clip(np.where((alt_excess < excess)[..., None], alt, ang), low, high)
+    out: FloatArray = np.where((alt_excess < excess)[..., None], alt, ang)
+    return out
+
+
+def limit_bounds(
+    limits: AnatomicalLimits = PLAUSIBLE_LIMITS, allow: ArrayLike | None = None
+) -> tuple[FloatArray, FloatArray]:
+    """The allowed TBS Euler ranges, widened where ``allow`` (the source's own pose) lies outside them.
+
+    Args:
+        limits: the anatomical ranges.
+        allow: optional ``(..., 5, 3, 3, 3) float64`` TBS rotations whose angles are allowed too (per frame
+            and joint): a retargeted joint may go as far as the source joint went, never further.
+
+    Returns:
+        ``(low, high)``: ``(5, 3, 3)``, or ``(..., 5, 3, 3)`` with ``allow``, radians (twist, bend, splay).
+    """
+    low, high = limits.bounds()
+    if allow is None:
+        return low, high
+    a = limit_angles(allow, limits)
+    return np.minimum(low, a), np.maximum(high, a)
+
+
+def clamp_to_limits(
+    Q: ArrayLike, limits: AnatomicalLimits = PLAUSIBLE_LIMITS, allow: ArrayLike | None = None
+) -> FloatArray:
+    """Clamp each joint's TBS Euler angles (§6.3) into ``limits`` and recompose: a decode-side guarantee of
+    anatomically plausible output (poses inside the limits are returned unchanged).
+
+    Args:
+        Q: ``(..., 5, 3, 3, 3) float64`` TBS rotations (finger, joint j = 0..2).
+        limits: the allowed ranges (default :data:`PLAUSIBLE_LIMITS`).
+        allow: optional source TBS rotations, broadcast against ``Q``: where the source itself leaves the
+            limits, the result may follow it that far (:func:`limit_bounds`), so a retarget never has more
+            violations than the pose it copies.
+
+    Returns:
+        ``(..., 5, 3, 3, 3) float64``.
+    """
+    low, high = limit_bounds(limits, allow)
+    ang = np.clip(limit_angles(Q, limits), low, high)
     return euler_to_tbs(ang[..., 0], ang[..., 1], ang[..., 2])
 
 

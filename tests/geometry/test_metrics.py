@@ -141,5 +141,7 @@ def test_clamp_keeps_a_fist_beyond_ninety_degrees_a_flexion() -> None:
     fist = np.broadcast_to(euler_xyz(np.zeros(()), np.deg2rad(np.array(100.0)), np.zeros(())), (5, 3, 3, 3))
     clamped = clamp_to_limits(fist)
     np.testing.assert_allclose(
-        clamped, euler_xyz(np.zeros(()), np.full((), np.pi / 2), np.zeros(())) + 0 * fist, atol=1e-9
+        clamped,
+        euler_xyz(np.zeros(()), np.full((), PLAUSIBLE_LIMITS.bend_max), np.zeros(())) + 0 * fist,
+        atol=1e-9,
     )

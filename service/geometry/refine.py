@@ -1,0 +1,221 @@
+"""Contact-preserving refinement of a retargeted hand (beyond the paper; method-spec §9 proposes an optional
+optimisation pass initialised from the network's output).
+
+The network keeps what a hand means on average: its semantic losses (§6.2) weigh every pair of joints. A
+pinch, though, is one pair at a near-zero distance, and a few millimetres of error open it. This pass works on
+the frames where such a pair exists and solves, per frame, by damped Gauss–Newton (Levenberg–Marquardt) on the
+45 TBS Euler angles (§6.3), for the target pose whose contact distances (:mod:`service.geometry.contact`,
+σ units of each hand) follow the source's:
+
+* a pair nearer than ``near`` σ in the source is pulled to the source's distance (fully below ``near``/2,
+  fading out towards ``near``, so a contact that starts or ends does not make the pose jump);
+* a pair nearer in the result than in the source (up to ``near``) is pushed back out: no invented contacts;
+* a weak prior (``prior``) keeps the other degrees of freedom at the starting pose;
+* every angle stays inside the given bounds (:func:`service.geometry.metrics.limit_bounds`).
+
+Frames without near pairs are returned unchanged; the cost is a few FK passes of the frames that have one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from service.geometry.contact import pair_distances, pair_gradients
+from service.geometry.conventions import FloatArray, check_shape
+from service.geometry.hand import FINGER_JOINTS, HandModel
+from service.geometry.metrics import PLAUSIBLE_LIMITS, euler_to_tbs, limit_angles, limit_bounds
+from service.geometry.tbs import local_from_tbs
+
+__all__ = ["ContactRefinement", "constrain_tbs", "refine_contacts"]
+
+
+@dataclass(frozen=True)
+class ContactRefinement:
+    """Settings of :func:`refine_contacts`.
+
+    Attributes:
+        near: σ units; source pairs nearer than this are kept (2 × the contact threshold of 0.05 σ).
+        iterations: Levenberg–Marquardt iterations.
+        prior: weight of ``Σ (θ − θ₀)²`` (radians²) against the squared distance errors (σ²).
+        damping: initial LM damping (×10 after a rejected step, ÷3 after an accepted one).
+    """
+
+    near: float = 0.1
+    iterations: int = 8
+    prior: float = 3e-3
+    damping: float = 1e-2
+
+
+# (f, j) joint → the hand indices it moves: the joints further along the same finger, tip included
+_MOVES = np.zeros((21, 5, 3), dtype=bool)
+for _f in range(5):
+    for _j in range(3):
+        _MOVES[FINGER_JOINTS[_f, _j + 1 :], _f, _j] = True
+_MOVES_FLAT = _MOVES.reshape(21, 15)
+
+
+def _pose(model: HandModel, ang: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Euler angles ``(N, 5, 3, 3)`` → TBS rotations ``(N, 5, 3, 3, 3)``, globals ``(N, 21, 3, 3)`` and
+    positions ``(N, 21, 3)``."""
+    Q = euler_to_tbs(ang[..., 0], ang[..., 1], ang[..., 2])
+    G, p = model.fk(local_from_tbs(Q, model.R, model.M))
+    return Q, G, p
+
+
+def _point_jacobian(
+    model: HandModel, ang: FloatArray, Q: FloatArray, G: FloatArray, p: FloatArray
+) -> FloatArray:
+    """∂p/∂θ: ``(N, 21, 3, 45)`` (θ row-major in (f, j, twist/bend/splay)).
+
+    Joint k's Euler components rotate about the world axes ``F_k Q_kᵀ e`` with ``e`` = x, Rx(a)·y and
+    Rx(a)·Ry(b)·z (``Q = Rx(a) Ry(b) Rz(c)``, §0.2), ``F_k = G_h M_k`` (§3); a point downstream moves by
+    ``w × (p − p_k)``.
+    """
+    a, b = ang[..., 0], ang[..., 1]
+    ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
+    e = np.zeros((*ang.shape[:-1], 3, 3))  # (N, 5, 3, component, xyz)
+    e[..., 0, 0] = 1.0
+    e[..., 1, 1], e[..., 1, 2] = ca, sa
+    e[..., 2, 0], e[..., 2, 1], e[..., 2, 2] = sb, -sa * cb, ca * cb
+    F = G[:, FINGER_JOINTS[:, :3]] @ model.M[FINGER_JOINTS[:, :3] - 1]  # (N, 5, 3, 3, 3)
+    axes = np.einsum("nfjab,nfjcb,nfjdc->nfjda", F, Q, e)  # F Qᵀ e: (N, 5, 3, component, xyz)
+    axes = axes.reshape(len(p), 15, 3, 3)
+    lever = p[:, :, None, :] - p[:, FINGER_JOINTS[:, :3].reshape(-1)][:, None, :, :]  # (N, 21, 15, 3)
+    lever *= _MOVES_FLAT[None, :, :, None]
+    jac = np.cross(axes[:, None, :, :, :], lever[:, :, :, None, :])  # (N, 21, 15, 3 comp, 3 xyz)
+    return np.ascontiguousarray(np.moveaxis(jac.reshape(len(p), 21, 45, 3), -1, 2))
+
+
+def _residuals(d: FloatArray, d_src: FloatArray, near: float) -> tuple[FloatArray, FloatArray]:
+    """Weighted residuals ``(N, 2, 115)`` (pull, push) and their weights (the residual's ∂/∂d)."""
+    pull_w = np.sqrt(np.clip((near - d_src) / (0.5 * near), 0.0, 1.0))  # 1 below near/2, 0 from near on
+    push_to = np.minimum(d_src, near)
+    pull = pull_w * (d - d_src)
+    push_w = np.where(d < push_to, np.sqrt(1.0 - pull_w**2), 0.0)
+    push = push_w * (d - push_to)
+    return np.stack([pull, push], axis=1), np.stack([pull_w, push_w], axis=1)
+
+
+def _cost(r: FloatArray, ang: FloatArray, ang0: FloatArray, prior: float) -> FloatArray:
+    out: FloatArray = np.sum(r**2, axis=(1, 2)) + prior * np.sum((ang - ang0) ** 2, axis=(1, 2, 3))
+    return out
+
+
+def refine_contacts(
+    model: HandModel,
+    angles: ArrayLike,
+    src_distances: ArrayLike,
+    bounds: tuple[ArrayLike, ArrayLike],
+    settings: ContactRefinement = ContactRefinement(),
+) -> FloatArray:
+    """Move the target's fingers so that its contact distances follow the source's (module docstring).
+
+    Args:
+        model: the target hand.
+        angles: ``(T, 5, 3, 3) float64`` the target's TBS Euler angles (twist, bend, splay; radians), e.g.
+            :func:`service.geometry.metrics.limit_angles` of the network's output.
+        src_distances: ``(T, 115) float64`` the source's :func:`service.geometry.contact.pair_distances`
+            (σ_A units; mirror-invariant, so a mirrored source needs no conversion).
+        bounds: ``(low, high)``, each ``(5, 3, 3)`` or ``(T, 5, 3, 3)`` radians; ``angles`` must lie inside.
+        settings: :class:`ContactRefinement`.
+
+    Returns:
+        ``(T, 5, 3, 3) float64`` refined angles (unchanged in frames without near pairs).
+    """
+    ang_all = check_shape(angles, "T 5 3 3", "angles").copy()
+    d_src_all = check_shape(src_distances, "T 115", "src_distances")
+    low = np.broadcast_to(np.asarray(bounds[0], dtype=np.float64), ang_all.shape)
+    high = np.broadcast_to(np.asarray(bounds[1], dtype=np.float64), ang_all.shape)
+    near = settings.near
+    _, _, p0 = _pose(model, ang_all)
+    d0 = pair_distances(p0, model.sigma)
+    active = np.flatnonzero(np.any((d_src_all < near) | (d0 < np.minimum(d_src_all, near)), axis=1))
+    if active.size == 0:
+        return ang_all
+    for start in range(0, active.size, _CHUNK):
+        idx = active[start : start + _CHUNK]
+        ang_all[idx] = _solve(model, ang_all[idx], d_src_all[idx], low[idx], high[idx], settings)
+    return ang_all
+
+
+_CHUNK = 256  # frames solved together (bounds the Jacobians' memory: ≈ 60 kB per frame)
+
+
+def _solve(
+    model: HandModel,
+    ang0: FloatArray,
+    d_src: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    settings: ContactRefinement,
+) -> FloatArray:
+    """Levenberg–Marquardt over ``N`` frames at once, each with its own damping: ``(N, 5, 3, 3)`` angles."""
+    n, near = len(ang0), settings.near
+    ang = ang0.copy()
+    lam = np.full(n, settings.damping)
+    eye = np.eye(45)
+    Q, G, p = _pose(model, ang)
+    for _ in range(settings.iterations):
+        d, joints, grad = pair_gradients(p, model.sigma)
+        r, w = _residuals(d, d_src, near)
+        cost = _cost(r, ang, ang0, settings.prior)
+        # only the weighted residuals (a few per frame) get Jacobian rows, sorted by frame
+        frame, _, pair = np.nonzero(w > 0)
+        jp = _point_jacobian(model, ang, Q, G, p)  # (N, 21, 3, 45)
+        rows = np.einsum("msx,msxq->mq", grad[frame, pair], jp[frame[:, None], joints[pair]])
+        rows *= w[w > 0][:, None]  # ∂r/∂θ = w ∂d/∂θ
+        A = np.zeros((n, 45, 45))
+        g = settings.prior * (ang - ang0).reshape(n, 45)
+        if frame.size:
+            owners, starts = np.unique(frame, return_index=True)
+            A[owners] = np.add.reduceat(rows[:, :, None] * rows[:, None, :], starts)
+            g[owners] += np.add.reduceat(rows * r[w > 0][:, None], starts)
+        A += (settings.prior + lam)[:, None, None] * eye
+        step = np.linalg.solve(A, -g[..., None])[..., 0].reshape(ang.shape)
+        cand = np.clip(ang + step, lo, hi)
+        Qc, Gc, pc = _pose(model, cand)
+        rc, _ = _residuals(pair_distances(pc, model.sigma), d_src, near)
+        better = _cost(rc, cand, ang0, settings.prior) < cost
+        ang[better], Q[better], G[better], p[better] = cand[better], Qc[better], Gc[better], pc[better]
+        lam = np.where(better, lam / 3.0, lam * 10.0)
+    return ang
+
+
+def constrain_tbs(
+    Q: ArrayLike,
+    model: HandModel,
+    source_tbs: ArrayLike,
+    source_distances: ArrayLike,
+    *,
+    clamp: bool = True,
+    contacts: ContactRefinement | None = ContactRefinement(),
+) -> FloatArray:
+    """The decode-side constraints on a retargeted hand, in the target's own TBS space.
+
+    Args:
+        Q: ``(T, 5, 3, 3, 3) float64`` the target's TBS rotations (e.g. the network's decoded output).
+        model: the target hand.
+        source_tbs: ``(T, 5, 3, 3, 3) float64`` the source's TBS rotations on the target's side (mirrored
+            for a mirrored pair).
+        source_distances: ``(T, 115) float64`` the source's contact distances (σ_A units).
+        clamp: keep every angle inside :data:`~service.geometry.metrics.PLAUSIBLE_LIMITS`, widened where the
+            source leaves them (:func:`~service.geometry.metrics.limit_bounds`).
+        contacts: the contact refinement's settings (``None``: off).
+
+    Returns:
+        ``(T, 5, 3, 3, 3) float64`` (``Q`` itself when both are off).
+    """
+    q = check_shape(Q, "T 5 3 3 3", "Q")
+    if not clamp and contacts is None:
+        return q
+    if clamp:
+        low, high = limit_bounds(PLAUSIBLE_LIMITS, allow=source_tbs)
+    else:
+        low, high = np.full(q.shape[:-1], -np.inf), np.full(q.shape[:-1], np.inf)
+    ang = np.clip(limit_angles(q), low, high)
+    if contacts is not None:
+        ang = refine_contacts(model, ang, source_distances, (low, high), contacts)
+    return euler_to_tbs(ang[..., 0], ang[..., 1], ang[..., 2])

@@ -1,0 +1,103 @@
+"""The contact refinement (service.geometry.refine) and the pair-distance gradients it stands on."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from service.geometry.contact import CONTACT_PAIRS, CONTACT_THRESHOLD, pair_distances, pair_gradients
+from service.geometry.hand import FINGER_ROOTS, WRIST
+from service.geometry.metrics import PLAUSIBLE_LIMITS, euler_to_tbs, limit_angles, limit_bounds
+from service.geometry.refine import ContactRefinement, constrain_tbs, refine_contacts
+from service.geometry.tbs import local_from_tbs
+from tests.geometry.hands import random_model
+
+PINCH = [
+    CONTACT_PAIRS.index(n)
+    for n in ("tip:index-tip:thumb", "tip:thumb-phalanx:index3", "tip:index-phalanx:thumb3")
+]
+BOUNDS = limit_bounds(PLAUSIBLE_LIMITS)
+
+
+def positions(model, ang: np.ndarray) -> np.ndarray:
+    return model.fk(local_from_tbs(euler_to_tbs(ang[..., 0], ang[..., 1], ang[..., 2]), model.R, model.M))[1]
+
+
+def open_pose(frames: int) -> np.ndarray:
+    """(frames, 5, 3, 3) Euler angles: fingers a little bent and spread, thumb swung across, no contact."""
+    ang = np.zeros((frames, 5, 3, 3))
+    ang[..., 1] = 0.3
+    ang[:, :4, 0, 2] = [0.0, -0.15, -0.3, 0.15]
+    ang[:, 4, 0, 2], ang[:, 4, :, 1] = 0.6, 0.4
+    return ang
+
+
+def pinch_on(model) -> np.ndarray:
+    """A thumb–index tip pinch on ``model`` (the refinement solving for a made-up target): (3, 5, 3, 3)."""
+    ang = open_pose(3)
+    want = pair_distances(positions(model, ang), model.sigma)
+    want[:, PINCH] = 0.0
+    return refine_contacts(model, ang, want, BOUNDS, ContactRefinement(iterations=30))
+
+
+def test_pair_gradients_match_finite_differences() -> None:
+    rng = np.random.default_rng(0)
+    p = rng.normal(size=(4, 21, 3))
+    d, joints, grad = pair_gradients(p, 1.7)
+    np.testing.assert_array_equal(d, pair_distances(p, 1.7))
+    for h in set(range(21)) - {WRIST, *FINGER_ROOTS}:  # the joints finger rotations move
+        for x in range(3):
+            q = p.copy()
+            q[:, h, x] += 1e-6
+            numeric = (pair_distances(q, 1.7) - d) / 1e-6
+            analytic = sum(np.where(joints[:, s] == h, grad[..., s, x], 0.0) for s in range(3))
+            np.testing.assert_allclose(analytic, numeric, atol=1e-4)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_pinch_stays_closed_on_a_hand_of_other_proportions(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    source, target = random_model(rng), random_model(rng)
+    pinch = pinch_on(source)
+    d_src = pair_distances(positions(source, pinch), source.sigma)
+    assert np.all(d_src[:, PINCH[0]] < 0.01)
+    copied = pair_distances(positions(target, pinch), target.sigma)[:, PINCH[0]]
+    assert np.all(copied > CONTACT_THRESHOLD)  # the same angles open the pinch on the other hand ...
+    refined = refine_contacts(target, pinch, d_src, BOUNDS)
+    kept = pair_distances(positions(target, refined), target.sigma)[:, PINCH[0]]
+    assert np.all(kept < CONTACT_THRESHOLD / 2)  # ... the refinement closes it
+    low, high = BOUNDS
+    assert np.all(refined >= low - 1e-12) and np.all(refined <= high + 1e-12)
+
+
+def test_frames_without_near_pairs_are_untouched_and_invented_contacts_are_pushed_out() -> None:
+    rng = np.random.default_rng(3)
+    source, target = random_model(rng), random_model(rng)
+    far = open_pose(2)
+    d_far = pair_distances(positions(source, far), source.sigma)
+    assert d_far.min() > ContactRefinement().near
+    np.testing.assert_array_equal(refine_contacts(target, far, d_far, BOUNDS), far)
+    # the target pinches where the source does not: the pinch opens to the `near` distance
+    refined = refine_contacts(target, pinch_on(target), d_far[:1].repeat(3, 0), BOUNDS)
+    opened = pair_distances(positions(target, refined), target.sigma)[:, PINCH[0]]
+    assert np.all(opened > 0.8 * ContactRefinement().near)
+
+
+def test_constrain_tbs_clamps_only_as_far_as_the_source_goes() -> None:
+    rng = np.random.default_rng(4)
+    model = random_model(rng)
+    src = np.zeros((1, 5, 3, 3))
+    src[0, 0, 0, 1] = np.deg2rad(120.0)  # the source's middle MCP flexes 120°: beyond the limits
+    net = np.zeros((1, 5, 3, 3))
+    net[0, 0, 0, 1] = np.deg2rad(135.0)  # the network goes further still,
+    net[0, 1, 1, 0] = np.deg2rad(30.0)  # and twists a ring PIP the source did not twist
+
+    def tbs(ang: np.ndarray) -> np.ndarray:
+        return euler_to_tbs(ang[..., 0], ang[..., 1], ang[..., 2])
+
+    far = np.full((1, 115), 1.0)
+    out = limit_angles(constrain_tbs(tbs(net), model, tbs(src), far, contacts=None))
+    assert out[0, 0, 0, 1] == pytest.approx(np.deg2rad(120.0))  # as far as the source, no further
+    assert out[0, 1, 1, 0] == pytest.approx(PLAUSIBLE_LIMITS.twist_max)
+    q = tbs(net)
+    assert constrain_tbs(q, model, tbs(src), far, clamp=False, contacts=None) is q
