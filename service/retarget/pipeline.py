@@ -29,12 +29,12 @@ from numpy.typing import NDArray
 from service.geometry.asm import asm_features
 from service.geometry.baselines import copy_retarget
 from service.geometry.canonical import CANONICAL_MIRROR, canonical_frame
-from service.geometry.contact import contact_scores
+from service.geometry.contact import contact_scores, pair_distances
 from service.geometry.conventions import TOL
 from service.geometry.hand import HandModel
-from service.geometry.metrics import clamp_to_limits
 from service.geometry.mirror import mirror_asm_flat, mirror_tbs
 from service.geometry.quat import sixd_to_matrix
+from service.geometry.refine import ContactRefinement, constrain_tbs
 from service.geometry.tbs import local_from_tbs, tbs_from_local
 from service.retarget.errors import RetargetInputError
 from service.retarget.motion import Motion
@@ -155,14 +155,17 @@ def _transpose_into(out: NDArray[np.float32], flat: Array) -> None:
 def _asrn(
     src: RigHand,
     dst: RigHand,
+    L_src: Array,
     feat: _Features,
     network: Network,
     fps: float,
     frame_policy: FramePolicy,
     clamp: bool,
+    contacts: bool,
 ) -> Array:
-    """One network call over all frames of one pair (clamped to the anatomical limits if ``clamp``).
-    Returns L_B (T, 21, 3, 3)."""
+    """One network call over all frames of one pair, then the decode-side constraints
+    (:func:`service.geometry.refine.constrain_tbs`: the source-widened limit clamp if ``clamp``, the contact
+    refinement if ``contacts``). Returns L_B (T, 21, 3, 3)."""
     frames = feat.flat.shape[0]
     times = network_times(frames, fps) if frame_policy == "resample" and fps > NETWORK_FPS else None
     steps = frames if times is None else len(times)
@@ -175,10 +178,20 @@ def _asrn(
     q = sixd_to_matrix(d6)  # (T, 5, 3, 3, 3)
     if times is not None:
         q = rotations_to_frames(q, times, frames, fps)
-    if clamp:  # the limits are symmetric in twist and splay, so this commutes with the mirror below
-        q = clamp_to_limits(q)
     if dst.model.side == "left":
         q = mirror_tbs(q)
+    if clamp or contacts:
+        q_src = tbs_from_local(L_src, src.model.R, src.model.M)
+        if src.model.side != dst.model.side:
+            q_src = mirror_tbs(q_src)
+        q = constrain_tbs(
+            q,
+            dst.model,
+            q_src,
+            pair_distances(feat.pos, src.model.sigma),
+            clamp=clamp,
+            contacts=ContactRefinement() if contacts else None,
+        )
     return local_from_tbs(q, dst.model.R, dst.model.M)
 
 
@@ -250,7 +263,8 @@ def retarget(
     model: Network | None = None,
     frame_policy: FramePolicy = "native",
     scores: bool = True,
-    anatomical_clamp: bool = False,
+    anatomical_clamp: bool = True,
+    keep_contacts: bool = True,
 ) -> RetargetResult:
     """Retarget ``motion`` (source node-local rotations) onto ``target``'s fingers.
 
@@ -259,9 +273,11 @@ def retarget(
     ``frame_policy`` (mode ``asrn`` only): run the network on the clip's own frames, or at the training
     rate and back (:mod:`service.retarget.resample`). ``scores=False`` skips the scores (``result.scores``
     stays empty): a caller that only writes an animation saves the target's FK + ASM and the metrics
-    (≈ 30 % of a long clip's pipeline time). ``anatomical_clamp`` (mode ``asrn``, off by default): clamp the
-    network's TBS Euler angles into :data:`~service.geometry.metrics.PLAUSIBLE_LIMITS` (§6.3): no violations
-    left, at a semantic cost (docs/api.md has the measurements). Raises :class:`RetargetInputError` for
+    (≈ 30 % of a long clip's pipeline time). Mode ``asrn`` only, both on by default: ``anatomical_clamp``
+    clamps the network's TBS Euler angles into :data:`~service.geometry.metrics.PLAUSIBLE_LIMITS` (§6.3),
+    widened per frame to wherever the source joint itself goes (so never more violations than the source);
+    ``keep_contacts`` refines the frames where the source has fingertip contacts
+    (:mod:`service.geometry.refine`; docs/api.md has the measurements). Raises :class:`RetargetInputError` for
     unknown nodes, impossible hand mappings or an unknown mode or policy.
     """
     if frame_policy not in FRAME_POLICIES:
@@ -285,7 +301,9 @@ def retarget(
         feat = _Features.of(src.model, L_src) if mode == "asrn" or scores else None
         if mode == "asrn":
             assert model is not None and feat is not None
-            L_dst = _asrn(src, dst, feat, model, motion.fps, frame_policy, anatomical_clamp)
+            L_dst = _asrn(
+                src, dst, L_src, feat, model, motion.fps, frame_policy, anatomical_clamp, keep_contacts
+            )
         elif mode == "tbs_copy":
             q = tbs_from_local(L_src, src.model.R, src.model.M)
             if src.model.side != dst.model.side:

@@ -76,22 +76,27 @@ def test_godot_poses_onto_every_fixture_with_asrn(rel: str, policy: str) -> None
     assert scores["s_finger_offdiag"] > tbs_scores["s_finger_offdiag"] - 0.1
 
 
-def test_asrn_output_can_be_clamped_to_the_anatomical_limits() -> None:
+def test_asrn_output_never_leaves_the_limits_further_than_the_source() -> None:
     from service.geometry.metrics import limit_violations
+    from service.geometry.mirror import mirror_tbs
     from service.geometry.tbs import tbs_from_local
     from service.retarget.nodes import hand_local_rotations
 
     src, _ = hand_rig(np.random.default_rng(21), "right")
     dst, _ = hand_rig(np.random.default_rng(22), "left")
-    motion = _motion_on(src, "right", random_tbs(np.random.default_rng(23), (40,)))
+    q_src = random_tbs(np.random.default_rng(23), (40,))
+    motion = _motion_on(src, "right", q_src)
     hand = dst.hands["left"]
     index = {name: i for i, name in enumerate(dst.tree.names)}
 
-    def violations(result) -> int:
+    def violations(result) -> np.ndarray:
         rot = {index[n]: q for n, q in result.rotations.items()}
         q = tbs_from_local(hand_local_rotations(dst.tree, hand.nodes, rot, 40), hand.model.R, hand.model.M)
-        return int(limit_violations(q).sum())
+        return limit_violations(q)
 
-    assert violations(retarget(src, dst, motion, mode="asrn", model=model(), anatomical_clamp=True)) == 0
-    raw = retarget(src, dst, motion, mode="asrn", model=model())
-    assert violations(raw) > 0  # the network alone leaves some (models/REPORT.md)
+    source = limit_violations(mirror_tbs(q_src))
+    assert source.any()  # the random source itself leaves the limits somewhere ...
+    clamped = violations(retarget(src, dst, motion, mode="asrn", model=model()))  # clamp on by default
+    assert not np.any(clamped & ~source)  # ... and the result only where the source does
+    raw = violations(retarget(src, dst, motion, mode="asrn", model=model(), anatomical_clamp=False))
+    assert np.any(raw & ~source)  # the network alone leaves some more (models/REPORT.md)
