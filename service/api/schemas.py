@@ -193,9 +193,16 @@ class RetargetRequest(BaseModel):
         "network's 5 fps training rate and slerp back (resample); the result always has the request's frames",
     )
     anatomical_clamp: bool = Field(
-        default=False,
+        default=True,
         description="mode asrn only: clamp the network's twist/bend/splay angles to the anatomical limits "
-        "(spec §6.3): no joint outside them, at a semantic cost (docs/api.md)",
+        "(spec §6.3), widened per frame to wherever the source's own joint goes: the result never leaves "
+        "them further than the source does (docs/api.md)",
+    )
+    keep_contacts: bool = Field(
+        default=True,
+        description="mode asrn only: refine the frames where the source's fingertips touch (or nearly "
+        "touch) a fingertip, a phalanx or the palm, so that pinches and rings stay closed and no contact "
+        "is invented (docs/api.md)",
     )
     hands: dict[Side, Side] | None = Field(
         default=None,

@@ -131,19 +131,22 @@ async def test_asrn_keeps_semantics_at_least_as_well_as_copy_on_average(
     assert np.mean(totals["asrn"]) >= np.mean(totals["copy"]) - 0.01, totals
 
 
-async def test_anatomical_clamp_reaches_the_network_output(app: FastAPI, rig_ids: dict[str, str]) -> None:
+@pytest.mark.parametrize("field", ["anatomical_clamp", "keep_contacts"])
+async def test_the_decode_side_switches_reach_the_network_output(
+    app: FastAPI, rig_ids: dict[str, str], field: str
+) -> None:
     body = {
         "source_rig": rig_ids[SOURCE],
         "target_rig": rig_ids["quaternius-superhero-male/Superhero_Male_FullBody.glb"],
         "motion": godot_poses(),
     }
     async with client_for(app, None) as client:
-        raw = (await client.post("/v1/retarget", json=body)).json()
-        clamped = (await client.post("/v1/retarget", json={**body, "anatomical_clamp": True})).json()
-        tbs = (
-            await client.post("/v1/retarget", json={**body, "mode": "tbs_copy", "anatomical_clamp": True})
-        ).json()
+        default = (await client.post("/v1/retarget", json=body)).json()
+        explicit = (await client.post("/v1/retarget", json={**body, field: True})).json()
+        off = (await client.post("/v1/retarget", json={**body, field: False})).json()
+        tbs = (await client.post("/v1/retarget", json={**body, "mode": "tbs_copy", field: False})).json()
         plain_tbs = (await client.post("/v1/retarget", json={**body, "mode": "tbs_copy"})).json()
-    assert raw["rotations"].keys() == clamped["rotations"].keys()
-    assert any(not np.allclose(raw["rotations"][n], clamped["rotations"][n]) for n in raw["rotations"])
-    assert tbs["rotations"] == plain_tbs["rotations"]  # the clamp is for the network's output only
+    assert default["rotations"] == explicit["rotations"]  # on by default
+    assert default["rotations"].keys() == off["rotations"].keys()
+    assert any(not np.allclose(default["rotations"][n], off["rotations"][n]) for n in off["rotations"])
+    assert tbs["rotations"] == plain_tbs["rotations"]  # both are for the network's output only

@@ -387,8 +387,8 @@ export type components = {
         RetargetRequest: {
             /**
              * Anatomical Clamp
-             * @description mode asrn only: clamp the network's twist/bend/splay angles to the anatomical limits (spec §6.3): no joint outside them, at a semantic cost (docs/api.md)
-             * @default false
+             * @description mode asrn only: clamp the network's twist/bend/splay angles to the anatomical limits (spec §6.3), widened per frame to wherever the source's own joint goes: the result never leaves them further than the source does (docs/api.md)
+             * @default true
              */
             anatomical_clamp: boolean;
             /**
@@ -405,6 +405,12 @@ export type components = {
             hands?: {
                 [key: string]: "left" | "right";
             } | null;
+            /**
+             * Keep Contacts
+             * @description mode asrn only: refine the frames where the source's fingertips touch (or nearly touch) a fingertip, a phalanx or the palm, so that pinches and rings stay closed and no contact is invented (docs/api.md)
+             * @default true
+             */
+            keep_contacts: boolean;
             /**
              * Mode
              * @description asrn: the network (semantics-preserving); tbs_copy: copy twist-bend-splay angles; copy: copy hand-local rotations
