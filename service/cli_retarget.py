@@ -74,6 +74,19 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "5 fps training rate and slerp back",
     )
     p.add_argument(
+        "--no-clamp",
+        dest="anatomical_clamp",
+        action="store_false",
+        help="mode asrn: keep the network's raw angles (default: clamp them to the anatomical limits, "
+        "widened to wherever the source goes)",
+    )
+    p.add_argument(
+        "--no-contacts",
+        dest="keep_contacts",
+        action="store_false",
+        help="mode asrn: skip the contact refinement (default: pinches and rings stay closed)",
+    )
+    p.add_argument(
         "--hands",
         metavar="SRC:DST",
         action="append",
@@ -285,6 +298,8 @@ def _offline(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, r
                 "mode": args.mode,
                 "hands": hands,
                 "frame_policy": args.frame_policy or "native",
+                "anatomical_clamp": args.anatomical_clamp,
+                "keep_contacts": args.keep_contacts,
                 "outputs": ["json", "glb"] if fmt == "glb" else ["json"],
                 "max_frames": settings.job_max_frames,
                 "sync": False,
@@ -342,6 +357,8 @@ def _remote(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, re
                 "target_rig": ids[1],
                 "motion": motion,
                 "mode": args.mode,
+                "anatomical_clamp": args.anatomical_clamp,
+                "keep_contacts": args.keep_contacts,
             }
             if hands:
                 body["hands"] = hands

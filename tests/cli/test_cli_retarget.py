@@ -100,6 +100,18 @@ def test_offline_json_every_mode(tmp_path: Path, motion_file: Path, tiny_model: 
     assert bodies["copy"]["rotations"] != bodies["tbs_copy"]["rotations"]
 
 
+def test_offline_decode_switches(tmp_path: Path, motion_file: Path) -> None:
+    """--no-clamp / --no-contacts reach the pipeline: the raw network output differs from the default."""
+    rotations = {}
+    for name, flags in (("default", []), ("raw", ["--no-clamp", "--no-contacts"])):
+        out = tmp_path / f"{name}.json"
+        r = s2h(HAND_L, SUPERHERO, "--motion", motion_file, "-o", out, "-q", *flags)
+        assert r.returncode == 0, r.stderr
+        rotations[name] = json.loads(out.read_text())["rotations"]
+    assert rotations["default"].keys() == rotations["raw"].keys()
+    assert rotations["default"] != rotations["raw"]
+
+
 def test_offline_mirrored_hands_and_stdout(tmp_path: Path, motion_file: Path) -> None:
     r = s2h(HAND_L, SUPERHERO, "--motion", motion_file, "-o", "-", "--format", "json", "--mode", "copy",
             "--hands", "left:right")  # fmt: skip
