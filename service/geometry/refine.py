@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from service.geometry.contact import pair_distances, pair_gradients
-from service.geometry.conventions import FloatArray, check_shape
+from service.geometry.conventions import FloatArray, IntArray, check_shape
 from service.geometry.hand import FINGER_JOINTS, HandModel
 from service.geometry.metrics import PLAUSIBLE_LIMITS, euler_to_tbs, limit_angles, limit_bounds
 from service.geometry.tbs import local_from_tbs
@@ -55,6 +55,8 @@ for _f in range(5):
     for _j in range(3):
         _MOVES[FINGER_JOINTS[_f, _j + 1 :], _f, _j] = True
 _MOVES_FLAT = _MOVES.reshape(21, 15)
+_ROTATED_FJ = FINGER_JOINTS[:, :3]  # (5, 3) hand indices of the rotated joints
+_ROTATED = _ROTATED_FJ.reshape(-1)
 
 
 def _pose(model: HandModel, ang: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -65,28 +67,35 @@ def _pose(model: HandModel, ang: FloatArray) -> tuple[FloatArray, FloatArray, Fl
     return Q, G, p
 
 
-def _point_jacobian(
-    model: HandModel, ang: FloatArray, Q: FloatArray, G: FloatArray, p: FloatArray
-) -> FloatArray:
-    """∂p/∂θ: ``(N, 21, 3, 45)`` (θ row-major in (f, j, twist/bend/splay)).
+def _joint_axes(model: HandModel, ang: FloatArray, Q: FloatArray, G: FloatArray) -> FloatArray:
+    """World rotation axes of the 45 Euler angles: ``(N, 15, 3 component, 3 xyz)``.
 
-    Joint k's Euler components rotate about the world axes ``F_k Q_kᵀ e`` with ``e`` = x, Rx(a)·y and
-    Rx(a)·Ry(b)·z (``Q = Rx(a) Ry(b) Rz(c)``, §0.2), ``F_k = G_h M_k`` (§3); a point downstream moves by
-    ``w × (p − p_k)``.
+    Joint k's components rotate about ``F_k Q_kᵀ e`` with ``e`` = x, Rx(a)·y and Rx(a)·Ry(b)·z
+    (``Q = Rx(a) Ry(b) Rz(c)``, §0.2), ``F_k = G_h M_k`` (§3); a point downstream moves by ``w × (p − p_k)``.
     """
     a, b = ang[..., 0], ang[..., 1]
     ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
-    e = np.zeros((*ang.shape[:-1], 3, 3))  # (N, 5, 3, component, xyz)
+    e = np.zeros((*ang.shape[:-1], 3, 3))  # (N, 5, 3, xyz, component): e as columns
     e[..., 0, 0] = 1.0
-    e[..., 1, 1], e[..., 1, 2] = ca, sa
-    e[..., 2, 0], e[..., 2, 1], e[..., 2, 2] = sb, -sa * cb, ca * cb
-    F = G[:, FINGER_JOINTS[:, :3]] @ model.M[FINGER_JOINTS[:, :3] - 1]  # (N, 5, 3, 3, 3)
-    axes = np.einsum("nfjab,nfjcb,nfjdc->nfjda", F, Q, e)  # F Qᵀ e: (N, 5, 3, component, xyz)
-    axes = axes.reshape(len(p), 15, 3, 3)
-    lever = p[:, :, None, :] - p[:, FINGER_JOINTS[:, :3].reshape(-1)][:, None, :, :]  # (N, 21, 15, 3)
-    lever *= _MOVES_FLAT[None, :, :, None]
-    jac = np.cross(axes[:, None, :, :, :], lever[:, :, :, None, :])  # (N, 21, 15, 3 comp, 3 xyz)
-    return np.ascontiguousarray(np.moveaxis(jac.reshape(len(p), 21, 45, 3), -1, 2))
+    e[..., 1, 1], e[..., 2, 1] = ca, sa
+    e[..., 0, 2], e[..., 1, 2], e[..., 2, 2] = sb, -sa * cb, ca * cb
+    F = G[:, _ROTATED_FJ] @ model.M[_ROTATED_FJ - 1]  # (N, 5, 3, 3, 3)
+    axes = F @ np.swapaxes(Q, -1, -2) @ e  # columns = the world axes
+    return np.swapaxes(axes, -1, -2).reshape(len(G), 15, 3, 3)
+
+
+def _rows(axes: FloatArray, p: FloatArray, frame: IntArray, joints: IntArray, grad: FloatArray) -> FloatArray:
+    """∂d/∂θ of ``M`` pair distances: ``(M, 45)``.
+
+    ``frame (M,)``, ``joints (M, 3)`` the hand indices each distance depends on, ``grad (M, 3, 3)`` its
+    gradient per joint. With ``w`` a joint's axis and ``g`` the gradient at a point ``p_h`` downstream of it,
+    ``g · (w × (p_h − p_k)) = w · ((p_h − p_k) × g)``: a sum over the pair's points, one dot per angle.
+    """
+    moved = _MOVES_FLAT[joints]  # (M, 3, 15): point s is downstream of rotated joint q
+    g = grad[:, :, None, :] * moved[..., None]  # (M, 3, 15, 3)
+    moments = np.cross(p[frame[:, None], joints], grad)  # (M, 3, 3): p_h × g
+    v = np.einsum("msq,msx->mqx", moved, moments) - np.cross(p[frame][:, _ROTATED], g.sum(axis=1))
+    return np.einsum("mqcx,mqx->mqc", axes[frame], v).reshape(len(frame), 45)
 
 
 def _residuals(d: FloatArray, d_src: FloatArray, near: float) -> tuple[FloatArray, FloatArray]:
@@ -152,36 +161,70 @@ def _solve(
     hi: FloatArray,
     settings: ContactRefinement,
 ) -> FloatArray:
-    """Levenberg–Marquardt over ``N`` frames at once, each with its own damping: ``(N, 5, 3, 3)`` angles."""
-    n, near = len(ang0), settings.near
+    """Levenberg–Marquardt over ``N`` frames at once, each with its own damping: ``(N, 5, 3, 3)`` angles.
+
+    A frame leaves the loop once an accepted step gains less than :data:`_CONVERGED` (σ²)."""
     ang = ang0.copy()
-    lam = np.full(n, settings.damping)
-    eye = np.eye(45)
-    Q, G, p = _pose(model, ang)
+    lam = np.full(len(ang), settings.damping)
+    pose = _pose(model, ang)
+    live = np.arange(len(ang))  # frames still iterating
     for _ in range(settings.iterations):
-        d, joints, grad = pair_gradients(p, model.sigma)
-        r, w = _residuals(d, d_src, near)
-        cost = _cost(r, ang, ang0, settings.prior)
-        # only the weighted residuals (a few per frame) get Jacobian rows, sorted by frame
-        frame, _, pair = np.nonzero(w > 0)
-        jp = _point_jacobian(model, ang, Q, G, p)  # (N, 21, 3, 45)
-        rows = np.einsum("msx,msxq->mq", grad[frame, pair], jp[frame[:, None], joints[pair]])
-        rows *= w[w > 0][:, None]  # ∂r/∂θ = w ∂d/∂θ
-        A = np.zeros((n, 45, 45))
-        g = settings.prior * (ang - ang0).reshape(n, 45)
-        if frame.size:
-            owners, starts = np.unique(frame, return_index=True)
-            A[owners] = np.add.reduceat(rows[:, :, None] * rows[:, None, :], starts)
-            g[owners] += np.add.reduceat(rows * r[w > 0][:, None], starts)
-        A += (settings.prior + lam)[:, None, None] * eye
-        step = np.linalg.solve(A, -g[..., None])[..., 0].reshape(ang.shape)
-        cand = np.clip(ang + step, lo, hi)
-        Qc, Gc, pc = _pose(model, cand)
-        rc, _ = _residuals(pair_distances(pc, model.sigma), d_src, near)
-        better = _cost(rc, cand, ang0, settings.prior) < cost
-        ang[better], Q[better], G[better], p[better] = cand[better], Qc[better], Gc[better], pc[better]
-        lam = np.where(better, lam / 3.0, lam * 10.0)
+        if live.size == 0:
+            break
+        at = (ang[live], *(x[live] for x in pose))
+        bounds = (lo[live], hi[live])
+        cost, cand, cand_pose, cand_cost = _step(
+            model, at, ang0[live], d_src[live], bounds, lam[live], settings
+        )
+        better = cand_cost < cost
+        keep = live[better]
+        ang[keep] = cand[better]
+        for x, xc in zip(pose, cand_pose, strict=True):
+            x[keep] = xc[better]
+        lam[live] = np.where(better, lam[live] / 3.0, lam[live] * 10.0)
+        live = live[~better | (cost - cand_cost > _CONVERGED)]
     return ang
+
+
+_CONVERGED = 1e-7
+
+
+def _step(
+    model: HandModel,
+    at: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+    ang0: FloatArray,
+    d_src: FloatArray,
+    bounds: tuple[FloatArray, FloatArray],
+    lam: FloatArray,
+    settings: ContactRefinement,
+) -> tuple[FloatArray, FloatArray, tuple[FloatArray, FloatArray, FloatArray], FloatArray]:
+    """One damped Gauss–Newton step for ``n`` frames at ``at`` = (angles, Q, G, p), clipped to ``bounds``.
+
+    Returns (cost, candidate angles, candidate pose, candidate cost)."""
+    ang, Q, G, p = at
+    n, near = len(ang), settings.near
+    d, joints, grad = pair_gradients(p, model.sigma)
+    r, w = _residuals(d, d_src, near)
+    cost = _cost(r, ang, ang0, settings.prior)
+    # only the weighted residuals (a few per frame) get Jacobian rows, sorted by frame
+    frame, _, pair = np.nonzero(w > 0)
+    rows = _rows(_joint_axes(model, ang, Q, G), p, frame, joints[pair], grad[frame, pair])
+    rows *= w[w > 0][:, None]  # ∂r/∂θ = w ∂d/∂θ
+    # per frame JᵀJ and Jᵀr through a zero-padded (n, K, 45) Jacobian
+    counts = np.bincount(frame, minlength=n)
+    slot = np.arange(frame.size) - np.repeat(np.cumsum(counts) - counts, counts)
+    J = np.zeros((n, max(int(counts.max(initial=0)), 1), 45))
+    J[frame, slot] = rows
+    res = np.zeros(J.shape[:2])
+    res[frame, slot] = r[w > 0]
+    Jt = np.swapaxes(J, 1, 2)
+    A = Jt @ J + (settings.prior + lam)[:, None, None] * np.eye(45)
+    g = (Jt @ res[..., None])[..., 0] + settings.prior * (ang - ang0).reshape(n, 45)
+    step = np.linalg.solve(A, -g[..., None])[..., 0].reshape(ang.shape)
+    cand = np.clip(ang + step, *bounds)
+    cand_pose = _pose(model, cand)
+    rc, _ = _residuals(pair_distances(cand_pose[2], model.sigma), d_src, near)
+    return cost, cand, cand_pose, _cost(rc, cand, ang0, settings.prior)
 
 
 def constrain_tbs(
