@@ -8,7 +8,7 @@ HOST    ?= 127.0.0.1
 PORT    ?= 8000
 
 .DEFAULT_GOAL := help
-.PHONY: help venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-rigs bench-suite train train-smoke evaluate lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts fuzz load audit audit-report
+.PHONY: help venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-rigs bench-suite train train-smoke evaluate quantize-study lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts fuzz load audit audit-report
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-16s %s\n", $$1, $$2}'
@@ -127,6 +127,9 @@ train-smoke: $(TRAIN_STAMP) ## a 1–2 minute training run (models/runs/smoke); 
 
 evaluate: $(TRAIN_STAMP) ## evaluate models/asrn.onnx vs Copy / TBS Copy on held-out rigs -> models/REPORT.md
 	$(BIN)/python -m models.evaluate
+
+quantize-study: $(TRAIN_STAMP) ## int8 / fp16 / rewritten variants of models/asrn.onnx: frames/s + S_finger (val) -> models/runs/quant (models/QUANTIZATION.md)
+	$(BIN)/python -m models.quantize
 
 lock: ## re-pin requirements.lock from a fresh resolve of pyproject.toml (all extras)
 	rm -rf /tmp/s2h-lock && $(PY) -m venv /tmp/s2h-lock
