@@ -8,7 +8,9 @@ the frames where such a pair exists and solves, per frame, by damped Gauss–New
 σ units of each hand) follow the source's:
 
 * a pair nearer than ``near`` σ in the source is pulled to the source's distance (fully below ``near``/2,
-  fading out towards ``near``, so a contact that starts or ends does not make the pose jump);
+  fading out towards ``near``, so a contact that starts or ends does not make the pose jump); pairs with the
+  thumb use the wider ``near_thumb``: a real pinch touches skin to skin, its joint centres a finger's
+  thickness apart (0.13–0.19 σ in the godot-xr-hand fixture's Pinch and OK poses);
 * a pair nearer in the result than in the source (up to ``near``) is pushed back out: no invented contacts;
 * a weak prior (``prior``) keeps the other degrees of freedom at the starting pose;
 * every angle stays inside the given bounds (:func:`service.geometry.metrics.limit_bounds`).
@@ -23,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from service.geometry.contact import pair_distances, pair_gradients
+from service.geometry.contact import CONTACT_PAIRS, pair_distances, pair_gradients
 from service.geometry.conventions import FloatArray, IntArray, check_shape
 from service.geometry.hand import FINGER_JOINTS, HandModel
 from service.geometry.metrics import PLAUSIBLE_LIMITS, euler_to_tbs, limit_angles, limit_bounds
@@ -38,15 +40,22 @@ class ContactRefinement:
 
     Attributes:
         near: σ units; source pairs nearer than this are kept (2 × the contact threshold of 0.05 σ).
+        near_thumb: the same for the pairs with the thumb (pinches, the OK ring).
         iterations: Levenberg–Marquardt iterations.
         prior: weight of ``Σ (θ − θ₀)²`` (radians²) against the squared distance errors (σ²).
         damping: initial LM damping (×10 after a rejected step, ÷3 after an accepted one).
     """
 
     near: float = 0.1
-    iterations: int = 8
+    near_thumb: float = 0.25
+    iterations: int = 16
     prior: float = 3e-3
     damping: float = 1e-2
+
+    def pair_near(self) -> FloatArray:
+        """``(115,)`` the ``near`` distance of every :data:`~service.geometry.contact.CONTACT_PAIRS` entry."""
+        thumb = np.array(["thumb" in label for label in CONTACT_PAIRS])
+        return np.where(thumb, self.near_thumb, self.near)
 
 
 # (f, j) joint → the hand indices it moves: the joints further along the same finger, tip included
@@ -98,12 +107,16 @@ def _rows(axes: FloatArray, p: FloatArray, frame: IntArray, joints: IntArray, gr
     return np.einsum("mqcx,mqx->mqc", axes[frame], v).reshape(len(frame), 45)
 
 
-def _residuals(d: FloatArray, d_src: FloatArray, near: float) -> tuple[FloatArray, FloatArray]:
+_CLOSE = 0.05  # σ: a pair's distance error counts ∝ 1 / (d_src + _CLOSE) (full at contact, ½ at 0.05 σ)
+
+
+def _residuals(d: FloatArray, d_src: FloatArray, near: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Weighted residuals ``(N, 2, 115)`` (pull, push) and their weights (the residual's ∂/∂d)."""
-    pull_w = np.sqrt(np.clip((near - d_src) / (0.5 * near), 0.0, 1.0))  # 1 below near/2, 0 from near on
+    fade = np.clip((near - d_src) / (0.5 * near), 0.0, 1.0)  # 1 below near/2, 0 from near on
+    pull_w = np.sqrt(fade) * _CLOSE / (d_src + _CLOSE)  # the closer the pair, the more its error counts
     push_to = np.minimum(d_src, near)
     pull = pull_w * (d - d_src)
-    push_w = np.where(d < push_to, np.sqrt(1.0 - pull_w**2), 0.0)
+    push_w = np.where(d < push_to, np.sqrt(1.0 - fade), 0.0)
     push = push_w * (d - push_to)
     return np.stack([pull, push], axis=1), np.stack([pull_w, push_w], axis=1)
 
@@ -138,7 +151,7 @@ def refine_contacts(
     d_src_all = check_shape(src_distances, "T 115", "src_distances")
     low = np.broadcast_to(np.asarray(bounds[0], dtype=np.float64), ang_all.shape)
     high = np.broadcast_to(np.asarray(bounds[1], dtype=np.float64), ang_all.shape)
-    near = settings.near
+    near = settings.pair_near()
     _, _, p0 = _pose(model, ang_all)
     d0 = pair_distances(p0, model.sigma)
     active = np.flatnonzero(np.any((d_src_all < near) | (d0 < np.minimum(d_src_all, near)), axis=1))
@@ -163,7 +176,8 @@ def _solve(
 ) -> FloatArray:
     """Levenberg–Marquardt over ``N`` frames at once, each with its own damping: ``(N, 5, 3, 3)`` angles.
 
-    A frame leaves the loop once an accepted step gains less than :data:`_CONVERGED` (σ²)."""
+    A frame leaves the loop once an accepted step gains less than :data:`_CONVERGED` (σ²) or 1 % of its cost.
+    """
     ang = ang0.copy()
     lam = np.full(len(ang), settings.damping)
     pose = _pose(model, ang)
@@ -182,11 +196,12 @@ def _solve(
         for x, xc in zip(pose, cand_pose, strict=True):
             x[keep] = xc[better]
         lam[live] = np.where(better, lam[live] / 3.0, lam[live] * 10.0)
-        live = live[~better | (cost - cand_cost > _CONVERGED)]
+        live = live[~better | (cost - cand_cost > np.maximum(_CONVERGED, _RELATIVE * cost))]
     return ang
 
 
 _CONVERGED = 1e-7
+_RELATIVE = 0.01  # ... or less than this fraction of its cost
 
 
 def _step(
@@ -202,7 +217,7 @@ def _step(
 
     Returns (cost, candidate angles, candidate pose, candidate cost)."""
     ang, Q, G, p = at
-    n, near = len(ang), settings.near
+    n, near = len(ang), settings.pair_near()
     d, joints, grad = pair_gradients(p, model.sigma)
     r, w = _residuals(d, d_src, near)
     cost = _cost(r, ang, ang0, settings.prior)

@@ -37,7 +37,7 @@ def pinch_on(model) -> np.ndarray:
     ang = open_pose(3)
     want = pair_distances(positions(model, ang), model.sigma)
     want[:, PINCH] = 0.0
-    return refine_contacts(model, ang, want, BOUNDS, ContactRefinement(iterations=30))
+    return refine_contacts(model, ang, want, BOUNDS, ContactRefinement(iterations=30, near_thumb=0.1))
 
 
 def test_pair_gradients_match_finite_differences() -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from functools import cache
 
 import numpy as np
@@ -15,7 +16,7 @@ from service.retarget.nodes import node_rotations
 from tests.conftest import REPO
 from tests.geometry.hands import random_tbs
 from tests.retarget.rigs import hand_rig
-from tests.retarget.test_fixture_rigs import RIGS, godot_motion, record
+from tests.retarget.test_fixture_rigs import POSES, RIGS, godot_motion, record
 
 
 @cache
@@ -100,3 +101,37 @@ def test_asrn_output_never_leaves_the_limits_further_than_the_source() -> None:
     assert not np.any(clamped & ~source)  # ... and the result only where the source does
     raw = violations(retarget(src, dst, motion, mode="asrn", model=model(), anatomical_clamp=False))
     assert np.any(raw & ~source)  # the network alone leaves some more (models/REPORT.md)
+
+
+@pytest.mark.parametrize(
+    "rel",
+    [
+        "quaternius-superhero-male/Superhero_Male_FullBody.glb",
+        "rocketbox-male-adult-01/Male_Adult_01.assimp.glb",
+    ],
+)
+@pytest.mark.parametrize("pose", ["Pinch Tight", "Pinch Flat"])
+def test_a_real_pinch_stays_closed_on_real_rigs(rel: str, pose: str) -> None:
+    """The godot-xr Pinch poses (thumb and index tips 0.13 σ apart, skin to skin) onto full-body rigs: the
+    network alone opens them to ≥ 0.45 σ; with the default contact refinement they stay within 0.04 σ."""
+    from service.geometry.contact import CONTACT_PAIRS, pair_distances
+    from service.retarget import rig_from_record
+    from service.retarget.nodes import hand_local_rotations
+
+    poses = json.loads(POSES.read_text())["poses"]["left"]
+    motion = Motion.parse(30.0, {n: [q] for n, q in poses[pose].items()})
+    pinch = CONTACT_PAIRS.index("tip:index-tip:thumb")
+
+    def thumb_index(rec, rotations) -> float:
+        rig = rig_from_record(rec)
+        hand, index = rig.hands["left"], {n: i for i, n in enumerate(rig.tree.names)}
+        L = hand_local_rotations(rig.tree, hand.nodes, {index[n]: q for n, q in rotations.items()}, 1)
+        return float(pair_distances(hand.model.fk(L)[1])[0, pinch])
+
+    src, dst = record("godot-xr-hand/hand_l.gltf"), record(rel)
+    source = thumb_index(src, motion.rotations)
+    raw = retarget(src, dst, motion, mode="asrn", model=model(), keep_contacts=False)
+    kept = retarget(src, dst, motion, mode="asrn", model=model())
+    assert 0.1 < source < 0.15
+    assert thumb_index(dst, raw.rotations) > 0.4
+    assert abs(thumb_index(dst, kept.rotations) - source) < 0.04
