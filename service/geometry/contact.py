@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike
 
 from service.geometry.asm import hand_size, palm_anchors
 from service.geometry.conventions import TOL, BoolArray, FloatArray, IntArray, ShapeError, check_shape
-from service.geometry.hand import FINGER_JOINTS, FINGERS, TIPS
+from service.geometry.hand import FINGER_JOINTS, FINGERS, TIPS, WRIST
 
 __all__ = [
     "CONTACT_PAIRS",
@@ -61,14 +61,13 @@ CONTACT_PAIRS: tuple[str, ...] = (
 """Labels of the flat contact vector, in order: 10 tip–tip, 60 tip–phalanx, 45 tip–palm-anchor pairs."""
 N_CONTACT_PAIRS = len(CONTACT_PAIRS)
 
-_PAIR_JOINTS = np.zeros((N_CONTACT_PAIRS, 3), dtype=np.int64)  # joints each pair's distance depends on
-_PAIR_JOINTS[:10, 0], _PAIR_JOINTS[:10, 1] = TIPS[_TT_I], TIPS[_TT_J]
-_PAIR_JOINTS[10:70, 0], _PAIR_JOINTS[10:70, 1], _PAIR_JOINTS[10:70, 2] = (
-    TIPS[_TP_F],
-    _SEG_A[_TP_S],
-    _SEG_B[_TP_S],
-)
-_PAIR_JOINTS[70:, 0] = np.repeat(TIPS, 9)
+# every pair as "tip to segment [a, b]" over the 21 joints and the 9 anchors (index 21 + n): a tip–tip or
+# tip–anchor pair is a segment of length 0
+_PAIR_TIP = np.concatenate([TIPS[_TT_I], TIPS[_TP_F], np.repeat(TIPS, 9)])
+_PAIR_A = np.concatenate([TIPS[_TT_J], _SEG_A[_TP_S], np.tile(21 + np.arange(9), 5)])
+_PAIR_B = np.concatenate([TIPS[_TT_J], _SEG_B[_TP_S], np.tile(21 + np.arange(9), 5)])
+_PAIR_JOINTS = np.stack([_PAIR_TIP, _PAIR_A, _PAIR_B], axis=1)
+_PAIR_JOINTS[_PAIR_JOINTS >= 21] = WRIST  # the anchors do not move with the fingers (zero gradient)
 
 
 class ContactDistances(NamedTuple):
@@ -144,44 +143,39 @@ def pair_distances(pos: ArrayLike, sigma: ArrayLike | None = None) -> FloatArray
     )
 
 
-def pair_gradients(pos: ArrayLike, sigma: float) -> tuple[FloatArray, IntArray, FloatArray]:
-    """The 115 contact distances and their gradients with respect to the joints that move them.
+def pair_gradients(
+    pos: ArrayLike, sigma: float, pairs: IntArray | None = None
+) -> tuple[FloatArray, IntArray, FloatArray]:
+    """Contact distances and their gradients with respect to the joints that move them.
 
-    Each distance depends on at most three joints: two tips, or a tip and a segment's two ends (the
-    closest point held fixed, which gives the exact gradient), or a tip alone (the palm anchors lie on the
-    wrist-to-root segments, which finger rotations do not move).
+    Each distance depends on at most three joints: a tip and a segment's two ends (the closest point held
+    fixed, which gives the exact gradient), the other tip twice for a tip–tip pair, or the tip alone (the
+    palm anchors lie on the wrist-to-root segments, which finger rotations do not move).
 
     Args:
         pos: ``(..., 21, 3) float64`` joint positions (hand order, wrist-relative, rig units).
         sigma: the hand size in rig units.
+        pairs: ``(P,)`` indices into :data:`CONTACT_PAIRS` (default all 115).
 
     Returns:
-        ``(d, joints, grad)``: ``d (..., 115)`` as :func:`pair_distances` (÷ σ); ``joints (115, 3) int64``
-        hand indices; ``grad (..., 115, 3, 3)``: ∂d/∂p of each of those joints (unused slots are 0 and
-        name the wrist), in 1/rig units.
+        ``(d, joints, grad)``: ``d (..., P)`` as :func:`pair_distances` (÷ σ); ``joints (P, 3) int64`` hand
+        indices; ``grad (..., P, 3, 3)``: ∂d/∂p of each of those joints (a fixed anchor's slot is 0 and
+        names the wrist), in 1/rig units.
     """
     p = check_shape(pos, "... 21 3", "pos")
-    tips = p[..., TIPS, :]
+    sel = np.arange(N_CONTACT_PAIRS) if pairs is None else np.asarray(pairs)
     eps = TOL.normalize_eps
-    # tip–tip
-    v_tt = tips[..., _TT_I, :] - tips[..., _TT_J, :]  # (..., 10, 3)
-    # tip–phalanx: closest point c = a + t (b − a)
-    a, b = p[..., _SEG_A[_TP_S], :], p[..., _SEG_B[_TP_S], :]  # (..., 60, 3)
+    points = np.concatenate([p, palm_anchors(p)], axis=-2)  # (..., 30, 3)
+    tip, a, b = points[..., _PAIR_TIP[sel], :], points[..., _PAIR_A[sel], :], points[..., _PAIR_B[sel], :]
     ab = b - a
-    tip_f = tips[..., _TP_F, :]
-    t = np.clip(np.sum((tip_f - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), eps**2), 0.0, 1.0)
-    v_tp = tip_f - (a + t[..., None] * ab)
-    # tip–anchor
-    v_ta = (tips[..., :, None, :] - palm_anchors(p)[..., None, :, :]).reshape((*p.shape[:-2], 45, 3))
-    v = np.concatenate([v_tt, v_tp, v_ta], axis=-2)  # (..., 115, 3)
+    t = np.clip(np.sum((tip - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), eps**2), 0.0, 1.0)
+    v = tip - (a + t[..., None] * ab)
     norm = np.linalg.norm(v, axis=-1)
     u = v / np.maximum(norm, eps)[..., None] / sigma
-    weights = np.zeros((*p.shape[:-2], N_CONTACT_PAIRS, 3))
-    weights[..., :10, 0], weights[..., :10, 1] = 1.0, -1.0
-    weights[..., 10:70, 0], weights[..., 10:70, 1], weights[..., 10:70, 2] = 1.0, t - 1.0, -t
-    weights[..., 70:, 0] = 1.0
+    weights = np.stack([np.ones_like(t), t - 1.0, -t], axis=-1)  # ∂v/∂(tip, a, b)
+    weights[..., _PAIR_A[sel] >= 21, 1:] = 0.0  # anchors are fixed
     grad: FloatArray = weights[..., None] * u[..., None, :]
-    return norm / sigma, _PAIR_JOINTS, grad
+    return norm / sigma, _PAIR_JOINTS[sel], grad
 
 
 def contact_set(

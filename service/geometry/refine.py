@@ -40,7 +40,7 @@ class ContactRefinement:
 
     Attributes:
         near: σ units; source pairs nearer than this are kept (2 × the contact threshold of 0.05 σ).
-        near_thumb: the same for the pairs with the thumb (pinches, the OK ring).
+        near_thumb: the same for the thumb's pairs with the other fingers (pinches, the OK ring).
         iterations: Levenberg–Marquardt iterations.
         prior: weight of ``Σ (θ − θ₀)²`` (radians²) against the squared distance errors (σ²).
         damping: initial LM damping (×10 after a rejected step, ÷3 after an accepted one).
@@ -54,7 +54,7 @@ class ContactRefinement:
 
     def pair_near(self) -> FloatArray:
         """``(115,)`` the ``near`` distance of every :data:`~service.geometry.contact.CONTACT_PAIRS` entry."""
-        thumb = np.array(["thumb" in label for label in CONTACT_PAIRS])
+        thumb = np.array(["thumb" in label and "anchor" not in label for label in CONTACT_PAIRS])
         return np.where(thumb, self.near_thumb, self.near)
 
 
@@ -111,7 +111,7 @@ _CLOSE = 0.05  # σ: a pair's distance error counts ∝ 1 / (d_src + _CLOSE) (fu
 
 
 def _residuals(d: FloatArray, d_src: FloatArray, near: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Weighted residuals ``(N, 2, 115)`` (pull, push) and their weights (the residual's ∂/∂d)."""
+    """Weighted residuals ``(N, 2, P)`` (pull, push) and their weights (the residual's ∂/∂d)."""
     fade = np.clip((near - d_src) / (0.5 * near), 0.0, 1.0)  # 1 below near/2, 0 from near on
     pull_w = np.sqrt(fade) * _CLOSE / (d_src + _CLOSE)  # the closer the pair, the more its error counts
     push_to = np.minimum(d_src, near)
@@ -154,27 +154,30 @@ def refine_contacts(
     near = settings.pair_near()
     _, _, p0 = _pose(model, ang_all)
     d0 = pair_distances(p0, model.sigma)
-    active = np.flatnonzero(np.any((d_src_all < near) | (d0 < np.minimum(d_src_all, near)), axis=1))
-    if active.size == 0:
-        return ang_all
+    involved = (d_src_all < near) | (d0 < np.minimum(d_src_all, near))  # (T, 115)
+    active = np.flatnonzero(np.any(involved, axis=1))
     for start in range(0, active.size, _CHUNK):
         idx = active[start : start + _CHUNK]
-        ang_all[idx] = _solve(model, ang_all[idx], d_src_all[idx], low[idx], high[idx], settings)
+        pairs = np.flatnonzero(np.any(involved[idx], axis=0))  # only these can have residuals here
+        d_src = d_src_all[idx][:, pairs]
+        ang_all[idx] = _solve(model, ang_all[idx], d_src, pairs, low[idx], high[idx], settings)
     return ang_all
 
 
-_CHUNK = 256  # frames solved together (bounds the Jacobians' memory: ≈ 60 kB per frame)
+_CHUNK = 256  # frames solved together
 
 
 def _solve(
     model: HandModel,
     ang0: FloatArray,
     d_src: FloatArray,
+    pairs: IntArray,
     lo: FloatArray,
     hi: FloatArray,
     settings: ContactRefinement,
 ) -> FloatArray:
-    """Levenberg–Marquardt over ``N`` frames at once, each with its own damping: ``(N, 5, 3, 3)`` angles.
+    """Levenberg–Marquardt over ``N`` frames at once, each with its own damping: ``(N, 5, 3, 3)`` angles;
+    ``d_src (N, P)`` the source's distances of the contact ``pairs (P,)``.
 
     A frame leaves the loop once an accepted step gains less than :data:`_CONVERGED` (σ²) or 1 % of its cost.
     """
@@ -188,7 +191,7 @@ def _solve(
         at = (ang[live], *(x[live] for x in pose))
         bounds = (lo[live], hi[live])
         cost, cand, cand_pose, cand_cost = _step(
-            model, at, ang0[live], d_src[live], bounds, lam[live], settings
+            model, at, ang0[live], d_src[live], pairs, bounds, lam[live], settings
         )
         better = cand_cost < cost
         keep = live[better]
@@ -209,6 +212,7 @@ def _step(
     at: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
     ang0: FloatArray,
     d_src: FloatArray,
+    pairs: IntArray,
     bounds: tuple[FloatArray, FloatArray],
     lam: FloatArray,
     settings: ContactRefinement,
@@ -217,8 +221,8 @@ def _step(
 
     Returns (cost, candidate angles, candidate pose, candidate cost)."""
     ang, Q, G, p = at
-    n, near = len(ang), settings.pair_near()
-    d, joints, grad = pair_gradients(p, model.sigma)
+    n, near = len(ang), settings.pair_near()[pairs]
+    d, joints, grad = pair_gradients(p, model.sigma, pairs)
     r, w = _residuals(d, d_src, near)
     cost = _cost(r, ang, ang0, settings.prior)
     # only the weighted residuals (a few per frame) get Jacobian rows, sorted by frame
@@ -238,7 +242,7 @@ def _step(
     step = np.linalg.solve(A, -g[..., None])[..., 0].reshape(ang.shape)
     cand = np.clip(ang + step, *bounds)
     cand_pose = _pose(model, cand)
-    rc, _ = _residuals(pair_distances(cand_pose[2], model.sigma), d_src, near)
+    rc, _ = _residuals(pair_gradients(cand_pose[2], model.sigma, pairs)[0], d_src, near)
     return cost, cand, cand_pose, _cost(rc, cand, ang0, settings.prior)
 
 

@@ -44,7 +44,7 @@ def test_pair_gradients_match_finite_differences() -> None:
     rng = np.random.default_rng(0)
     p = rng.normal(size=(4, 21, 3))
     d, joints, grad = pair_gradients(p, 1.7)
-    np.testing.assert_array_equal(d, pair_distances(p, 1.7))
+    np.testing.assert_allclose(d, pair_distances(p, 1.7), rtol=1e-12)
     for h in set(range(21)) - {WRIST, *FINGER_ROOTS}:  # the joints finger rotations move
         for x in range(3):
             q = p.copy()
