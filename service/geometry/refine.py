@@ -49,7 +49,7 @@ class ContactRefinement:
     near: float = 0.1
     near_thumb: float = 0.25
     iterations: int = 16
-    prior: float = 3e-3
+    prior: float = 1e-2
     damping: float = 1e-2
 
     def pair_near(self) -> FloatArray:
@@ -107,7 +107,7 @@ def _rows(axes: FloatArray, p: FloatArray, frame: IntArray, joints: IntArray, gr
     return np.einsum("mqcx,mqx->mqc", axes[frame], v).reshape(len(frame), 45)
 
 
-_CLOSE = 0.05  # σ: a pair's distance error counts ∝ 1 / (d_src + _CLOSE) (full at contact, ½ at 0.05 σ)
+_CLOSE = 0.15  # σ: a pair's distance error counts ∝ 1 / (d_src + _CLOSE) (full at contact, ½ at 0.15 σ)
 
 
 def _residuals(d: FloatArray, d_src: FloatArray, near: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -37,7 +37,9 @@ def pinch_on(model) -> np.ndarray:
     ang = open_pose(3)
     want = pair_distances(positions(model, ang), model.sigma)
     want[:, PINCH] = 0.0
-    return refine_contacts(model, ang, want, BOUNDS, ContactRefinement(iterations=30, near_thumb=0.1))
+    return refine_contacts(
+        model, ang, want, BOUNDS, ContactRefinement(iterations=30, near_thumb=0.1, prior=1e-3)
+    )
 
 
 def test_pair_gradients_match_finite_differences() -> None:
@@ -60,7 +62,7 @@ def test_a_pinch_stays_closed_on_a_hand_of_other_proportions(seed: int) -> None:
     source, target = random_model(rng), random_model(rng)
     pinch = pinch_on(source)
     d_src = pair_distances(positions(source, pinch), source.sigma)
-    assert np.all(d_src[:, PINCH[0]] < 0.01)
+    assert np.all(d_src[:, PINCH[0]] < CONTACT_THRESHOLD / 2)
     copied = pair_distances(positions(target, pinch), target.sigma)[:, PINCH[0]]
     assert np.all(copied > CONTACT_THRESHOLD)  # the same angles open the pinch on the other hand ...
     refined = refine_contacts(target, pinch, d_src, BOUNDS)

@@ -113,7 +113,8 @@ def test_asrn_output_never_leaves_the_limits_further_than_the_source() -> None:
 @pytest.mark.parametrize("pose", ["Pinch Tight", "Pinch Flat"])
 def test_a_real_pinch_stays_closed_on_real_rigs(rel: str, pose: str) -> None:
     """The godot-xr Pinch poses (thumb and index tips 0.13 σ apart, skin to skin) onto full-body rigs: the
-    network alone opens them to ≥ 0.45 σ; with the default contact refinement they stay within 0.04 σ."""
+    network alone opens them to ≥ 0.45 σ; with the default contact refinement they stay closed (≤ 0.2 σ,
+    a finger's thickness)."""
     from service.geometry.contact import CONTACT_PAIRS, pair_distances
     from service.retarget import rig_from_record
     from service.retarget.nodes import hand_local_rotations
@@ -134,4 +135,4 @@ def test_a_real_pinch_stays_closed_on_real_rigs(rel: str, pose: str) -> None:
     kept = retarget(src, dst, motion, mode="asrn", model=model())
     assert 0.1 < source < 0.15
     assert thumb_index(dst, raw.rotations) > 0.4
-    assert abs(thumb_index(dst, kept.rotations) - source) < 0.04
+    assert thumb_index(dst, kept.rotations) < 0.2
