@@ -41,14 +41,29 @@ from service.geometry import asm as gasm
 from service.geometry import contact as gcontact
 from service.geometry import metrics as gmetrics
 from service.geometry import quat as gquat
+from service.geometry import refine as grefine
 from service.geometry import tbs as gtbs
 from service.geometry.baselines import copy_retarget, tbs_copy
 from service.geometry.canonical import canonical_frame
 from service.geometry.hand import HAND_PARENTS
 from service.inference.model import AsrnModel
+from service.rigs.register import register_rig
 
 MODELS_DIR = Path(__file__).resolve().parent
-METHODS = ("Copy", "TBS Copy", "ASRN", "ASRN (30 fps input)", "ASRN + limit clamp")
+METHODS = (
+    "Copy",
+    "TBS Copy",
+    "TBS Copy + contacts",
+    "ASRN",
+    "ASRN (30 fps input)",
+    "ASRN + limit clamp",
+    "ASRN + clamp + contacts",
+)
+"""Rows. "ASRN" is the network alone; "+ limit clamp" and "+ contacts" are the service's decode-side steps
+(service.geometry.refine.constrain_tbs, the default of mode ``asrn``); "TBS Copy + contacts" shows what the
+contact refinement does without the network."""
+SERVICE_DEFAULT = "ASRN + clamp + contacts"
+"""The row that is what the service's mode ``asrn`` computes with its default settings."""
 
 
 @dataclass(frozen=True)
@@ -72,11 +87,14 @@ def asrn_local(model: AsrnModel, asm_flat: np.ndarray, dst: mdata.Rig) -> tuple[
     return gtbs.local_from_tbs(Q, dst.model.R, dst.model.M), Q
 
 
-def clamp_to_limits(Q: np.ndarray, dst: mdata.Rig) -> np.ndarray:
-    """Post-processing option (not part of the ONNX model): clamp the decoded TBS Euler angles to the §6.3
-    code limits (twist ±4°, distal splay ±2°, see :func:`models.motion.clip_to_limits`) -> L_B."""
-    e = np.stack(gmetrics.tbs_euler(Q), axis=-1)  # (T, 5, 3, 3)
-    Qc = motion.euler_to_matrix(motion.clip_to_limits(e))
+def constrained(
+    Q: np.ndarray, dst: mdata.Rig, Q_src: np.ndarray, d_src: np.ndarray, contacts: bool
+) -> np.ndarray:
+    """The service's decode-side steps on TBS rotations ``Q`` (T, 5, 3, 3, 3) -> L_B: the limit clamp
+    widened by the source's own pose, and optionally the contact refinement (service.geometry.refine)."""
+    Qc = grefine.constrain_tbs(
+        Q, dst.model, Q_src, d_src, contacts=grefine.ContactRefinement() if contacts else None
+    )
     return gtbs.local_from_tbs(Qc, dst.model.R, dst.model.M)
 
 
@@ -175,6 +193,8 @@ def run_pairs(
                 motion.euler_to_matrix(euler30), src.model.R, src.model.M
             )  # (T, 21, 3, 3)
             L5 = L30[::step]
+            Q_src = gtbs.tbs_from_local(L5, src.model.R, src.model.M)
+            d_src = gcontact.pair_distances(src.model.fk(L5)[1])
             asm30 = gasm.asm_flat(*gasm.asm(*src.model.fk(L30), src.model.M)).astype(np.float32)
             for b in dsts:
                 dst = rigs[b]
@@ -186,9 +206,11 @@ def run_pairs(
                 outs = {
                     "Copy": copy_retarget(L5),
                     "TBS Copy": tbs_copy(L5, src.model, dst.model),
+                    "TBS Copy + contacts": constrained(Q_src, dst, Q_src, d_src, contacts=True),
                     "ASRN": L_asrn,
                     "ASRN (30 fps input)": asrn_local(model, asm30, dst)[0][::step],
-                    "ASRN + limit clamp": clamp_to_limits(Q_asrn, dst),
+                    "ASRN + limit clamp": constrained(Q_asrn, dst, Q_src, d_src, contacts=False),
+                    "ASRN + clamp + contacts": constrained(Q_asrn, dst, Q_src, d_src, contacts=True),
                 }
                 for m, L_dst in outs.items():
                     score(accs[m], src, dst, L5, L_dst, kind, truth)
@@ -226,6 +248,7 @@ def evaluate(cfg: EvalConfig, threads: int = 2) -> dict[str, Any]:
         "rigs": [{"name": r.name, **r.meta} for r in rigs],
         "tables": tables,
         "speed": speed(model, rigs[0], rigs[1]),
+        "real_poses": real_poses(model) if cfg.split == "test" else {},
         "model_sha256": model.sha256,
         "pictures": pictures(
             model, proc[:1] + real[:2] if len(real) >= 2 else proc[:3], Path(cfg.out).parent / "report"
@@ -261,6 +284,49 @@ def speed(model: AsrnModel, src: mdata.Rig, dst: mdata.Rig, T: int = 600) -> dic
 def short(rig: mdata.Rig) -> str:
     """A short label: ``quaternius`` for ``real-quaternius-superhero-male``, ``test-30000`` for procedural."""
     return rig.name.removeprefix("real-").split("-")[0] if rig.name.startswith("real-") else rig.name[5:]
+
+
+REAL_POSE_TARGETS = {
+    "Quaternius": "quaternius-superhero-male/Superhero_Male_FullBody.glb",
+    "Rocketbox": "rocketbox-male-adult-01/Male_Adult_01.assimp.glb",
+    "Ultraleap (right)": "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Right.assimp.glb",
+    "WebXR": "webxr-generic-hand/left.glb",
+}
+POSE_METHODS: dict[str, dict[str, Any]] = {
+    "TBS Copy": {"mode": "tbs_copy"},
+    "ASRN": {"mode": "asrn", "anatomical_clamp": False, "keep_contacts": False},
+    "ASRN + limit clamp": {"mode": "asrn", "keep_contacts": False},
+    SERVICE_DEFAULT: {"mode": "asrn"},
+}
+
+
+def real_poses(model: AsrnModel) -> dict[str, dict[str, float]]:
+    """The godot-xr-hand fixture's left-hand poses, one pose per request, through the service pipeline
+    (``service.retarget.retarget``) onto real fixture rigs: mean S_finger (off-diagonal) per method and
+    target.
+
+    Not held out: 4 of the right-hand versions of these poses are training keyframes (models.data)."""
+    from service.retarget import Motion, retarget
+
+    def record(rel: str) -> Any:
+        return register_rig((mdata.FIXTURES / "rigs" / rel).read_bytes(), Path(rel).name)
+
+    poses = json.loads((mdata.FIXTURES / "motions" / "godot-xr-hand-poses" / "poses.json").read_text())
+    motions = [
+        Motion.parse(30.0, {n: [q] for n, q in pose.items()}) for pose in poses["poses"]["left"].values()
+    ]
+    src = record("godot-xr-hand/hand_l.gltf")
+    out: dict[str, dict[str, float]] = {m: {} for m in POSE_METHODS}
+    for target, rel in REAL_POSE_TARGETS.items():
+        dst = record(rel)
+        for method, kwargs in POSE_METHODS.items():
+            scores = [
+                next(iter(retarget(src, dst, m, model=model, **kwargs).scores.values()))["s_finger_offdiag"]
+                for m in motions
+            ]
+            out[method][target] = float(np.mean(scores))
+    out["poses"] = {"count": float(len(motions))}
+    return out
 
 
 def pictures(model: AsrnModel, rigs: list[mdata.Rig], out_dir: Path) -> list[str]:
@@ -390,8 +456,28 @@ def report(result: dict[str, Any], manifest: dict[str, Any]) -> str:
             continue
         t = result["tables"][name]
         lines += ["", f"## Table: {title}, held-out motions", "", *table_lines(t), ""]
-        lines += ["Targets (the shipped network alone, then with the optional clamp):", "", *target_lines(t)]
-        lines += target_lines(t, "ASRN + limit clamp")
+        lines += [
+            "Targets: the network alone, then what the service computes by default (clamp + contacts):",
+            "",
+            *target_lines(t),
+            *target_lines(t, SERVICE_DEFAULT),
+        ]
+    rp = result.get("real_poses") or {}
+    if rp:
+        targets = list(REAL_POSE_TARGETS)
+        lines += [
+            "",
+            "## Real hand-authored poses (not held out)",
+            "",
+            f"The {int(rp['poses']['count'])} left-hand poses of the godot-xr-hand fixture, one pose per "
+            "request through the service pipeline, from the godot left hand onto real rigs: mean S_finger "
+            "(off-diagonal). Four of these poses (right-hand versions, clipped to the limits) are training "
+            "keyframes, so this is a check on real authored poses, not a held-out result.",
+            "",
+            "| method | " + " | ".join(targets) + " |",
+            "|---|" + "---:|" * len(targets),
+            *(f"| {m} | " + " | ".join(f"{rp[m][t]:.3f}" for t in targets) + " |" for m in POSE_METHODS),
+        ]
     s = result["speed"]
     lines += [
         "",
@@ -432,17 +518,27 @@ NOTES = [
     "* **Anatomical violations.** TBS Copy of in-range source poses is in range by construction, so the "
     "target asks for zero violations. The network's violations are almost all *twist* beyond 5° at the "
     "MCPs / thumb CMC (bend limits are essentially never broken; measured on the validation rigs): with "
-    "λ_ana = 0.1 (code-faithful, §6.3) the semantic terms win over the small twist penalty. The "
-    '"ASRN + limit clamp" row shows the optional decode-side fix (clamp the Euler angles to the §6.3 '
-    "limits) that the service may apply; it is not part of the ONNX model.",
-    "* **S_finger.** The network gains about +0.02 (off-diagonal) over TBS Copy on held-out rigs, short of "
-    "the +0.03 target; the paper's margin (+0.04) came from 100 epochs on real mocap. Validation S_finger "
-    "was still rising slowly at the end of the 24-minute CPU budget (training log, not committed).",
+    "λ_ana = 0.1 (code-faithful, §6.3) the semantic terms win over the small twist penalty. The service "
+    "clamps the decoded Euler angles to the §6.3 limits (`service.geometry.metrics.clamp_to_limits`), "
+    "widened per frame to wherever the source joint goes, so it never has more violations than the pose "
+    "it copies; it is not part of the ONNX model.",
     "* **Contacts.** The 0.05 σ threshold between joint centres is strict (a contact survives only if both "
-    "joints land within ~0.03 σ of the IK truth); recall is therefore low for every method. The network "
-    "keeps far more contacts than the baselines on procedural rigs; on the real rigs (a very low-poly "
-    "Ultraleap hand, a Rocketbox body without fingertip joints, a Quaternius body) it does not reach the "
-    "+0.10 target.",
+    "joints land within ~0.03 σ of the IK truth), so the network alone keeps few of them, and on the real "
+    "rigs fewer than TBS Copy. The service's contact refinement (`service.geometry.refine`, on by default "
+    "in mode `asrn`) solves, in the frames where the source has pairs nearer than 0.1 σ (0.25 σ for the "
+    "thumb's pairs with other fingers: real pinches touch skin to skin), for the target angles whose "
+    "contact distances equal the source's. Its settings (prior 0.01, closeness scale 0.15 σ, 16 "
+    "iterations) were chosen on the validation rigs and the godot-xr Pinch / OK poses, never on this "
+    'test split. The "TBS Copy + contacts" row shows that most of the contact gain is the '
+    "refinement's, not the network's.",
+    "* **S_finger.** The network gains +0.02 (off-diagonal) over TBS Copy on held-out rigs, short of the "
+    "+0.03 target; the paper's margin (+0.04) came from 100 epochs on real mocap. On the validation rigs "
+    "it gains +0.033 (0.955 against TBS Copy's 0.922, `--split val`): the margin grows with how far the "
+    "rigs' proportions differ, and the test rigs happen to be closer to each other.",
+    "* A fine-tune of the shipped checkpoint with an extra unweighted finger-cosine loss (models/train.py "
+    "`--lambda_sf 5`, 800 steps) was tried and not shipped: on the validation rigs it raised the network's "
+    "S_finger from 0.955 to 0.960 and its violations from 8.9 % to 20.9 %; after the clamp and the contact "
+    "refinement the gain was +0.003.",
     "* An extra proximity loss (λ = 10 on source pairs closer than 0.1 σ) was tried and abandoned: at 600 "
     "steps its validation semi_rf was −1.722 against −1.752 without it (validation rigs only).",
     "* Ablation (validation rigs only, not shipped): λ_ana = 1.0 instead of the code's 0.1, in a 1200-step "
@@ -480,14 +576,16 @@ def main() -> None:
     (out.parent / "report").mkdir(parents=True, exist_ok=True)
     (out.parent / "report" / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
     out.write_text(report(result, manifest))
-    # headline test metrics into the manifest (the sha256 covers the ONNX file only)
-    keys = ("s_palm", "s_finger_code", "s_finger_offdiag", "contact_f1", "violation_rate")
-    manifest.setdefault("metrics", {})["test"] = {
-        split: {m: {k: round(t[m][k], 4) for k in keys} for m in ("Copy", "TBS Copy", "ASRN")}
-        for split, t in result["tables"].items()
-    }
-    manifest["metrics"]["test_report"] = "REPORT.md"
-    manifest_path.write_text(json.dumps(manifest, indent=2) + "\n")
+    if cfg.split == "test" and out.resolve() == manifest_path.with_name("REPORT.md").resolve():
+        # headline test metrics into the shipped model's manifest (the sha256 covers the ONNX file only)
+        keys = ("s_palm", "s_finger_code", "s_finger_offdiag", "contact_f1", "violation_rate")
+        rows = ("Copy", "TBS Copy", "ASRN", SERVICE_DEFAULT)
+        manifest.setdefault("metrics", {})["test"] = {
+            split: {m: {k: round(t[m][k], 4) for k in keys} for m in rows}
+            for split, t in result["tables"].items()
+        }
+        manifest["metrics"]["test_report"] = "REPORT.md"
+        manifest_path.write_text(json.dumps(manifest, indent=2) + "\n")
     print(json.dumps(result["tables"], indent=2))
     print(f"wrote {out} in {result['seconds']:.0f} s")
 

@@ -67,6 +67,9 @@ class TrainConfig:
     lambda_ana: float = 0.1
     lambda_contact_rec: float = 1.0
     lambda_dist: float = 0.0  # proximity term on cross pairs (0 = off, the paper's losses only)
+    lambda_sf: float = 0.0  # −S_finger (unweighted finger cosine) on cross pairs; 0 = the paper's losses
+    init_ckpt: str = ""  # start from this checkpoint's weights (a fine-tuning stage); "" = from scratch
+    select_by: str = "semi_rf"  # validation metric that picks the kept checkpoint: semi_rf or semi_s_finger
     cross_pairs: bool = True
     compat_asin_bug: bool = False
     eval_every: int = 200
@@ -121,7 +124,8 @@ def losses(
     """Semantic and anatomical terms of §6.2–§6.3 for predictions on the target rigs.
 
     pred (B, 90, T) raw network output; asm_src (B, 1740, T) source ASM; target (B,) rig indices.
-    Returns per-term scalars: rf (weighted finger term, best ≈ −1.85), rp (palm term, best −1), ana.
+    Returns per-term scalars: rf (weighted finger term, best ≈ −1.85), rp (palm term, best −1), ana, dist
+    (proximity), sf (−S_finger off-diagonal, best −1).
     """
     Q = tk.rot6d_to_tbs(pred)  # (B, T, 5, 3, 3, 3)
     L = tk.local_from_tbs(Q, rigs.R[target, None], rigs.M[target, None])  # (B, T, 21, 3, 3)
@@ -129,7 +133,9 @@ def losses(
     hat_F, hat_P = tk.asm(G, p, rigs.M[target, None])  # (B, T, 20, 20, 3), (B, T, 20, 9, 3)
     D_F, D_P = tk.asm_unflat(asm_src.transpose(1, 2).contiguous())  # (B, T, 1740) -> source ASM
     w = tk.semantic_weights(D_F)  # (B, T, 20, 20)
-    rf = -(w * tk.cosine(D_F, hat_F)).sum(-1).mean()  # weighted sum over m, mean over (B, T, k)
+    cos_f = tk.cosine(D_F, hat_F)  # (B, T, 20, 20), the diagonal 0
+    rf = -(w * cos_f).sum(-1).mean()  # weighted sum over m, mean over (B, T, k)
+    sf = -cos_f.mean() * (400 / 380)  # −S_finger (off-diagonal, unweighted, §7.1): the metric itself
     rp = -tk.cosine(D_P, hat_P).mean()
     ana = tk.anatomical_loss(Q, compat_asin_bug)
     # proximity term (not in the paper): joints closer than CONTACT_NEAR σ in the source keep their distance
@@ -137,7 +143,7 @@ def losses(
     d_hat = torch.linalg.vector_norm(hat_F + (hat_F == 0) * 1e-12, dim=-1)  # safe at the zero diagonal
     near = (d_src < CONTACT_NEAR) & ~torch.eye(20, dtype=torch.bool)
     dist = ((d_hat - d_src) ** 2 * near).sum() / near.sum().clamp_min(1)
-    return {"rf": rf, "rp": rp, "ana": ana, "dist": dist}
+    return {"rf": rf, "rp": rp, "ana": ana, "dist": dist, "sf": sf}
 
 
 CONTACT_NEAR = 0.1  # σ units: source joint pairs this close count as (near-)contacts for the proximity term
@@ -260,10 +266,13 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
 
     net_cfg = NetConfig()
     model = TBSRecon(net_cfg)
+    if cfg.init_ckpt:
+        model.load_state_dict(torch.load(cfg.init_ckpt, weights_only=False)["model"])
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, betas=(0.9, 0.999), eps=1e-8)
     print(f"TBSRecon: {param_count(model):,} parameters", flush=True)
 
-    best: dict[str, Any] = {"semi_rf": float("inf")}
+    sign = -1.0 if cfg.select_by == "semi_s_finger" else 1.0  # lower is better after the sign
+    best: dict[str, Any] = {cfg.select_by: sign * float("inf")}
     history: list[dict[str, float]] = []
     B = cfg.batch_size
     n_win, n_rigs = len(train_split.win), len(train_split.rigs)
@@ -297,6 +306,9 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
             if cfg.lambda_dist > 0:
                 loss = loss + cfg.lambda_dist * xt["dist"]
                 log["semi_dist"] = xt["dist"].item()
+            if cfg.lambda_sf > 0:
+                loss = loss + cfg.lambda_sf * xt["sf"]
+                log["semi_sf"] = xt["sf"].item()
             cq6d, mask = contact_targets(train_split, idx, tgt)
             if cfg.lambda_contact_rec > 0 and bool(mask.any()):
                 crec = torch.mean((pred[B:][mask] - cq6d[mask]) ** 2)
@@ -320,7 +332,7 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
             val = evaluate_split(model, val_split, val_rigs, cfg)
             print(f"val  {step:5d}  " + "  ".join(f"{k} {v:.4f}" for k, v in val.items()), flush=True)
             history.append({"step": step, **{f"val_{k}": v for k, v in val.items()}})
-            if val["semi_rf"] < best["semi_rf"]:
+            if sign * val[cfg.select_by] < sign * best[cfg.select_by]:
                 best = {"step": step, **val}
                 save_checkpoint(out / "best.pt", model, cfg, train_split, val_split, val_rigs, best, step)
     elapsed = time.time() - t_start
@@ -331,7 +343,10 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     ckpt = torch.load(out / "best.pt", weights_only=False)
     ckpt["training"]["wall_clock_seconds"] = elapsed
     torch.save(ckpt, out / "best.pt")
-    print(f"done in {elapsed / 60:.1f} min; best val semi_rf {best['semi_rf']:.4f} at step {best['step']}")
+    print(
+        f"done in {elapsed / 60:.1f} min; "
+        f"best val {cfg.select_by} {best[cfg.select_by]:.4f} at step {best['step']}"
+    )
     return summary
 
 
