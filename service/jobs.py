@@ -15,6 +15,7 @@ import contextlib
 import logging
 from typing import Any
 
+import numpy as np
 from starlette.concurrency import run_in_threadpool
 
 from service.errors import (
@@ -24,6 +25,7 @@ from service.errors import (
     internal_error_response,
     problem_from_exception,
 )
+from service.gcutil import gc_paused
 from service.settings import Settings
 from service.store import JobRow, RigRow, Store
 from service.workers import WorkerPool
@@ -58,18 +60,31 @@ async def task_payload(
 
     motion = request["motion"]
     return {
+        # every request field as validated (mode, hands, frame_policy, anatomical_clamp, keep_contacts, ...):
+        # a new RetargetRequest field reaches the worker without a change here; the worker applies the
+        # defaults of fields that a job stored by an older version lacks
+        **{k: v for k, v in request.items() if k not in ("source_rig", "target_rig", "motion")},
         "source": await side(source, "animation" in motion),
         "target": await side(target, "glb" in outputs),
-        "motion": motion,
-        "mode": request.get("mode", "asrn"),
-        "hands": request.get("hands"),
-        "frame_policy": request.get("frame_policy", "native"),
-        "anatomical_clamp": request.get("anatomical_clamp", True),
-        "keep_contacts": request.get("keep_contacts", True),
+        "motion": _compact_motion(motion),
         "outputs": outputs,
         "max_frames": max_frames,
         "sync": sync,
     }
+
+
+def _compact_motion(motion: dict[str, Any]) -> dict[str, Any]:
+    """Rotation tracks as float64 arrays, pickled to the worker as one buffer each instead of ≈ 5 Python
+    objects per frame (a stored job's request holds JSON lists; the synchronous route sends arrays)."""
+    rotations = motion.get("rotations")
+    if not isinstance(rotations, dict) or all(isinstance(q, np.ndarray) for q in rotations.values()):
+        return motion
+    try:
+        with gc_paused():
+            arrays = {name: np.asarray(q, dtype=np.float64) for name, q in rotations.items()}
+    except (TypeError, ValueError):  # pragma: no cover - stored requests were validated; the worker reports
+        return motion
+    return {**motion, "rotations": arrays}
 
 
 def _problem(exc: BaseException) -> dict[str, Any]:

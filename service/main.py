@@ -18,6 +18,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.middleware.cors import CORSMiddleware
 
 from service import __version__
+from service.api.body import document_request_bodies
 from service.api.deps import get_tenant, key_digest
 from service.api.metrics import Metrics
 from service.api.middleware import BodyLimitMiddleware, MetricsMiddleware
@@ -125,4 +126,5 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             expose_headers=["ETag", "Location", "Retry-After"],
         )
     app.add_middleware(MetricsMiddleware, metrics=metrics)
+    document_request_bodies(app)
     return app

@@ -8,10 +8,11 @@ from typing import Annotated, Any
 import orjson
 from fastapi import APIRouter, Header, Request, Response
 
+from service.api.body import OPENAPI_BODY, retarget_body
 from service.api.deps import SettingsDep, StoreDep, TenantDep, in_thread
 from service.api.negotiation import GLB, choose
 from service.api.routes.retarget import PROBLEMS, RESULT_CONTENT, check_motion_size
-from service.api.schemas import Job, RetargetRequest
+from service.api.schemas import Job
 from service.api.views import job_view
 from service.errors import Conflict, NotFound, Overloaded
 from service.jobs import load_rig
@@ -33,9 +34,15 @@ async def _job(store: Any, tenant: str, job_id: str) -> Any:
     return row
 
 
-@router.post("", status_code=202, response_model=Job, responses=PROBLEMS, summary="Start a retarget job")
+@router.post(
+    "",
+    status_code=202,
+    response_model=Job,
+    responses=PROBLEMS,
+    summary="Start a retarget job",
+    openapi_extra=OPENAPI_BODY,
+)
 async def create_job(
-    body: RetargetRequest,
     request: Request,
     tenant: TenantDep,
     store: StoreDep,
@@ -53,10 +60,11 @@ async def create_job(
 
     With ``Idempotency-Key``, a retried submission (same key, same body, same tenant) answers the job it
     created the first time instead of starting another one, on any replica."""
+    body = await retarget_body(request)  # the RetargetRequest schema, without pydantic on every float
     check_motion_size(body, settings, settings.job_max_frames, sync=False)
-    request_json = body.model_dump(mode="json", exclude_none=True)
-    await load_rig(store, tenant, body.source_rig, "source_rig")  # 404 now, not later in the job
-    await load_rig(store, tenant, body.target_rig, "target_rig")
+    await load_rig(store, tenant, body.request["source_rig"], "source_rig")  # 404 now, not later in the job
+    await load_rig(store, tenant, body.request["target_rig"], "target_rig")
+    request_json = body.json_request()  # stored as JSON (the job runner may be another replica)
     row = await in_thread(
         store.create_job,
         tenant,

@@ -7,9 +7,10 @@ from typing import Any
 
 from fastapi import APIRouter, Request, Response
 
+from service.api.body import OPENAPI_BODY, RetargetBody, retarget_body
 from service.api.deps import MetricsDep, PoolDep, SettingsDep, StoreDep, TenantDep
 from service.api.negotiation import GLB, choose
-from service.api.schemas import MotionTracks, Problem, RetargetRequest, RetargetResponse
+from service.api.schemas import Problem, RetargetResponse
 from service.errors import InvalidInput, TooManyFrames
 from service.jobs import task_payload
 from service.settings import Settings
@@ -29,17 +30,15 @@ RESULT_CONTENT: dict[int | str, dict[str, Any]] = {
 }
 
 
-def check_motion_size(body: RetargetRequest, settings: Settings, max_frames: int, *, sync: bool) -> None:
-    motion = body.motion
-    if not isinstance(motion, MotionTracks):
+def check_motion_size(body: RetargetBody, settings: Settings, max_frames: int, *, sync: bool) -> None:
+    if body.nodes is None or body.frames is None:  # an {"animation": ...} motion: checked by the worker
         return
-    if len(motion.rotations) > settings.max_nodes_per_motion:
+    if body.nodes > settings.max_nodes_per_motion:
         raise InvalidInput(
-            f"the motion animates {len(motion.rotations)} nodes; "
-            f"at most {settings.max_nodes_per_motion} are allowed"
+            f"the motion animates {body.nodes} nodes; at most {settings.max_nodes_per_motion} are allowed"
         )
-    if motion.frames > max_frames:
-        raise TooManyFrames.for_clip(motion.frames, max_frames, sync=sync)
+    if body.frames > max_frames:
+        raise TooManyFrames.for_clip(body.frames, max_frames, sync=sync)
 
 
 @router.post(
@@ -48,9 +47,9 @@ def check_motion_size(body: RetargetRequest, settings: Settings, max_frames: int
     response_model_exclude_none=True,
     responses={**RESULT_CONTENT, **PROBLEMS},
     summary="Retarget a clip (synchronous)",
+    openapi_extra=OPENAPI_BODY,
 )
 async def retarget(
-    body: RetargetRequest,
     request: Request,
     tenant: TenantDep,
     store: StoreDep,
@@ -64,13 +63,14 @@ async def retarget(
     joint of the target plus scores; ``Accept: model/gltf-binary`` gives the target rig with one animation.
     Clips over ``S2H_SYNC_MAX_FRAMES`` frames get 413: POST them to ``/v1/jobs``.
     """
+    body = await retarget_body(request)  # the RetargetRequest schema, without pydantic on every float
     representation = choose(request.headers.get("accept"))
     check_motion_size(body, settings, settings.sync_max_frames, sync=True)
     pool.ensure_capacity()  # refuse before reading the rigs from the store
     payload = await task_payload(
         store,
         tenant,
-        body.model_dump(mode="json", exclude_none=True),
+        body.request,
         outputs=[representation],
         max_frames=settings.sync_max_frames,
         sync=True,
