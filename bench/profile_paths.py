@@ -6,8 +6,9 @@
   sequence, ``PAIR_THREADS = 1``: cProfile only sees the calling thread);
 * ``usecase``: ``service.usecases.retarget`` — what a worker runs for ``POST /v1/retarget`` (wire motion →
   ``Motion.parse``, record cache, pipeline, orjson body), JSON and GLB outputs;
-* ``server``: the server process's share of a request: pydantic validation of the JSON body, ``model_dump``
-  and the pickling of the task payload to the worker.
+* ``server``: the server process's share of a request: ``service.api.body.parse_fast`` (orjson, numpy
+  checks, the envelope through pydantic) and the task payload pickled to the worker and back; then the same
+  the pydantic way (``validate_json`` of the whole body, ``model_dump``, lists pickled), as before.
 """
 
 from __future__ import annotations
@@ -108,17 +109,28 @@ def main() -> None:
             )
 
     if args.what in ("server", "all"):
+        from service.api.body import parse_fast
         from service.api.schemas import RetargetRequest
 
         body = orjson.dumps({"source_rig": "a", "target_rig": "b", "mode": "asrn", "motion": wire})
         prof = cProfile.Profile()
         t0 = time.perf_counter()
         prof.enable()
-        req = RetargetRequest.model_validate_json(body)
-        dumped = req.model_dump(mode="json", exclude_none=True)
-        pickle.dumps(dumped)
+        parsed = parse_fast(body, "application/json")
+        assert parsed is not None
+        pickle.loads(pickle.dumps(parsed.request))
         prof.disable()
         show(prof, args.top, f"server share T={args.frames} ({time.perf_counter() - t0:.3f} s)")
+
+        prof = cProfile.Profile()  # what the route did before service/api/body.py, for comparison
+        t0 = time.perf_counter()
+        prof.enable()
+        req = RetargetRequest.model_validate_json(body)
+        dumped = req.model_dump(mode="json", exclude_none=True)
+        pickle.loads(pickle.dumps(dumped))
+        prof.disable()
+        title = f"server share before, pydantic body T={args.frames}"
+        show(prof, args.top, f"{title} ({time.perf_counter() - t0:.3f} s)")
 
 
 if __name__ == "__main__":

@@ -46,31 +46,45 @@ async def task_payload(
     store: Store, tenant: str, request: dict[str, Any], *, outputs: list[str], max_frames: int, sync: bool
 ) -> dict[str, Any]:
     """Everything ``service.usecases.retarget`` needs: the two records, and the files only where needed."""
-    source = await load_rig(store, tenant, request["source_rig"], "source_rig")
-    target = await load_rig(store, tenant, request["target_rig"], "target_rig")
-
-    async def side(row: RigRow, need_file: bool) -> dict[str, Any]:
-        data = None
-        if need_file:
-            stored = await run_in_threadpool(store.get_rig_file, tenant, row.id)
-            if stored is None:
-                raise NotFound(f"no rig with id {row.id!r}")
-            data = stored[0]
-        return {"key": [row.id, row.etag], "record": row.record, "file": data, "filename": row.filename}
-
-    motion = request["motion"]
+    # one thread hop for every store read of the request (each hop costs a wake-up on a busy 2-core box);
+    # a long stored job's lists become arrays there too, off the event loop
+    source, target, motion = await run_in_threadpool(_read_sides, store, tenant, request, outputs)
     return {
         # every request field as validated (mode, hands, frame_policy, anatomical_clamp, keep_contacts, ...):
         # a new RetargetRequest field reaches the worker without a change here; the worker applies the
         # defaults of fields that a job stored by an older version lacks
         **{k: v for k, v in request.items() if k not in ("source_rig", "target_rig", "motion")},
-        "source": await side(source, "animation" in motion),
-        "target": await side(target, "glb" in outputs),
-        "motion": _compact_motion(motion),
+        "source": source,
+        "target": target,
+        "motion": motion,
         "outputs": outputs,
         "max_frames": max_frames,
         "sync": sync,
     }
+
+
+def _read_sides(
+    store: Store, tenant: str, request: dict[str, Any], outputs: list[str]
+) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """(source side, target side, compact motion); the files only where needed."""
+    motion = request["motion"]
+    rows: list[RigRow] = []
+    for field in ("source_rig", "target_rig"):
+        row = store.get_rig(tenant, request[field])
+        if row is None:
+            raise NotFound(f"{field}: no rig with id {request[field]!r}", field=field)
+        rows.append(row)
+
+    def side(row: RigRow, need_file: bool) -> dict[str, Any]:
+        data = None
+        if need_file:
+            stored = store.get_rig_file(tenant, row.id)
+            if stored is None:
+                raise NotFound(f"no rig with id {row.id!r}")
+            data = stored[0]
+        return {"key": [row.id, row.etag], "record": row.record, "file": data, "filename": row.filename}
+
+    return side(rows[0], "animation" in motion), side(rows[1], "glb" in outputs), _compact_motion(motion)
 
 
 def _compact_motion(motion: dict[str, Any]) -> dict[str, Any]:

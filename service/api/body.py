@@ -109,6 +109,7 @@ def parse_fast(raw: bytes, content_type: str | None) -> RetargetBody | None:
     """The validated body, or ``None`` when the body is not plainly valid (the reference path decides)."""
     if not raw or not _is_json(content_type):
         return None
+    arrays: dict[str, np.ndarray] | None = None
     with gc_paused():
         try:
             data = orjson.loads(raw)
@@ -117,7 +118,6 @@ def parse_fast(raw: bytes, content_type: str | None) -> RetargetBody | None:
         if not isinstance(data, dict):
             return None
         motion = data.get("motion")
-        arrays: dict[str, np.ndarray] | None = None
         envelope = data
         if isinstance(motion, dict) and "animation" not in motion:
             tracks = motion.get("rotations")
@@ -126,10 +126,13 @@ def parse_fast(raw: bytes, content_type: str | None) -> RetargetBody | None:
             arrays = _tracks(tracks)
             if arrays is None:
                 return None
-            envelope = {
-                **data,
-                "motion": {**motion, "rotations": {name: [_PLACEHOLDER_FRAME] for name in tracks}},
-            }
+            # the tracks are checked: pydantic sees one placeholder frame of one node (its only other
+            # checks on `rotations` are "an object" and "not empty")
+            first = next(iter(tracks))
+            envelope = {**data, "motion": {**motion, "rotations": {first: [_PLACEHOLDER_FRAME]}}}
+            del tracks
+        # free the parsed lists while the collector is paused, or its next run scans them all once more
+        del data, motion
     try:
         model = RetargetRequest.model_validate(envelope)
     except ValidationError:
@@ -142,27 +145,21 @@ def parse_fast(raw: bytes, content_type: str | None) -> RetargetBody | None:
 
 
 def _tracks(tracks: dict[str, Any]) -> dict[str, np.ndarray] | None:
-    """Each track as a float64 ``(T, 4)`` array, or ``None`` if any is not what ``MotionTracks`` accepts."""
-    arrays: dict[str, np.ndarray] = {}
-    frames: int | None = None
-    for name, track in tracks.items():
-        if not isinstance(track, list) or not track:
-            return None
-        try:
-            q = np.array(track)
-        except (ValueError, TypeError):  # ragged
-            return None
-        if q.dtype.kind not in _NUMERIC_KINDS or q.ndim != 2 or q.shape[1] != 4:
-            return None
-        if frames is None:
-            frames = q.shape[0]
-        elif q.shape[0] != frames:
-            return None
-        q = q.astype(np.float64, copy=False)
-        if not np.isfinite(q).all() or (np.einsum("ti,ti->t", q, q) < 1e-12).any():
-            return None
-        arrays[name] = q
-    return arrays
+    """Each track as a float64 ``(T, 4)`` array (views of one ``(nodes, T, 4)`` block), or ``None`` if any
+    is not what ``MotionTracks`` accepts (not a list of T lists of 4 numbers, T unequal, NaN, zero)."""
+    values = list(tracks.values())
+    if not all(isinstance(track, list) and track for track in values):
+        return None
+    try:
+        q = np.array(values)
+    except (ValueError, TypeError):  # ragged
+        return None
+    if q.dtype.kind not in _NUMERIC_KINDS or q.ndim != 3 or q.shape[2] != 4:
+        return None
+    q = q.astype(np.float64, copy=False)
+    if not np.isfinite(q).all() or (np.einsum("nti,nti->nt", q, q) < 1e-12).any():
+        return None
+    return dict(zip(tracks, q, strict=True))
 
 
 def reference_parse(raw: bytes, content_type: str | None) -> RetargetRequest:
