@@ -206,7 +206,7 @@ async def test_a_bad_track_is_a_422_naming_the_field(alice: httpx.AsyncClient, p
     clip["rotations"][names[0]][2] = [0.0, "x", 0.0, 1.0]
     r = await alice.post(path, json={"source_rig": rig, "target_rig": rig, "mode": "copy", "motion": clip})
     problem = assert_problem(r, 422, slug="validation")
-    assert problem["errors"] == [  # type: ignore[comparison-overlap]
+    assert problem["errors"] == [
         {
             "field": f"motion.tracks.rotations.{names[0]}.2.1",
             "message": "Input should be a valid number, unable to parse string as a number",
