@@ -104,7 +104,8 @@ def _rows(axes: FloatArray, p: FloatArray, frame: IntArray, joints: IntArray, gr
     g = grad[:, :, None, :] * moved[..., None]  # (M, 3, 15, 3)
     moments = np.cross(p[frame[:, None], joints], grad)  # (M, 3, 3): p_h × g
     v = np.einsum("msq,msx->mqx", moved, moments) - np.cross(p[frame][:, _ROTATED], g.sum(axis=1))
-    return np.einsum("mqcx,mqx->mqc", axes[frame], v).reshape(len(frame), 45)
+    out: FloatArray = np.einsum("mqcx,mqx->mqc", axes[frame], v).reshape(len(frame), 45)
+    return out
 
 
 _CLOSE = 0.15  # σ: a pair's distance error counts ∝ 1 / (d_src + _CLOSE) (full at contact, ½ at 0.15 σ)
@@ -188,7 +189,7 @@ def _solve(
     for _ in range(settings.iterations):
         if live.size == 0:
             break
-        at = (ang[live], *(x[live] for x in pose))
+        at = (ang[live], pose[0][live], pose[1][live], pose[2][live])
         bounds = (lo[live], hi[live])
         cost, cand, cand_pose, cand_cost = _step(
             model, at, ang0[live], d_src[live], pairs, bounds, lam[live], settings
