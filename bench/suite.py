@@ -339,13 +339,18 @@ def alt_threads(shipped: int) -> int:
     return 2 if shipped < 2 else 1
 
 
+RAW: dict[str, Any] = {"mode": "asrn", "anatomical_clamp": False, "keep_contacts": False}
+"""The network's raw output: the decode-side clamp and contact refinement (on by default) off."""
+
 ROWS = [
     ("ort", "1. bare onnxruntime forward (ceiling)"),
     ("torch-eager", "2. PyTorch eager, per 8-frame window (peer)"),
     ("pipeline", "3. in-process pipeline (asrn), shipped PAIR_THREADS = {shipped}"),
     ("pipeline-alt", "3b. the same with PAIR_THREADS = {alt} (not shipped)"),
     ("pipeline-noscores", "3c. the same (shipped setting) with scores=False"),
+    ("pipeline-raw", "3d. the same with anatomical_clamp=False, keep_contacts=False (raw network output)"),
     ("http-json", "4. HTTP POST /v1/retarget, JSON"),
+    ("http-json-raw", "4b. the same with anatomical_clamp=false, keep_contacts=false"),
     ("http-glb", "5. HTTP POST /v1/retarget, GLB"),
 ]
 
@@ -406,6 +411,11 @@ def run(frames: list[int], repeats: int, small_requests: int, http: bool) -> Res
                 repeats,
             ),
         )
+        res.put(
+            "pipeline-raw",
+            T,
+            median_time(lambda m=motion: retarget(source_rec, target_rec, m, model=model, **RAW), repeats),
+        )
     if not http:
         res.machine_end = machine_line()
         return res
@@ -430,6 +440,12 @@ def run(frames: list[int], repeats: int, small_requests: int, http: bool) -> Res
             )
             res.put(
                 "http-json", T, median_time(lambda b=body: service.retarget(b, "application/json"), repeats)
+            )
+            raw = orjson.dumps({**orjson.loads(body), "anatomical_clamp": False, "keep_contacts": False})
+            res.put(
+                "http-json-raw",
+                T,
+                median_time(lambda b=raw: service.retarget(b, "application/json"), repeats),
             )
             res.put(
                 "http-glb", T, median_time(lambda b=body: service.retarget(b, "model/gltf-binary"), repeats)
@@ -540,16 +556,18 @@ def targets(res: Results) -> str:
     out.append("| target | measured | goal | |")
     out.append("|---|---:|---:|---|")
     fps = {k: {t: t / v for t, v in d.items()} for k, d in s.items()}
-    if "pipeline" in fps:
-        r = fps["pipeline"][T] / fps["ort"][T]
-        check(f"pipeline / bare, T = {T}", r, "≥ 0.8", r >= 0.8)
-    if "http-json" in fps:
-        r = fps["http-json"][T] / fps["ort"][T]
-        check(f"HTTP JSON / bare, T = {T}", r, "≥ 0.6", r >= 0.6)
-        r = fps["http-json"][T] / fps["torch-eager"][T]
-        check(f"HTTP JSON / PyTorch eager per window, T = {T}", r, "≥ 10", r >= 10)
-        r = s["http-json"][t0] / s["ort"][t0]
-        check(f"HTTP JSON time / bare time, T = {t0}", r, "≤ 3", r <= 3)
+    for key, what in (("pipeline", "pipeline"), ("pipeline-raw", "pipeline, clamp + contacts off")):
+        if key in fps:
+            r = fps[key][T] / fps["ort"][T]
+            check(f"{what} / bare, T = {T}", r, "≥ 0.8", r >= 0.8)
+    for key, what in (("http-json", "HTTP JSON"), ("http-json-raw", "HTTP JSON, clamp + contacts off")):
+        if key in fps:
+            r = fps[key][T] / fps["ort"][T]
+            check(f"{what} / bare, T = {T}", r, "≥ 0.6", r >= 0.6)
+            r = fps[key][T] / fps["torch-eager"][T]
+            check(f"{what} / PyTorch eager per window, T = {T}", r, "≥ 10", r >= 10)
+            r = s[key][t0] / s["ort"][t0]
+            check(f"{what} time / bare time, T = {t0}", r, "≤ 3", r <= 3)
     m = res.memory
     if m:
         check(
