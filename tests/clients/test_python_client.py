@@ -53,6 +53,7 @@ with warnings.catch_warnings():  # starlette asks for httpx2; with httpx it is s
 
 GODOT = FIXTURES / "rigs" / "godot-xr-hand"
 WEBXR = FIXTURES / "rigs" / "webxr-generic-hand"
+SUPERHERO = FIXTURES / "rigs" / "quaternius-superhero-male" / "Superhero_Male_FullBody.glb"
 POSES = json.loads((FIXTURES / "motions" / "godot-xr-hand-poses" / "poses.json").read_text())["poses"]
 KEYS = {"alice": "alice-client-key-0123", "bob": "bob-client-key-4567"}
 API_KEYS = ",".join(f"{tenant}:{key}" for tenant, key in KEYS.items())
@@ -197,6 +198,17 @@ def test_asrn_frame_policy(alice: S2HClient, rigs: dict[str, Rig], frame_policy:
     clip = left_clip(8)
     result = alice.retarget(rigs["godot_l"], rigs["godot_r"], clip, frame_policy=frame_policy)  # type: ignore[arg-type]
     assert result.mode == "asrn" and result.frames == 8
+
+
+def test_the_decode_side_switches_reach_the_service(alice: S2HClient, rigs: dict[str, Rig]) -> None:
+    """anatomical_clamp / keep_contacts: omitted = the service's default (on); False = the raw network."""
+    target = alice.register_rig(SUPERHERO)
+    pose = left_pose("Pinch Tight")
+    default = alice.retarget(rigs["godot_l"], target, pose)
+    on = alice.retarget(rigs["godot_l"], target, pose, anatomical_clamp=True, keep_contacts=True)
+    raw = alice.retarget(rigs["godot_l"], target, pose, anatomical_clamp=False, keep_contacts=False)
+    assert default.rotations == on.rotations
+    assert default.rotations != raw.rotations
 
 
 def test_retarget_clip_as_glb(alice: S2HClient, rigs: dict[str, Rig]) -> None:

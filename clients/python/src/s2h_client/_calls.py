@@ -141,6 +141,8 @@ def retarget_body(
     mode: Mode,
     hands: Mapping[Side, Side] | None,
     frame_policy: FramePolicy | None = None,
+    anatomical_clamp: bool | None = None,
+    keep_contacts: bool | None = None,
 ) -> dict[str, Any]:
     body: dict[str, Any] = {
         "source_rig": source_rig.id if isinstance(source_rig, Rig) else source_rig,
@@ -152,6 +154,10 @@ def retarget_body(
         body["hands"] = dict(hands)
     if frame_policy is not None:
         body["frame_policy"] = frame_policy
+    if anatomical_clamp is not None:
+        body["anatomical_clamp"] = anatomical_clamp
+    if keep_contacts is not None:
+        body["keep_contacts"] = keep_contacts
     return body
 
 

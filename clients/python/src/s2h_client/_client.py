@@ -162,6 +162,8 @@ class S2HClient(_Base):
         mode: Mode = ...,
         hands: Mapping[Side, Side] | None = ...,
         frame_policy: FramePolicy | None = ...,
+        anatomical_clamp: bool | None = ...,
+        keep_contacts: bool | None = ...,
         accept: Literal["json"] = ...,
     ) -> RetargetResult: ...
     @overload
@@ -174,6 +176,8 @@ class S2HClient(_Base):
         mode: Mode = ...,
         hands: Mapping[Side, Side] | None = ...,
         frame_policy: FramePolicy | None = ...,
+        anatomical_clamp: bool | None = ...,
+        keep_contacts: bool | None = ...,
         accept: Literal["glb"],
     ) -> bytes: ...
     def retarget(
@@ -185,16 +189,22 @@ class S2HClient(_Base):
         mode: Mode = "asrn",
         hands: Mapping[Side, Side] | None = None,
         frame_policy: FramePolicy | None = None,
+        anatomical_clamp: bool | None = None,
+        keep_contacts: bool | None = None,
         accept: Accept = "json",
     ) -> RetargetResult | bytes:
         """Retarget a clip synchronously: a :class:`RetargetResult` (``accept="json"``) or GLB bytes.
 
         ``hands`` maps source side → target side (default: the service's). ``frame_policy`` (mode asrn):
         ``"native"`` runs the network on the clip's frames, ``"resample"`` at its 5 fps training rate and
-        slerps back (default: the service's). Not retried. Clips longer than
-        the service's synchronous limit raise :class:`PayloadTooLarge`: use :meth:`submit_job`.
+        slerps back (default: the service's). ``anatomical_clamp`` / ``keep_contacts`` (mode asrn): the
+        service's decode-side limit clamp and contact refinement (default: the service's, on). Not retried.
+        Clips longer than the service's synchronous limit raise :class:`PayloadTooLarge`: use
+        :meth:`submit_job`.
         """
-        body = _calls.retarget_body(source_rig, target_rig, motion, mode, hands, frame_policy)
+        body = _calls.retarget_body(
+            source_rig, target_rig, motion, mode, hands, frame_policy, anatomical_clamp, keep_contacts
+        )
         return _calls.result(self._send(_calls.retarget(body, accept)), accept)
 
     # -- jobs ----------------------------------------------------------------------------------------------
@@ -207,6 +217,8 @@ class S2HClient(_Base):
         mode: Mode = "asrn",
         hands: Mapping[Side, Side] | None = None,
         frame_policy: FramePolicy | None = None,
+        anatomical_clamp: bool | None = None,
+        keep_contacts: bool | None = None,
         idempotency_key: str | None = None,
     ) -> Job:
         """Start an asynchronous retarget (same arguments as :meth:`retarget`).
@@ -214,7 +226,9 @@ class S2HClient(_Base):
         The request carries an ``Idempotency-Key`` (``idempotency_key``, or a fresh random one), so it is
         retried like a GET: a repeated submission answers the job the first one created.
         """
-        body = _calls.retarget_body(source_rig, target_rig, motion, mode, hands, frame_policy)
+        body = _calls.retarget_body(
+            source_rig, target_rig, motion, mode, hands, frame_policy, anatomical_clamp, keep_contacts
+        )
         return _calls.job(self._send(_calls.submit_job(body, idempotency_key)))
 
     def get_job(self, job: JobRef) -> Job:
@@ -338,6 +352,8 @@ class AsyncS2HClient(_Base):
         mode: Mode = ...,
         hands: Mapping[Side, Side] | None = ...,
         frame_policy: FramePolicy | None = ...,
+        anatomical_clamp: bool | None = ...,
+        keep_contacts: bool | None = ...,
         accept: Literal["json"] = ...,
     ) -> RetargetResult: ...
     @overload
@@ -350,6 +366,8 @@ class AsyncS2HClient(_Base):
         mode: Mode = ...,
         hands: Mapping[Side, Side] | None = ...,
         frame_policy: FramePolicy | None = ...,
+        anatomical_clamp: bool | None = ...,
+        keep_contacts: bool | None = ...,
         accept: Literal["glb"],
     ) -> bytes: ...
     async def retarget(
@@ -361,9 +379,13 @@ class AsyncS2HClient(_Base):
         mode: Mode = "asrn",
         hands: Mapping[Side, Side] | None = None,
         frame_policy: FramePolicy | None = None,
+        anatomical_clamp: bool | None = None,
+        keep_contacts: bool | None = None,
         accept: Accept = "json",
     ) -> RetargetResult | bytes:
-        body = _calls.retarget_body(source_rig, target_rig, motion, mode, hands, frame_policy)
+        body = _calls.retarget_body(
+            source_rig, target_rig, motion, mode, hands, frame_policy, anatomical_clamp, keep_contacts
+        )
         return _calls.result(await self._send(_calls.retarget(body, accept)), accept)
 
     # -- jobs ----------------------------------------------------------------------------------------------
@@ -376,9 +398,13 @@ class AsyncS2HClient(_Base):
         mode: Mode = "asrn",
         hands: Mapping[Side, Side] | None = None,
         frame_policy: FramePolicy | None = None,
+        anatomical_clamp: bool | None = None,
+        keep_contacts: bool | None = None,
         idempotency_key: str | None = None,
     ) -> Job:
-        body = _calls.retarget_body(source_rig, target_rig, motion, mode, hands, frame_policy)
+        body = _calls.retarget_body(
+            source_rig, target_rig, motion, mode, hands, frame_policy, anatomical_clamp, keep_contacts
+        )
         return _calls.job(await self._send(_calls.submit_job(body, idempotency_key)))
 
     async def get_job(self, job: JobRef) -> Job:
