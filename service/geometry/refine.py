@@ -10,7 +10,8 @@ the frames where such a pair exists and solves, per frame, by damped Gauss–New
 * a pair nearer than ``near`` σ in the source is pulled to the source's distance (fully below ``near``/2,
   fading out towards ``near``, so a contact that starts or ends does not make the pose jump); pairs with the
   thumb use the wider ``near_thumb``: a real pinch touches skin to skin, its joint centres a finger's
-  thickness apart (0.13–0.19 σ in the godot-xr-hand fixture's Pinch and OK poses);
+  thickness apart (0.13–0.19 σ in the godot-xr-hand fixture's Pinch and OK poses); the closer the pair, the
+  more its error counts (∝ 1 / (d + 0.15 σ));
 * a pair nearer in the result than in the source (up to ``near``) is pushed back out: no invented contacts;
 * a weak prior (``prior``) keeps the other degrees of freedom at the starting pose;
 * every angle stays inside the given bounds (:func:`service.geometry.metrics.limit_bounds`).
@@ -54,8 +55,11 @@ class ContactRefinement:
 
     def pair_near(self) -> FloatArray:
         """``(115,)`` the ``near`` distance of every :data:`~service.geometry.contact.CONTACT_PAIRS` entry."""
-        thumb = np.array(["thumb" in label and "anchor" not in label for label in CONTACT_PAIRS])
-        return np.where(thumb, self.near_thumb, self.near)
+        return np.where(_THUMB_PAIRS, self.near_thumb, self.near)
+
+
+_THUMB_PAIRS = np.array(["thumb" in label and "anchor" not in label for label in CONTACT_PAIRS])
+"""``(115,) bool``: the thumb's pairs with another finger (tip–tip or tip–phalanx)."""
 
 
 # (f, j) joint → the hand indices it moves: the joints further along the same finger, tip included
