@@ -93,7 +93,7 @@ def constrained(
     """The service's decode-side steps on TBS rotations ``Q`` (T, 5, 3, 3, 3) -> L_B: the limit clamp
     widened by the source's own pose, and optionally the contact refinement (service.geometry.refine)."""
     Qc = grefine.constrain_tbs(
-        Q, dst.model, Q_src, d_src, contacts=grefine.ContactRefinement() if contacts else None
+        Q, dst.model, Q_src, d_src, fps=5.0, contacts=grefine.ContactRefinement() if contacts else None
     )
     return gtbs.local_from_tbs(Qc, dst.model.R, dst.model.M)
 

@@ -14,7 +14,9 @@ the frames where such a pair exists and solves, per frame, by damped Gauss–New
   more its error counts (∝ 1 / (d + 0.15 σ));
 * a pair nearer in the result than in the source (up to ``near``) is pushed back out: no invented contacts;
 * a weak prior (``prior``) keeps the other degrees of freedom at the starting pose;
-* every angle stays inside the given bounds (:func:`service.geometry.metrics.limit_bounds`).
+* every angle stays inside the given bounds (:func:`service.geometry.metrics.limit_bounds`);
+* the corrections are then smoothed over time (:func:`smooth_corrections`, 0.05 s), across frames of the
+  same motion only: solved frame by frame, a contact that starts would make the fingers pop.
 
 Frames without near pairs are returned unchanged; the cost is a few FK passes of the frames that have one.
 """
@@ -32,7 +34,7 @@ from service.geometry.hand import FINGER_JOINTS, HandModel
 from service.geometry.metrics import PLAUSIBLE_LIMITS, euler_to_tbs, limit_angles, limit_bounds
 from service.geometry.tbs import local_from_tbs
 
-__all__ = ["ContactRefinement", "constrain_tbs", "refine_contacts"]
+__all__ = ["ContactRefinement", "constrain_tbs", "refine_contacts", "smooth_corrections"]
 
 
 @dataclass(frozen=True)
@@ -45,6 +47,9 @@ class ContactRefinement:
         iterations: Levenberg–Marquardt iterations.
         prior: weight of ``Σ (θ − θ₀)²`` (radians²) against the squared distance errors (σ²).
         damping: initial LM damping (×10 after a rejected step, ÷3 after an accepted one).
+        smooth_seconds: the corrections are smoothed over time with a Gaussian of this standard deviation
+            (:func:`smooth_corrections`; per-frame solutions alone pop where a contact starts or ends).
+        same_pose: radians of source motion between two frames at which they stop being smoothed together.
     """
 
     near: float = 0.1
@@ -52,6 +57,8 @@ class ContactRefinement:
     iterations: int = 16
     prior: float = 1e-2
     damping: float = 1e-2
+    smooth_seconds: float = 0.05
+    same_pose: float = 0.2
 
     def pair_near(self) -> FloatArray:
         """``(115,)`` the ``near`` distance of every :data:`~service.geometry.contact.CONTACT_PAIRS` entry."""
@@ -128,6 +135,44 @@ def _residuals(d: FloatArray, d_src: FloatArray, near: FloatArray) -> tuple[Floa
 
 def _cost(r: FloatArray, ang: FloatArray, ang0: FloatArray, prior: float) -> FloatArray:
     out: FloatArray = np.sum(r**2, axis=(1, 2)) + prior * np.sum((ang - ang0) ** 2, axis=(1, 2, 3))
+    return out
+
+
+def smooth_corrections(
+    delta: ArrayLike, src_angles: ArrayLike, fps: float, seconds: float, same_pose: float
+) -> FloatArray:
+    """Temporal smoothing of per-frame angle corrections, across frames of the same motion only.
+
+    A Gaussian of ``seconds`` (standard deviation) over time, each neighbour weighted down by how far the
+    source pose moved between the two frames (``exp(−(max angle change / same_pose)²)``), so a clip of
+    unrelated poses, one per frame, is not blended, while a contact that starts fades in instead of popping.
+
+    Args:
+        delta: ``(T, 5, 3, 3) float64`` corrections (radians; 0 where a frame was not refined).
+        src_angles: ``(T, 5, 3, 3) float64`` the source's TBS Euler angles.
+        fps: frames per second of the clip.
+        seconds: the Gaussian's standard deviation in seconds (≤ half a frame: no smoothing).
+        same_pose: radians of source motion between two frames at which their weight falls to 1/e.
+
+    Returns:
+        ``(T, 5, 3, 3) float64``.
+    """
+    d = check_shape(delta, "T 5 3 3", "delta")
+    a = check_shape(src_angles, "T 5 3 3", "src_angles")
+    width = seconds * fps
+    if width < 0.5 or len(d) < 2:
+        return d
+    total = np.zeros_like(d)
+    norm = np.zeros(len(d))
+    for k in range(-int(np.ceil(3 * width)), int(np.ceil(3 * width)) + 1):
+        lo, hi = max(0, -k), min(len(d), len(d) - k)  # frames t with t + k inside the clip
+        if hi <= lo:
+            continue
+        moved = np.abs(a[lo + k : hi + k] - a[lo:hi]).max(axis=(1, 2, 3))
+        w = np.exp(-0.5 * (k / width) ** 2 - (moved / same_pose) ** 2)
+        total[lo:hi] += w[:, None, None, None] * d[lo + k : hi + k]
+        norm[lo:hi] += w
+    out: FloatArray = total / norm[:, None, None, None]
     return out
 
 
@@ -257,6 +302,7 @@ def constrain_tbs(
     source_tbs: ArrayLike,
     source_distances: ArrayLike,
     *,
+    fps: float,
     clamp: bool = True,
     contacts: ContactRefinement | None = ContactRefinement(),
 ) -> FloatArray:
@@ -268,6 +314,7 @@ def constrain_tbs(
         source_tbs: ``(T, 5, 3, 3, 3) float64`` the source's TBS rotations on the target's side (mirrored
             for a mirrored pair).
         source_distances: ``(T, 115) float64`` the source's contact distances (σ_A units).
+        fps: the clip's frame rate (1/s), for the temporal smoothing of the contact corrections.
         clamp: keep every angle inside :data:`~service.geometry.metrics.PLAUSIBLE_LIMITS`, widened where the
             source leaves them (:func:`~service.geometry.metrics.limit_bounds`).
         contacts: the contact refinement's settings (``None``: off).
@@ -284,5 +331,8 @@ def constrain_tbs(
         low, high = np.full(q.shape[:-1], -np.inf), np.full(q.shape[:-1], np.inf)
     ang = np.clip(limit_angles(q), low, high)
     if contacts is not None:
-        ang = refine_contacts(model, ang, source_distances, (low, high), contacts)
+        delta = refine_contacts(model, ang, source_distances, (low, high), contacts) - ang
+        src_angles = limit_angles(np.asarray(source_tbs, dtype=np.float64))
+        delta = smooth_corrections(delta, src_angles, fps, contacts.smooth_seconds, contacts.same_pose)
+        ang = np.clip(ang + delta, low, high)
     return euler_to_tbs(ang[..., 0], ang[..., 1], ang[..., 2])

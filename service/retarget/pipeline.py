@@ -189,6 +189,7 @@ def _asrn(
             dst.model,
             q_src,
             pair_distances(feat.pos, src.model.sigma),
+            fps=fps,
             clamp=clamp,
             contacts=ContactRefinement() if contacts else None,
         )

@@ -8,7 +8,7 @@ import pytest
 from service.geometry.contact import CONTACT_PAIRS, CONTACT_THRESHOLD, pair_distances, pair_gradients
 from service.geometry.hand import FINGER_ROOTS, WRIST
 from service.geometry.metrics import PLAUSIBLE_LIMITS, euler_to_tbs, limit_angles, limit_bounds
-from service.geometry.refine import ContactRefinement, constrain_tbs, refine_contacts
+from service.geometry.refine import ContactRefinement, constrain_tbs, refine_contacts, smooth_corrections
 from service.geometry.tbs import local_from_tbs
 from tests.geometry.hands import random_model
 
@@ -98,8 +98,20 @@ def test_constrain_tbs_clamps_only_as_far_as_the_source_goes() -> None:
         return euler_to_tbs(ang[..., 0], ang[..., 1], ang[..., 2])
 
     far = np.full((1, 115), 1.0)
-    out = limit_angles(constrain_tbs(tbs(net), model, tbs(src), far, contacts=None))
+    out = limit_angles(constrain_tbs(tbs(net), model, tbs(src), far, fps=30.0, contacts=None))
     assert out[0, 0, 0, 1] == pytest.approx(np.deg2rad(120.0))  # as far as the source, no further
     assert out[0, 1, 1, 0] == pytest.approx(PLAUSIBLE_LIMITS.twist_max)
     q = tbs(net)
-    assert constrain_tbs(q, model, tbs(src), far, clamp=False, contacts=None) is q
+    assert constrain_tbs(q, model, tbs(src), far, fps=30.0, clamp=False, contacts=None) is q
+
+
+def test_corrections_fade_in_within_a_motion_but_unrelated_poses_stay_apart() -> None:
+    step = np.zeros((30, 5, 3, 3))
+    step[15:, 3, 2, 1] = 0.3  # a contact starts at frame 15: the index DIP is corrected by 0.3 rad from there
+    still = np.zeros((30, 5, 3, 3))  # ... while the source barely moves
+    smoothed = smooth_corrections(step, still, 30.0, 0.05, 0.2)[:, 3, 2, 1]
+    assert np.abs(np.diff(smoothed)).max() < 0.5 * 0.3  # the jump is spread over several frames
+    np.testing.assert_allclose(smoothed[[0, -1]], [0.0, 0.3], atol=1e-6)  # plateaus are kept
+    unrelated = np.random.default_rng(5).uniform(-1.0, 1.0, (30, 5, 3, 3))  # one pose per frame
+    np.testing.assert_allclose(smooth_corrections(step, unrelated, 30.0, 0.05, 0.2), step, atol=1e-3)
+    np.testing.assert_array_equal(smooth_corrections(step, still, 5.0, 0.05, 0.2), step)  # < ½ frame at 5 fps
