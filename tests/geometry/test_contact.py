@@ -66,3 +66,29 @@ def test_pinch_contact_and_scores() -> None:
     assert contact_scores(p, pinch) == (0.0, 1.0)  # the target invents a contact
     assert contact_scores(pinch, p) == (1.0, 0.0)  # the target loses it
     assert contact_set(pinch, threshold=1e9).all()
+
+
+def test_pair_distances_match_a_loop_over_the_labels() -> None:
+    """Every labelled pair, recomputed from its label with plain numpy (an independent reference)."""
+    from service.geometry.asm import palm_anchors
+    from service.geometry.hand import FINGER_JOINTS, FINGERS
+
+    model = random_model(np.random.default_rng(11))
+    _, p = model.fk(random_pose(np.random.default_rng(12), model, (1,)))
+    p = p[0]
+    sigma = float(np.linalg.norm(p[1] - p[0]))
+    anchors = palm_anchors(p)
+    tip = {f: p[FINGER_JOINTS[i, 3]] for i, f in enumerate(FINGERS)}
+    expected = []
+    for label in CONTACT_PAIRS:
+        first, second = label.split("-", 1)
+        a = tip[first.removeprefix("tip:")]
+        kind, what = second.split(":")
+        if kind == "tip":
+            expected.append(np.linalg.norm(a - tip[what]))
+        elif kind == "anchor":
+            expected.append(np.linalg.norm(a - anchors[int(what)]))
+        else:  # phalanx <finger><j>: the segment from joint j - 1 to joint j of that finger
+            f, j = FINGERS.index(what[:-1]), int(what[-1])
+            expected.append(point_segment_distance(a, p[FINGER_JOINTS[f, j - 1]], p[FINGER_JOINTS[f, j]]))
+    np.testing.assert_allclose(pair_distances(p), np.array(expected) / sigma, rtol=1e-12)
