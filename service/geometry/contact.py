@@ -105,32 +105,8 @@ def point_segment_distance(p: ArrayLike, a: ArrayLike, b: ArrayLike) -> FloatArr
     return out
 
 
-def _pair_vectors(p: FloatArray, sel: IntArray) -> tuple[FloatArray, FloatArray]:
-    """Each selected pair's tip minus its closest point on the pair's segment: ``v (..., P, 3)`` (rig units)
-    and the closest point's parameter ``t (..., P)`` in [0, 1] (a tip–tip or tip–anchor pair is a segment of
-    length 0; ``t = 0``)."""
-    points = np.concatenate([p, palm_anchors(p)], axis=-2)  # (..., 30, 3)
-    tip, a, b = points[..., _PAIR_TIP[sel], :], points[..., _PAIR_A[sel], :], points[..., _PAIR_B[sel], :]
-    ab = b - a
-    t = np.sum((tip - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), TOL.normalize_eps**2)
-    t = np.clip(t, 0.0, 1.0)
-    return tip - (a + t[..., None] * ab), t
-
-
-def pair_distances(pos: ArrayLike, sigma: ArrayLike | None = None) -> FloatArray:
-    """The 115 contact distances of :data:`CONTACT_PAIRS`, flat: ``(..., 21, 3)`` → ``(..., 115)``, ÷ σ.
-
-    ``sigma``: hand size in rig units, ``(...)`` or scalar; default the per-frame ``‖p_Middle1 − p_wrist‖``.
-    """
-    p = check_shape(pos, "... 21 3", "pos")
-    s = hand_size(p) if sigma is None else np.broadcast_to(np.asarray(sigma, dtype=np.float64), p.shape[:-2])
-    v, _ = _pair_vectors(p, np.arange(N_CONTACT_PAIRS))
-    out: FloatArray = np.linalg.norm(v, axis=-1) / np.maximum(s, TOL.normalize_eps)[..., None]
-    return out
-
-
 def contact_distances(pos: ArrayLike, sigma: ArrayLike | None = None) -> ContactDistances:
-    """Fingertip contact distances of posed hands, ÷ σ, as matrices (:func:`pair_distances` scattered).
+    """Fingertip contact distances of posed hands, ÷ σ.
 
     Args:
         pos: ``(..., 21, 3) float64`` joint positions in hand order (rig units).
@@ -139,13 +115,45 @@ def contact_distances(pos: ArrayLike, sigma: ArrayLike | None = None) -> Contact
     Returns:
         :class:`ContactDistances` (dimensionless).
     """
-    d = pair_distances(pos, sigma)
-    lead = d.shape[:-1]
-    tt = np.full((*lead, 5, 5), np.inf)
-    tt[..., _TT_I, _TT_J] = tt[..., _TT_J, _TT_I] = d[..., :10]
-    tph = np.full((*lead, 5, 15), np.inf)
-    tph[..., _TP_F, _TP_S] = d[..., 10:70]
-    return ContactDistances(tt, tph, d[..., 70:].reshape((*lead, 5, 9)))
+    p = check_shape(pos, "... 21 3", "pos")
+    s = hand_size(p) if sigma is None else np.broadcast_to(np.asarray(sigma, dtype=np.float64), p.shape[:-2])
+    s = np.maximum(s, TOL.normalize_eps)[..., None, None]
+    tips = p[..., TIPS, :]  # (..., 5, 3)
+    tt = np.linalg.norm(tips[..., :, None, :] - tips[..., None, :, :], axis=-1) / s  # (..., 5, 5)
+    tt = np.where(np.eye(5, dtype=bool), np.inf, tt)
+    seg = point_segment_distance(
+        tips[..., :, None, :], p[..., None, _SEG_A, :], p[..., None, _SEG_B, :]
+    )  # (..., 5, 15)
+    tph = np.where(_OTHER, seg / s, np.inf)
+    anchors = palm_anchors(p)  # (..., 9, 3)
+    tpa = np.linalg.norm(tips[..., :, None, :] - anchors[..., None, :, :], axis=-1) / s  # (..., 5, 9)
+    return ContactDistances(tt, tph, tpa)
+
+
+def pair_distances(pos: ArrayLike, sigma: ArrayLike | None = None) -> FloatArray:
+    """The 115 contact distances of :data:`CONTACT_PAIRS`, flat: ``(..., 21, 3)`` → ``(..., 115)``, ÷ σ."""
+    d = contact_distances(pos, sigma)
+    return np.concatenate(
+        [
+            d.tip_tip[..., _TT_I, _TT_J],
+            d.tip_phalanx[..., _TP_F, _TP_S],
+            d.tip_palm.reshape((*d.tip_palm.shape[:-2], 45)),
+        ],
+        axis=-1,
+    )
+
+
+def _pair_vectors(p: FloatArray, sel: IntArray) -> tuple[FloatArray, FloatArray]:
+    """Each selected pair's tip minus its closest point on the pair's segment: ``v (..., P, 3)`` (rig units)
+    and the closest point's parameter ``t (..., P)`` in [0, 1] (a tip–tip or tip–anchor pair is a segment of
+    length 0; ``t = 0``). The same distances as :func:`contact_distances`, by gathering the selected pairs
+    (that one broadcasts over all of them: faster for all 115 on long clips)."""
+    points = np.concatenate([p, palm_anchors(p)], axis=-2)  # (..., 30, 3)
+    tip, a, b = points[..., _PAIR_TIP[sel], :], points[..., _PAIR_A[sel], :], points[..., _PAIR_B[sel], :]
+    ab = b - a
+    t = np.sum((tip - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), TOL.normalize_eps**2)
+    t = np.clip(t, 0.0, 1.0)
+    return tip - (a + t[..., None] * ab), t
 
 
 def pair_gradients(
