@@ -330,7 +330,8 @@ def real_poses(model: AsrnModel) -> dict[str, dict[str, float]]:
 
 
 def pictures(model: AsrnModel, rigs: list[mdata.Rig], out_dir: Path) -> list[str]:
-    """Source vs targets for the same contact pose (pinch_tight, ok) on three rigs -> PNGs."""
+    """Source vs targets for the same contact pose (pinch_tight, ok) on three rigs -> PNGs: TBS Copy, the
+    network alone, the service's default (network + clamp + contacts) and the IK truth."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -346,14 +347,18 @@ def pictures(model: AsrnModel, rigs: list[mdata.Rig], out_dir: Path) -> list[str
         e = np.repeat(solved[gesture][0][None], 8, axis=0)  # hold the pose for one 8-frame window
         L_src = gtbs.local_from_tbs(motion.euler_to_matrix(e), src.model.R, src.model.M)
         asm = gasm.asm_flat(*gasm.asm(*src.model.fk(L_src), src.model.M)).astype(np.float32)
+        Q_src = gtbs.tbs_from_local(L_src, src.model.R, src.model.M)
+        d_src = gcontact.pair_distances(src.model.fk(L_src)[1])
         panels: list[tuple[str, mdata.Rig, np.ndarray]] = [(f"source: {short(src)}", src, L_src)]
         for i, dst in enumerate(trio[1:], start=1):
             truth = gtbs.local_from_tbs(
                 motion.euler_to_matrix(np.repeat(solved[gesture][i][None], 8, 0)), dst.model.R, dst.model.M
             )
+            L_net, Q_net = asrn_local(model, asm, dst)
             panels += [
                 (f"{short(dst)}: TBS Copy", dst, tbs_copy(L_src, src.model, dst.model)),
-                (f"{short(dst)}: ASRN", dst, asrn_local(model, asm, dst)[0]),
+                (f"{short(dst)}: ASRN (network)", dst, L_net),
+                (f"{short(dst)}: ASRN (service)", dst, constrained(Q_net, dst, Q_src, d_src, contacts=True)),
                 (f"{short(dst)}: IK truth", dst, truth),
             ]
         fig = plt.figure(figsize=(3.2 * len(panels), 4.0))
