@@ -215,6 +215,11 @@ class Scores(BaseModel):
     s_palm: float = Field(description="S_palm between source and result (paper §6)")
     s_finger: float = Field(description="S_finger between source and result (paper §6)")
     s_finger_offdiag: float = Field(description="S_finger over finger pairs only")
+    s_finger_middle: float = Field(description="s_finger_offdiag over the rows of the middle finger's joints")
+    s_finger_ring: float = Field(description="the same for the ring finger")
+    s_finger_pinky: float = Field(description="the same for the pinky")
+    s_finger_index: float = Field(description="the same for the index finger")
+    s_finger_thumb: float = Field(description="the same for the thumb")
     contact_precision: float
     contact_recall: float
 

@@ -31,7 +31,7 @@ from service.geometry.baselines import copy_retarget
 from service.geometry.canonical import CANONICAL_MIRROR, canonical_frame
 from service.geometry.contact import contact_scores, pair_distances
 from service.geometry.conventions import TOL
-from service.geometry.hand import HandModel
+from service.geometry.hand import FINGERS, HandModel
 from service.geometry.mirror import mirror_asm_flat, mirror_tbs
 from service.geometry.quat import sixd_to_matrix
 from service.geometry.refine import ContactRefinement, constrain_tbs
@@ -213,7 +213,8 @@ def _cosines(a: Array, b: Array) -> Array:
 
 
 def _scores(src: HandModel, feat_a: _Features, dst: HandModel, L_dst: Array) -> dict[str, float]:
-    """S_palm, S_finger (both forms) and contact precision/recall (§7.1) of the result against the source;
+    """S_palm, S_finger (both forms, and per finger) and contact precision/recall (§7.1) of the result against
+    the source;
     the same values as :func:`service.geometry.metrics.s_finger` / ``s_palm`` on the two ASMs."""
     flat_a = feat_a.flat if src.side == dst.side else mirror_asm_flat(feat_a.flat)
     feat_b = _Features.of(dst, L_dst)
@@ -223,10 +224,14 @@ def _scores(src: HandModel, feat_a: _Features, dst: HandModel, L_dst: Array) -> 
     total = float(np.sum(c_f))
     diagonal = float(np.einsum("tkk->", c_f))
     precision, recall = contact_scores(feat_a.pos, feat_b.pos)
+    # per finger: the off-diagonal mean over the rows k of its 4 joints (its relations to every other joint)
+    rows = np.einsum("tkm->k", c_f) - np.einsum("tkk->k", c_f)  # (20,)
+    by_finger = rows.reshape(5, 4).sum(axis=1) / (frames * 4 * 19)
     return {
         "s_palm": float(np.mean(c_p)),
         "s_finger": total / c_f.size,
         "s_finger_offdiag": (total - diagonal) / (frames * 380),
+        **{f"s_finger_{name}": float(v) for name, v in zip(FINGERS, by_finger, strict=True)},
         "contact_precision": precision,
         "contact_recall": recall,
     }

@@ -10,6 +10,7 @@ import struct
 from pathlib import Path
 
 import httpx
+import numpy as np
 import pytest
 from api_support import api_settings, assert_problem, build_tiny_model, client_for
 from fastapi import FastAPI
@@ -71,13 +72,18 @@ async def test_retarget_json_and_glb(alice: httpx.AsyncClient, mode: str) -> Non
         len(track) == 6 and all(len(p) == 3 for p in track) for track in result["translations"].values()
     )
     assert set(result["scores"]) == {"left"}
-    assert set(result["scores"]["left"]) == {
+    fingers = ("middle", "ring", "pinky", "index", "thumb")
+    scores = result["scores"]["left"]
+    assert set(scores) == {
         "s_palm",
         "s_finger",
         "s_finger_offdiag",
+        *(f"s_finger_{f}" for f in fingers),
         "contact_precision",
         "contact_recall",
     }
+    # every finger's rows hold 4 × 19 of the 380 off-diagonal pairs: their mean is the whole
+    assert np.mean([scores[f"s_finger_{f}"] for f in fingers]) == pytest.approx(scores["s_finger_offdiag"])
 
     glb = await alice.post("/v1/retarget", json=body, headers={"Accept": "model/gltf-binary"})
     assert glb.status_code == 200, glb.text

@@ -154,6 +154,12 @@ class Scores(_Response):
     s_palm: float
     s_finger: float
     s_finger_offdiag: float
+    #: per finger: the off-diagonal S_finger over that finger's joints (None from an older service)
+    s_finger_middle: float | None = None
+    s_finger_ring: float | None = None
+    s_finger_pinky: float | None = None
+    s_finger_index: float | None = None
+    s_finger_thumb: float | None = None
     contact_precision: float
     contact_recall: float
 

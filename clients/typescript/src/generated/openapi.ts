@@ -541,10 +541,35 @@ export type components = {
              */
             s_finger: number;
             /**
+             * S Finger Index
+             * @description the same for the index finger
+             */
+            s_finger_index: number;
+            /**
+             * S Finger Middle
+             * @description s_finger_offdiag over the rows of the middle finger's joints
+             */
+            s_finger_middle: number;
+            /**
              * S Finger Offdiag
              * @description S_finger over finger pairs only
              */
             s_finger_offdiag: number;
+            /**
+             * S Finger Pinky
+             * @description the same for the pinky
+             */
+            s_finger_pinky: number;
+            /**
+             * S Finger Ring
+             * @description the same for the ring finger
+             */
+            s_finger_ring: number;
+            /**
+             * S Finger Thumb
+             * @description the same for the thumb
+             */
+            s_finger_thumb: number;
             /**
              * S Palm
              * @description S_palm between source and result (paper §6)
