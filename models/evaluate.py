@@ -29,6 +29,7 @@ import argparse
 import json
 import os
 import time
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -176,6 +177,41 @@ def build_motions(
     return per_rig, on_rig
 
 
+Clip = tuple[mdata.Rig, mdata.Rig, str, np.ndarray, np.ndarray, np.ndarray | None]
+
+
+def clips(
+    rigs: list[mdata.Rig],
+    per_rig: list[list[tuple[str, np.ndarray, int]]],
+    on_rig: list[list[np.ndarray]],
+    targets: dict[int, list[int]],
+) -> Iterator[Clip]:
+    """Every (source clip, target rig) of the protocol: ``(src, dst, kind, L5 (T, 21, 3, 3) at 5 fps,
+    asm30 (T30, 1740) float32 at 30 fps, IK truth L_B at 5 fps or None)``."""
+    step = motion.FPS // 5
+    for a, dsts in targets.items():
+        src = rigs[a]
+        for kind, euler30, plan in per_rig[a]:
+            L30 = gtbs.local_from_tbs(motion.euler_to_matrix(euler30), src.model.R, src.model.M)
+            asm30 = gasm.asm_flat(*gasm.asm(*src.model.fk(L30), src.model.M)).astype(np.float32)
+            for b in dsts:
+                dst = rigs[b]
+                truth = None
+                if plan >= 0:
+                    tQ = motion.euler_to_matrix(on_rig[plan][b][::step])
+                    truth = gtbs.local_from_tbs(tQ, dst.model.R, dst.model.M)
+                yield src, dst, kind, L30[::step], asm30, truth
+
+
+def procedural_targets(cfg: EvalConfig, n: int) -> dict[int, list[int]]:
+    """Each of the ``n`` procedural rigs → ``cfg.targets_per_source`` other ones (seeded by ``cfg.seed``)."""
+    rng = np.random.default_rng(cfg.seed + 1)
+    k = cfg.targets_per_source
+    return {
+        a: [int(b) for b in rng.choice([b for b in range(n) if b != a], k, replace=False)] for a in range(n)
+    }
+
+
 def run_pairs(
     model: AsrnModel,
     rigs: list[mdata.Rig],
@@ -186,34 +222,21 @@ def run_pairs(
     """Retarget every source clip of rig a onto each rig in targets[a] with every method; pooled metrics."""
     accs = {m: Accumulator() for m in METHODS}
     step = motion.FPS // 5
-    for a, dsts in targets.items():
-        src = rigs[a]
-        for kind, euler30, plan in per_rig[a]:
-            L30 = gtbs.local_from_tbs(
-                motion.euler_to_matrix(euler30), src.model.R, src.model.M
-            )  # (T, 21, 3, 3)
-            L5 = L30[::step]
-            Q_src = gtbs.tbs_from_local(L5, src.model.R, src.model.M)
-            d_src = gcontact.pair_distances(src.model.fk(L5)[1])
-            asm30 = gasm.asm_flat(*gasm.asm(*src.model.fk(L30), src.model.M)).astype(np.float32)
-            for b in dsts:
-                dst = rigs[b]
-                truth = None
-                if plan >= 0:
-                    tQ = motion.euler_to_matrix(on_rig[plan][b][::step])
-                    truth = gtbs.local_from_tbs(tQ, dst.model.R, dst.model.M)
-                L_asrn, Q_asrn = asrn_local(model, asm30[::step], dst)
-                outs = {
-                    "Copy": copy_retarget(L5),
-                    "TBS Copy": tbs_copy(L5, src.model, dst.model),
-                    "TBS Copy + contacts": constrained(Q_src, dst, Q_src, d_src, contacts=True),
-                    "ASRN": L_asrn,
-                    "ASRN (30 fps input)": asrn_local(model, asm30, dst)[0][::step],
-                    "ASRN + limit clamp": constrained(Q_asrn, dst, Q_src, d_src, contacts=False),
-                    "ASRN + clamp + contacts": constrained(Q_asrn, dst, Q_src, d_src, contacts=True),
-                }
-                for m, L_dst in outs.items():
-                    score(accs[m], src, dst, L5, L_dst, kind, truth)
+    for src, dst, kind, L5, asm30, truth in clips(rigs, per_rig, on_rig, targets):
+        Q_src = gtbs.tbs_from_local(L5, src.model.R, src.model.M)
+        d_src = gcontact.pair_distances(src.model.fk(L5)[1])
+        L_asrn, Q_asrn = asrn_local(model, asm30[::step], dst)
+        outs = {
+            "Copy": copy_retarget(L5),
+            "TBS Copy": tbs_copy(L5, src.model, dst.model),
+            "TBS Copy + contacts": constrained(Q_src, dst, Q_src, d_src, contacts=True),
+            "ASRN": L_asrn,
+            "ASRN (30 fps input)": asrn_local(model, asm30, dst)[0][::step],
+            "ASRN + limit clamp": constrained(Q_asrn, dst, Q_src, d_src, contacts=False),
+            "ASRN + clamp + contacts": constrained(Q_asrn, dst, Q_src, d_src, contacts=True),
+        }
+        for m, L_dst in outs.items():
+            score(accs[m], src, dst, L5, L_dst, kind, truth)
     return {m: accs[m].result() for m in METHODS}
 
 
@@ -223,14 +246,8 @@ def evaluate(cfg: EvalConfig, threads: int = 2) -> dict[str, Any]:
     real = mdata.real_rigs(mdata.REAL_TEST) if cfg.real_rigs and cfg.split == "test" else []
     rigs = proc + real
     per_rig, on_rig = build_motions(cfg, rigs)
-    rng = np.random.default_rng(cfg.seed + 1)
     n = len(proc)
-    proc_targets = {
-        a: [
-            int(b) for b in rng.choice([b for b in range(n) if b != a], cfg.targets_per_source, replace=False)
-        ]
-        for a in range(n)
-    }
+    proc_targets = procedural_targets(cfg, n)
     tables = {"procedural": run_pairs(model, rigs, per_rig, on_rig, proc_targets)}
     real_targets: dict[int, list[int]] = {}
     if real:

@@ -411,39 +411,19 @@ def s_finger_val(paths: dict[str, Path], threads: int = 2, cfg: Any = None) -> d
     from models import data as mdata
     from models import evaluate as ev
     from models import motion
-    from service.geometry import asm as gasm
-    from service.geometry import tbs as gtbs
     from service.inference.model import AsrnModel
 
     cfg = cfg or ev.EvalConfig(split="val", seed=ev.EvalConfig.seed + 100, real_rigs=False)  # as main()
     rigs = mdata.procedural_rigs(cfg.split, cfg.n_test_rigs)
     per_rig, on_rig = ev.build_motions(cfg, rigs)
-    rng = np.random.default_rng(cfg.seed + 1)
-    n = len(rigs)
-    targets = {
-        a: [
-            int(b) for b in rng.choice([b for b in range(n) if b != a], cfg.targets_per_source, replace=False)
-        ]
-        for a in range(n)
-    }
+    targets = ev.procedural_targets(cfg, len(rigs))
     models = {name: AsrnModel(path, intra_op_threads=threads) for name, path in paths.items()}
     accs = {name: ev.Accumulator() for name in models}
     step = motion.FPS // 5
-    for a, dsts in targets.items():
-        src = rigs[a]
-        for kind, euler30, plan in per_rig[a]:
-            L30 = gtbs.local_from_tbs(motion.euler_to_matrix(euler30), src.model.R, src.model.M)
-            L5 = L30[::step]
-            asm30 = gasm.asm_flat(*gasm.asm(*src.model.fk(L30), src.model.M)).astype(np.float32)
-            for b in dsts:
-                dst = rigs[b]
-                truth = None
-                if plan >= 0:
-                    tQ = motion.euler_to_matrix(on_rig[plan][b][::step])
-                    truth = gtbs.local_from_tbs(tQ, dst.model.R, dst.model.M)
-                for name, model in models.items():
-                    L_asrn, _ = ev.asrn_local(model, asm30[::step], dst)
-                    ev.score(accs[name], src, dst, L5, L_asrn, kind, truth)
+    for src, dst, kind, L5, asm30, truth in ev.clips(rigs, per_rig, on_rig, targets):
+        for name, model in models.items():
+            L_asrn, _ = ev.asrn_local(model, asm30[::step], dst)
+            ev.score(accs[name], src, dst, L5, L_asrn, kind, truth)
     keys = ("s_finger_offdiag", "s_finger_code", "s_palm", "contact_f1", "violation_rate")
     return {name: {k: acc.result()[k] for k in keys} for name, acc in accs.items()}
 
