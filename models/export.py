@@ -46,11 +46,12 @@ def git_sha() -> str:
         return "unknown"
 
 
-def export_onnx(model: TBSRecon, path: Path) -> None:
+def export_onnx(model: torch.nn.Module, path: Path, c_in: int = 1740, c_static: int = 243) -> None:
+    """``model`` (inputs ``asm (B, c_in, T)``, ``static (B, c_static)``; output ``rot6d``) → ONNX at ``path``,
+    opset :data:`OPSET`, dynamic B and T (§5.4)."""
     model = model.eval()
-    cfg = model.cfg
-    asm = torch.randn(2, cfg.c_in, 8)
-    static = torch.randn(2, cfg.c_static)
+    asm = torch.randn(2, c_in, 8)
+    static = torch.randn(2, c_static)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice
         torch.onnx.export(
@@ -99,7 +100,7 @@ def export(
     out_dir.mkdir(parents=True, exist_ok=True)
     onnx_path = out_dir / "asrn.onnx"
     model = model.eval()
-    export_onnx(model, onnx_path)
+    export_onnx(model, onnx_path, model.cfg.c_in, model.cfg.c_static)
 
     parity: dict[str, float] = {}
     ref: dict[str, np.ndarray] = {}

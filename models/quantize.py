@@ -60,6 +60,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from models.export import export_onnx
 from models.net import NetConfig, ResBlock, StaticEncoder, TBSRecon
 from service.inference.model import file_sha256
 
@@ -155,20 +156,7 @@ def net_from_onnx(path: Path) -> TBSRecon:
 
 
 def export_time_major(src: Path, dst: Path) -> None:
-    tm = TimeMajorASRN(net_from_onnx(src)).eval()
-    asm, static = torch.randn(2, 1740, 8), torch.randn(2, 243)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        torch.onnx.export(
-            tm,
-            (asm, static),
-            str(dst),
-            input_names=["asm", "static"],
-            output_names=["rot6d"],
-            opset_version=17,
-            dynamic_axes={"asm": {0: "B", 2: "T"}, "static": {0: "B"}, "rot6d": {0: "B", 2: "T"}},
-            dynamo=False,
-        )
+    export_onnx(TimeMajorASRN(net_from_onnx(src)), dst)
     proto = onnx.load(str(dst))  # the exporter leaves the transposed output's channel dim symbolic
     proto.graph.output[0].type.tensor_type.shape.dim[1].dim_value = 90
     onnx.save(proto, str(dst))
