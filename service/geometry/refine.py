@@ -18,7 +18,8 @@ the frames where such a pair exists and solves, per frame, by damped Gauss–New
 * the corrections are then smoothed over time (:func:`smooth_corrections`, 0.05 s), across frames of the
   same motion only: solved frame by frame, a contact that starts would make the fingers pop.
 
-Frames without near pairs are returned unchanged; the cost is a few FK passes of the frames that have one.
+Frames without near pairs are returned unchanged; the frames that have one cost up to ``iterations`` damped
+Gauss–Newton steps (each an FK pass and the involved pair distances; docs/performance.md has the figures).
 """
 
 from __future__ import annotations
