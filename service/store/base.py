@@ -8,6 +8,8 @@ API calls them from a thread (never on the event loop).
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol, cast
@@ -15,6 +17,24 @@ from typing import Any, Literal, Protocol, cast
 import orjson
 
 JobStatus = Literal["queued", "running", "succeeded", "failed"]
+
+
+def tenant_rig_id(secret: bytes, tenant: str, content: bytes) -> str:
+    """The rig id both backends give ``content`` for ``tenant``: an HMAC keyed by the store's secret, so ids
+    are unguessable and never collide across tenants."""
+    message = tenant.encode() + b"\x00" + hashlib.sha256(content).digest()
+    return hmac.new(secret, message, hashlib.sha256).hexdigest()
+
+
+def record_etag(name: str, record: dict[str, Any]) -> str:
+    """The strong entity tag of a rig's name and record (changes whenever either does)."""
+    digest = hashlib.sha256(orjson.dumps({"name": name, "record": record}, option=orjson.OPT_SORT_KEYS))
+    return f'"{digest.hexdigest()[:32]}"'
+
+
+def request_digest(request: dict[str, Any]) -> str:
+    """The digest an ``Idempotency-Key`` is bound to: the job request, keys sorted."""
+    return hashlib.sha256(orjson.dumps(request, option=orjson.OPT_SORT_KEYS)).hexdigest()
 
 
 @dataclass(frozen=True)

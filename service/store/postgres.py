@@ -24,7 +24,6 @@ Same behaviour as :class:`service.store.sqlite.SQLiteStore`, shared by every rep
 from __future__ import annotations
 
 import hashlib
-import hmac
 import logging
 import secrets
 import threading
@@ -39,9 +38,8 @@ import psycopg
 from psycopg_pool import ConnectionPool
 
 from service.errors import IdempotencyKeyReused, StoreUnavailable
-from service.store.base import JobRow, RigRow
+from service.store.base import JobRow, RigRow, record_etag, request_digest, tenant_rig_id
 from service.store.pg_migrate import latest_version, migrate
-from service.store.sqlite import record_etag
 
 log = logging.getLogger("s2h.store")
 
@@ -63,10 +61,6 @@ def _dumps(value: dict[str, Any]) -> str:
 
 def _ts(value: datetime) -> str:
     return value.astimezone(UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
-
-
-def request_digest(request: dict[str, Any]) -> str:
-    return hashlib.sha256(orjson.dumps(request, option=orjson.OPT_SORT_KEYS)).hexdigest()
 
 
 class PostgresStore:
@@ -165,8 +159,7 @@ class PostgresStore:
 
     # -- rigs -------------------------------------------------------------------------------------------
     def rig_id(self, tenant: str, content: bytes) -> str:
-        message = tenant.encode() + b"\x00" + hashlib.sha256(content).digest()
-        return hmac.new(self._secret, message, hashlib.sha256).hexdigest()
+        return tenant_rig_id(self._secret, tenant, content)
 
     def put_rig(
         self,

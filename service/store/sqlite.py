@@ -13,7 +13,6 @@ cannot compute or guess it. ``content_sha256`` is stored alongside for clients t
 from __future__ import annotations
 
 import hashlib
-import hmac
 import secrets
 import sqlite3
 import threading
@@ -27,7 +26,7 @@ from typing import Any, Literal, TypeVar
 import orjson
 
 from service.errors import IdempotencyKeyReused, StoreUnavailable
-from service.store.base import JobRow, RigRow
+from service.store.base import JobRow, RigRow, record_etag, request_digest, tenant_rig_id
 
 T = TypeVar("T")
 
@@ -81,11 +80,6 @@ _JOB_COLUMNS = "tenant, id, status, created_at, updated_at, request, error, fram
 
 def _now() -> str:
     return datetime.now(UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
-
-
-def record_etag(name: str, record: dict[str, Any]) -> str:
-    digest = hashlib.sha256(orjson.dumps({"name": name, "record": record}, option=orjson.OPT_SORT_KEYS))
-    return f'"{digest.hexdigest()[:32]}"'
 
 
 class SQLiteStore:
@@ -155,8 +149,7 @@ class SQLiteStore:
 
     # -- rigs -------------------------------------------------------------------------------------------
     def rig_id(self, tenant: str, content: bytes) -> str:
-        message = tenant.encode() + b"\x00" + hashlib.sha256(content).digest()
-        return hmac.new(self._secret, message, hashlib.sha256).hexdigest()
+        return tenant_rig_id(self._secret, tenant, content)
 
     def put_rig(
         self,
@@ -254,7 +247,7 @@ class SQLiteStore:
         max_active: int,
         idempotency_key: str | None = None,
     ) -> JobRow | None:
-        digest = hashlib.sha256(orjson.dumps(request, option=orjson.OPT_SORT_KEYS)).hexdigest()
+        digest = request_digest(request)
 
         def create(db: sqlite3.Connection) -> JobRow | None:
             if idempotency_key is not None:
