@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -16,6 +15,7 @@ from pathlib import Path
 import httpx
 
 from service.store import SQLiteStore
+from tests.servers import free_port, service_env, spawn_service, wait_ready
 
 REPO = Path(__file__).resolve().parents[2]
 FBX = REPO.parent / "shared" / "fixtures" / "rigs" / "rocketbox-male-adult-01" / "Male_Adult_01.fbx"
@@ -23,43 +23,17 @@ KEY = "uvicorn-secret-key"
 AUTH = {"Authorization": f"Bearer {KEY}"}
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @contextmanager
 def server(data_dir: Path, model: Path, log_path: Path) -> Iterator[tuple[str, subprocess.Popen[bytes]]]:
-    port = _free_port()
-    env = {
-        **{k: v for k, v in os.environ.items() if not k.startswith("S2H_")},
-        "S2H_DATA_DIR": str(data_dir),
-        "S2H_MODEL": str(model),
-        "S2H_WORKERS": "1",
-        "S2H_API_KEYS": f"alice:{KEY}",
-    }
+    port = free_port()
+    env = service_env(
+        S2H_DATA_DIR=str(data_dir), S2H_MODEL=str(model), S2H_WORKERS="1", S2H_API_KEYS=f"alice:{KEY}"
+    )
     with log_path.open("ab") as log:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "service", "serve", "--port", str(port)],
-            cwd=REPO,
-            env=env,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
+        proc = spawn_service(port, env, log, start_new_session=True)
     base = f"http://127.0.0.1:{port}"
     try:
-        deadline = time.monotonic() + 120
-        while True:
-            try:
-                if httpx.get(f"{base}/readyz", timeout=2).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            assert proc.poll() is None, log_path.read_text()
-            assert time.monotonic() < deadline, "server not ready in time"
-            time.sleep(0.3)
+        wait_ready(base, proc, log_path.read_text, poll_s=0.3)
         yield base, proc
     finally:
         if proc.poll() is None:
@@ -134,12 +108,10 @@ def test_sigkill_during_registration_leaves_rigs_whole(tmp_path: Path, tiny_mode
 
 
 def test_open_mode_refuses_a_public_bind(tmp_path: Path) -> None:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("S2H_")}
-    env["S2H_DATA_DIR"] = str(tmp_path)
     done = subprocess.run(
-        [sys.executable, "-m", "service", "serve", "--host", "0.0.0.0", "--port", str(_free_port())],
+        [sys.executable, "-m", "service", "serve", "--host", "0.0.0.0", "--port", str(free_port())],
         cwd=REPO,
-        env=env,
+        env=service_env(S2H_DATA_DIR=str(tmp_path)),
         capture_output=True,
         text=True,
         timeout=60,

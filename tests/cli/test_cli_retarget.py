@@ -6,19 +6,17 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
-import httpx
 import pytest
 
 from service.rigs.readers import read_rig
 from tests.api.api_support import build_tiny_model
 from tests.conftest import FIXTURES, REPO
+from tests.servers import free_port, service_env, spawn_service, wait_ready
 
 HAND_L = FIXTURES / "rigs/godot-xr-hand/hand_l.gltf"
 LOPOLY_L = FIXTURES / "rigs/ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Left.assimp.glb"
@@ -185,18 +183,11 @@ def test_asrn_without_a_model_is_exit_3(tmp_path: Path, motion_file: Path) -> No
 
 
 # -- remote ------------------------------------------------------------------------------------------------
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> Iterator[str]:
     """A real uvicorn (``python -m service serve``) with API keys and a 2-frame synchronous limit."""
-    port = _free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("S2H_")}
-    env.update(
+    port = free_port()
+    env = service_env(
         S2H_DATA_DIR=str(tmp_path_factory.mktemp("data")),
         S2H_MODEL=str(tiny_model),
         S2H_WORKERS="1",
@@ -205,25 +196,10 @@ def server(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> Iterat
     )
     log = tmp_path_factory.mktemp("log") / "serve.log"
     with log.open("wb") as sink:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "service", "serve", "--port", str(port)],
-            cwd=REPO,
-            env=env,
-            stdout=sink,
-            stderr=subprocess.STDOUT,
-        )
+        proc = spawn_service(port, env, sink)
         url = f"http://127.0.0.1:{port}"
         try:
-            deadline = time.monotonic() + 120
-            while True:
-                assert proc.poll() is None, log.read_text()
-                try:
-                    if httpx.get(f"{url}/readyz", timeout=2).json()["checks"]["pool"]:
-                        break
-                except (httpx.HTTPError, ValueError, KeyError):
-                    pass
-                assert time.monotonic() < deadline, log.read_text()
-                time.sleep(0.3)
+            wait_ready(url, proc, log.read_text, ready=lambda r: bool(r.json()["checks"]["pool"]), poll_s=0.3)
             yield url
         finally:
             proc.terminate()
@@ -267,7 +243,7 @@ def test_remote_errors(server: str, tmp_path: Path, motion_file: Path) -> None:
     r = s2h(HAND_L, LOPOLY_L, "--motion", motion_file, "-o", tmp_path / "x.json", "--server", server)
     assert r.returncode == 1 and "Unauthorized" in r.stderr, r.stderr
     r = s2h(HAND_L, LOPOLY_L, "--motion", motion_file, "-o", tmp_path / "x.json",
-            "--server", f"http://127.0.0.1:{_free_port()}", "--api-key", KEY)  # fmt: skip
+            "--server", f"http://127.0.0.1:{free_port()}", "--api-key", KEY)  # fmt: skip
     assert r.returncode == 3 and "cannot reach" in r.stderr, r.stderr
     assert not (tmp_path / "x.json").exists()
 

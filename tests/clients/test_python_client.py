@@ -9,11 +9,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import socket
 import subprocess
-import sys
-import time
 import warnings
 from collections.abc import AsyncIterator, Iterator
 from pathlib import Path
@@ -46,6 +42,7 @@ from service.main import create_app
 from service.settings import Settings
 from tests.api.api_support import build_tiny_model
 from tests.conftest import FIXTURES, REPO
+from tests.servers import free_port, service_env, spawn_service, wait_ready
 
 with warnings.catch_warnings():  # starlette asks for httpx2; with httpx it is still an httpx.Client
     warnings.simplefilter("ignore", StarletteDeprecationWarning)
@@ -406,41 +403,24 @@ async def test_async_client_end_to_end(async_alice: AsyncS2HClient) -> None:
 
 
 # -- a real server on loopback -----------------------------------------------------------------------------
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> Iterator[str]:
     """``python -m service serve`` on a free loopback port; yields its base URL."""
     tmp = tmp_path_factory.mktemp("server")
-    port = _free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("S2H_")}
-    env |= {"S2H_DATA_DIR": str(tmp / "data"), "S2H_MODEL": str(tiny_model), "S2H_WORKERS": "1"}
-    env["S2H_API_KEYS"] = API_KEYS
-    log = (tmp / "server.log").open("w+")
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "service", "serve", "--port", str(port)],
-        cwd=REPO,
-        env=env,
-        stdout=log,
-        stderr=subprocess.STDOUT,
+    port = free_port()
+    env = service_env(
+        S2H_DATA_DIR=str(tmp / "data"), S2H_MODEL=str(tiny_model), S2H_WORKERS="1", S2H_API_KEYS=API_KEYS
     )
+    log = (tmp / "server.log").open("w+")
+    proc = spawn_service(port, env, log)
     base = f"http://127.0.0.1:{port}"
+
+    def log_text() -> str:
+        log.seek(0)
+        return log.read()
+
     try:
-        deadline = time.monotonic() + 120
-        while True:
-            try:
-                if httpx.get(f"{base}/healthz", timeout=2).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if proc.poll() is not None or time.monotonic() > deadline:
-                log.seek(0)
-                pytest.fail(f"the server did not come up:\n{log.read()[-3000:]}")
-            time.sleep(0.2)
+        wait_ready(base, proc, log_text, path="/healthz")
         yield base
     finally:
         proc.terminate()

@@ -7,11 +7,8 @@ import os
 import re
 import resource
 import signal
-import socket
 import sqlite3
 import subprocess
-import sys
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +17,8 @@ from typing import Any
 import httpx
 import orjson
 from fastapi import FastAPI
+
+from tests.servers import free_port, service_env, spawn_service, wait_ready
 
 REPO = Path(__file__).resolve().parents[2]
 RIGS = REPO.parent / "shared" / "fixtures" / "rigs"
@@ -120,12 +119,6 @@ def async_http_client(base: str, tenant: str | None = "alice", **kwargs: Any) ->
     )
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 class Server:
     """``python -m service serve`` on loopback (one uvicorn process + its worker pool)."""
 
@@ -141,15 +134,12 @@ class Server:
         self.port = free_port()
         self.base = f"http://127.0.0.1:{self.port}"
         self.log_path = log_path
-        environ = {k: v for k, v in os.environ.items() if not k.startswith("S2H_")}
-        environ.update(
-            {
-                "S2H_DATA_DIR": str(data_dir),
-                "S2H_MODEL": str(model),
-                "S2H_WORKERS": "1",
-                "S2H_API_KEYS": API_KEYS,
-                **(env or {}),
-            }
+        environ = service_env(
+            S2H_DATA_DIR=str(data_dir),
+            S2H_MODEL=str(model),
+            S2H_WORKERS="1",
+            S2H_API_KEYS=API_KEYS,
+            **(env or {}),
         )
         preexec: Callable[[], None] | None = None
         if fsize_limit is not None:
@@ -158,26 +148,11 @@ class Server:
                 resource.setrlimit(resource.RLIMIT_FSIZE, (fsize_limit, fsize_limit))
 
         self._log = log_path.open("ab")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "service", "serve", "--port", str(self.port)],
-            cwd=REPO,
-            env=environ,
-            stdout=self._log if fsize_limit is None else subprocess.DEVNULL,
-            stderr=subprocess.STDOUT if fsize_limit is None else subprocess.DEVNULL,
-            preexec_fn=preexec,
-        )
+        out = self._log if fsize_limit is None else subprocess.DEVNULL
+        self.proc = spawn_service(self.port, environ, out, preexec_fn=preexec)
 
     def wait_ready(self, timeout_s: float = 120) -> None:
-        deadline = time.monotonic() + timeout_s
-        while True:
-            try:
-                if httpx.get(f"{self.base}/readyz", timeout=2).status_code == 200:
-                    return
-            except httpx.TransportError:
-                pass
-            assert self.proc.poll() is None, f"server exited early: {self.log_text()[-2000:]}"
-            assert time.monotonic() < deadline, "server not ready in time"
-            time.sleep(0.2)
+        wait_ready(self.base, self.proc, self.log_text, timeout_s=timeout_s)
 
     def kill(self) -> None:
         """SIGKILL the server process and whatever workers it had (no clean shutdown anywhere)."""

@@ -9,13 +9,14 @@ from __future__ import annotations
 import glob
 import os
 import shutil
-import socket
 import subprocess
 import tempfile
 import time
 from pathlib import Path
 
 import psycopg
+
+from tests.servers import free_port
 
 
 def pg_bindir() -> Path | None:
@@ -28,12 +29,6 @@ def pg_bindir() -> Path | None:
         if (path.parent / "initdb").exists():
             return path.parent
     return None
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class Cluster:

@@ -6,14 +6,13 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import httpx
 
-from tests.scaling.pgcluster import free_port
+from tests.servers import free_port, service_env, spawn_service, wait_ready
 
 REPO = Path(__file__).resolve().parents[2]
 FIXTURES = REPO.parent / "shared" / "fixtures"
@@ -46,40 +45,24 @@ class Replica:
         return httpx.Client(base_url=self.base, headers=AUTH, timeout=timeout)
 
     def start(self, *, wait: bool = True) -> Replica:
-        env = {
-            **{k: v for k, v in os.environ.items() if not k.startswith("S2H_")},
-            "S2H_DATABASE_URL": self.database_url,
-            "S2H_DATA_DIR": str(self.workdir / f"{self.name}-data"),
-            "S2H_MODEL": str(self.model),
-            "S2H_WORKERS": str(self.workers),
-            "S2H_API_KEYS": f"alice:{KEY}",
-            "S2H_JOB_LEASE_S": str(self.lease_s),
-            "S2H_MAX_UPLOAD_MB": "64",
-        }
+        env = service_env(
+            S2H_DATABASE_URL=self.database_url,
+            S2H_DATA_DIR=str(self.workdir / f"{self.name}-data"),
+            S2H_MODEL=str(self.model),
+            S2H_WORKERS=str(self.workers),
+            S2H_API_KEYS=f"alice:{KEY}",
+            S2H_JOB_LEASE_S=str(self.lease_s),
+            S2H_MAX_UPLOAD_MB="64",
+        )
         with self.log.open("ab") as log:
-            self.proc = subprocess.Popen(
-                [sys.executable, "-m", "service", "serve", "--port", str(self.port)],
-                cwd=REPO,
-                env=env,
-                stdout=log,
-                stderr=subprocess.STDOUT,
-                start_new_session=True,
-            )
+            self.proc = spawn_service(self.port, env, log, start_new_session=True)
         if wait:
             self.wait_ready()
         return self
 
     def wait_ready(self, timeout_s: float = 120) -> None:
-        deadline = time.monotonic() + timeout_s
-        while True:
-            try:
-                if httpx.get(f"{self.base}/readyz", timeout=2).status_code == 200:
-                    return
-            except httpx.TransportError:
-                pass
-            assert self.proc is not None and self.proc.poll() is None, self.log.read_text()
-            assert time.monotonic() < deadline, f"{self.name} not ready in time"
-            time.sleep(0.2)
+        assert self.proc is not None
+        wait_ready(self.base, self.proc, self.log.read_text, timeout_s=timeout_s)
 
     def worker_pids(self) -> list[int]:
         """The pool's spawned worker processes (children running multiprocessing's spawn_main)."""
