@@ -34,6 +34,7 @@ __all__ = [
     "ContactDistances",
     "contact_distances",
     "contact_scores",
+    "contact_scores_of",
     "contact_set",
     "pair_distances",
     "pair_gradients",
@@ -222,10 +223,18 @@ def contact_scores(
     Returns:
         ``(precision, recall)`` in [0, 1].
     """
-    s = contact_set(src_pos, threshold)
-    d = contact_set(dst_pos, threshold)
-    if s.shape != d.shape:
+    if np.shape(src_pos) != np.shape(dst_pos):
         raise ShapeError("dst_pos", "the same leading shape as src_pos", np.shape(dst_pos))
+    return contact_scores_of(pair_distances(src_pos), pair_distances(dst_pos), threshold)
+
+
+def contact_scores_of(
+    src_distances: ArrayLike, dst_distances: ArrayLike, threshold: float = CONTACT_THRESHOLD
+) -> tuple[float, float]:
+    """:func:`contact_scores` from the two motions' :func:`pair_distances` (``(..., 115)`` each, σ units), for
+    callers that have them already."""
+    s = np.asarray(src_distances) < threshold
+    d = np.asarray(dst_distances) < threshold
     tp = int(np.count_nonzero(s & d))
     n_s, n_d = int(np.count_nonzero(s)), int(np.count_nonzero(d))
     precision = tp / n_d if n_d else 1.0

@@ -21,6 +21,7 @@ import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import TYPE_CHECKING, Literal, Protocol, TypeVar
 
 import numpy as np
@@ -29,7 +30,7 @@ from numpy.typing import NDArray
 from service.geometry.asm import asm_features
 from service.geometry.baselines import copy_retarget
 from service.geometry.canonical import CANONICAL_MIRROR, canonical_frame
-from service.geometry.contact import contact_scores, pair_distances
+from service.geometry.contact import contact_scores_of, pair_distances
 from service.geometry.conventions import TOL
 from service.geometry.hand import FINGERS, HandModel
 from service.geometry.mirror import mirror_asm_flat, mirror_tbs
@@ -136,6 +137,11 @@ class _Features:
     pos: Array  # (T, 21, 3) hand FK positions (wrist-relative, rig units)
     flat: Array  # (T, 1740) flat ASM (§5.1) of this hand, unmirrored
 
+    @cached_property
+    def contacts(self) -> Array:
+        """(T, 115) contact distances (σ units), for the contact refinement and the scores."""
+        return pair_distances(self.pos)
+
     @classmethod
     def of(cls, model: HandModel, L: Array) -> _Features:
         g, p = model.fk(L)
@@ -188,7 +194,7 @@ def _asrn(
             q,
             dst.model,
             q_src,
-            pair_distances(feat.pos, src.model.sigma),
+            feat.contacts,
             fps=fps,
             clamp=clamp,
             contacts=ContactRefinement() if contacts else None,
@@ -223,7 +229,7 @@ def _scores(src: HandModel, feat_a: _Features, dst: HandModel, L_dst: Array) -> 
     c_f, c_p = c[:, :400].reshape(frames, 20, 20), c[:, 400:]
     total = float(np.sum(c_f))
     diagonal = float(np.einsum("tkk->", c_f))
-    precision, recall = contact_scores(feat_a.pos, feat_b.pos)
+    precision, recall = contact_scores_of(feat_a.contacts, feat_b.contacts)
     # per finger: the off-diagonal mean over the rows k of its 4 joints (its relations to every other joint)
     rows = np.einsum("tkm->k", c_f) - np.einsum("tkk->k", c_f)  # (20,)
     by_finger = rows.reshape(5, 4).sum(axis=1) / (frames * 4 * 19)
