@@ -131,8 +131,16 @@ def contact_distances(pos: ArrayLike, sigma: ArrayLike | None = None) -> Contact
     return ContactDistances(tt, tph, tpa)
 
 
-def pair_distances(pos: ArrayLike, sigma: ArrayLike | None = None) -> FloatArray:
-    """The 115 contact distances of :data:`CONTACT_PAIRS`, flat: ``(..., 21, 3)`` → ``(..., 115)``, ÷ σ."""
+def pair_distances(
+    pos: ArrayLike, sigma: ArrayLike | None = None, pairs: IntArray | None = None
+) -> FloatArray:
+    """The 115 contact distances of :data:`CONTACT_PAIRS`, flat: ``(..., 21, 3)`` → ``(..., 115)``, ÷ σ
+    (see :func:`contact_distances`); with ``pairs (P,)`` only those, ``(..., P)``, by gathering them."""
+    if pairs is not None:
+        p = check_shape(pos, "... 21 3", "pos")
+        s = hand_size(p) if sigma is None else np.asarray(sigma, dtype=np.float64)
+        out: FloatArray = np.linalg.norm(_pair_vectors(p, np.asarray(pairs))[0], axis=-1)
+        return out / np.maximum(s, TOL.normalize_eps)[..., None]
     d = contact_distances(pos, sigma)
     return np.concatenate(
         [

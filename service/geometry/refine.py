@@ -288,12 +288,15 @@ def _step(
     res = np.zeros(J.shape[:2])
     res[frame, slot] = r[w > 0]
     Jt = np.swapaxes(J, 1, 2)
-    A = Jt @ J + (settings.prior + lam)[:, None, None] * np.eye(45)
-    g = (Jt @ res[..., None])[..., 0] + settings.prior * (ang - ang0).reshape(n, 45)
-    step = np.linalg.solve(A, -g[..., None])[..., 0].reshape(ang.shape)
-    cand = np.clip(ang + step, *bounds)
+    g = Jt @ res[..., None] + settings.prior * (ang - ang0).reshape(n, 45, 1)
+    c = (settings.prior + lam)[:, None, None]
+    if J.shape[1] < 45:  # (c I + JᵀJ)⁻¹ g = (g − Jᵀ (c I + J Jᵀ)⁻¹ J g) / c (Woodbury): K × K, K rows
+        step: np.ndarray = (Jt @ np.linalg.solve(J @ Jt + c * np.eye(J.shape[1]), J @ g) - g) / c
+    else:
+        step = -np.linalg.solve(Jt @ J + c * np.eye(45), g)
+    cand = np.clip(ang + step.reshape(ang.shape), *bounds)
     cand_pose = _pose(model, cand)
-    rc, _ = _residuals(pair_gradients(cand_pose[2], model.sigma, pairs)[0], d_src, near)
+    rc, _ = _residuals(pair_distances(cand_pose[2], model.sigma, pairs), d_src, near)
     return cost, cand, cand_pose, _cost(rc, cand, ang0, settings.prior)
 
 
