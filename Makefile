@@ -8,7 +8,7 @@ HOST    ?= 127.0.0.1
 PORT    ?= 8000
 
 .DEFAULT_GOAL := help
-.PHONY: help venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-rigs bench-suite train train-smoke evaluate quantize-study lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts fuzz load audit audit-report
+.PHONY: help venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-rigs bench-suite train train-smoke evaluate quantize-study ceiling-study lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts fuzz load audit audit-report
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-16s %s\n", $$1, $$2}'
@@ -130,6 +130,9 @@ evaluate: $(TRAIN_STAMP) ## evaluate models/asrn.onnx vs Copy / TBS Copy on held
 
 quantize-study: $(TRAIN_STAMP) ## int8 / fp16 / rewritten variants of models/asrn.onnx: frames/s + S_finger (val) -> models/runs/quant (models/QUANTIZATION.md)
 	$(BIN)/python -m models.quantize
+
+ceiling-study: $(TRAIN_STAMP) ## how high S_finger can go: its per-frame optimum inside the limits, held-out rigs -> models/CEILING.md
+	$(BIN)/python -m models.ceiling
 
 lock: ## re-pin requirements.lock from a fresh resolve of pyproject.toml (all extras)
 	rm -rf /tmp/s2h-lock && $(PY) -m venv /tmp/s2h-lock

@@ -212,6 +212,16 @@ def procedural_targets(cfg: EvalConfig, n: int) -> dict[int, list[int]]:
     }
 
 
+def real_targets(n: int, n_all: int) -> dict[int, list[int]]:
+    """Every real rig (indices ``n .. n_all − 1``) → the target of 4 procedural sources and of the other real
+    rigs: source index → its target indices."""
+    out: dict[int, list[int]] = {}
+    for b in range(n, n_all):
+        for a in [*range(min(4, n)), *(r for r in range(n, n_all) if r != b)]:
+            out.setdefault(a, []).append(b)
+    return out
+
+
 def run_pairs(
     model: AsrnModel,
     rigs: list[mdata.Rig],
@@ -249,18 +259,14 @@ def evaluate(cfg: EvalConfig, threads: int = 2) -> dict[str, Any]:
     n = len(proc)
     proc_targets = procedural_targets(cfg, n)
     tables = {"procedural": run_pairs(model, rigs, per_rig, on_rig, proc_targets)}
-    real_targets: dict[int, list[int]] = {}
+    targets_real = real_targets(n, len(rigs)) if real else {}
     if real:
-        # every real test rig is a target of 4 procedural test sources and of the other real test rigs
-        for b in range(n, len(rigs)):
-            for a in [*range(min(4, n)), *(r for r in range(n, len(rigs)) if r != b)]:
-                real_targets.setdefault(a, []).append(b)
-        tables["real"] = run_pairs(model, rigs, per_rig, on_rig, real_targets)
+        tables["real"] = run_pairs(model, rigs, per_rig, on_rig, targets_real)
     return {
         "config": asdict(cfg),
         "pairs": {
             "procedural": sum(map(len, proc_targets.values())),
-            "real": sum(map(len, real_targets.values())),
+            "real": sum(map(len, targets_real.values())),
         },
         "rigs": [{"name": r.name, **r.meta} for r in rigs],
         "tables": tables,
@@ -556,7 +562,9 @@ NOTES = [
     "* **S_finger.** The network gains +0.02 (off-diagonal) over TBS Copy on held-out rigs, short of the "
     "+0.03 target; the paper's margin (+0.04) came from 100 epochs on real mocap. On the validation rigs "
     "it gains +0.033 (0.955 against TBS Copy's 0.922, `--split val`): the margin grows with how far the "
-    "rigs' proportions differ, and the test rigs happen to be closer to each other.",
+    "rigs' proportions differ, and the test rigs happen to be closer to each other. How high any method "
+    "could go: [CEILING.md](CEILING.md) (`make ceiling-study`) maximises S_finger itself, frame by frame, "
+    "inside the same limits, on these test pairs.",
     "* A fine-tune of the shipped checkpoint with an extra unweighted finger-cosine loss (models/train.py "
     "`--lambda_sf 5`, 800 steps) was tried and not shipped: on the validation rigs it raised the network's "
     "S_finger from 0.955 to 0.960 and its violations from 8.9 % to 20.9 %; after the clamp and the contact "
