@@ -146,6 +146,27 @@ def test_shared_registry_and_a_job_run_by_b_while_a_is_stopped(
     assert _whole_rigs(url) == 2
 
 
+def _computing_replica(a: Replica, b: Replica, timeout_s: float = 20.0) -> Replica:
+    """The replica whose pool worker burns CPU: in 0.3 s windows, the first in which one replica's workers
+    use ≥ 5 ticks and ≥ 3× the other's (a "running" job may still be in its server's hands, and a loaded
+    machine slows both; one window of either is not enough to tell)."""
+
+    def ticks(r: Replica) -> int:
+        return sum(cpu_ticks(p) for p in r.worker_pids())
+
+    last = {r.name: ticks(r) for r in (a, b)}
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        time.sleep(0.3)
+        now = {r.name: ticks(r) for r in (a, b)}
+        used = {name: now[name] - last[name] for name in now}
+        last = now
+        for r, o in ((a, b), (b, a)):
+            if used[r.name] >= 5 and used[r.name] >= 3 * used[o.name]:
+                return r
+    raise AssertionError(f"no replica's pool worker is clearly busy: {used}")
+
+
 def test_kill_9_mid_job_then_the_job_completes(replicas: tuple[str, list[Replica]]) -> None:
     url, (a, b) = replicas
     with a.client() as ca:
@@ -153,10 +174,7 @@ def test_kill_9_mid_job_then_the_job_completes(replicas: tuple[str, list[Replica
         job_id = ca.post("/v1/jobs", json=_body(source, target, JOB_FRAMES)).json()["id"]
         wait_job(ca, job_id, until=("running",))
         assert _queue_status(url, job_id) == ["doing"]  # procrastinate's worker holds it
-    # which replica's worker is computing it? the one whose pool worker burns CPU
-    before = {r.name: sum(cpu_ticks(p) for p in r.worker_pids()) for r in (a, b)}
-    time.sleep(0.6)
-    busy = max((a, b), key=lambda r: sum(cpu_ticks(p) for p in r.worker_pids()) - before[r.name])
+    busy = _computing_replica(a, b)
     other = b if busy is a else a
     busy.kill()  # SIGKILL the whole replica mid-job: no shutdown code, its lease simply stops being renewed
     with other.client() as co:
