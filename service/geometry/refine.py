@@ -32,8 +32,9 @@ from numpy.typing import ArrayLike
 from service.geometry.contact import CONTACT_PAIRS, pair_distances, pair_gradients
 from service.geometry.conventions import FloatArray, IntArray, check_shape
 from service.geometry.hand import FINGER_JOINTS, HandModel
+from service.geometry.kinematics import joint_axes, pose_from_angles
 from service.geometry.metrics import PLAUSIBLE_LIMITS, euler_to_tbs, limit_angles, limit_bounds
-from service.geometry.tbs import local_from_tbs
+from service.geometry.semantic import SemanticRefinement, optimise_asm
 
 __all__ = ["ContactRefinement", "constrain_tbs", "refine_contacts", "smooth_corrections"]
 
@@ -76,33 +77,7 @@ for _f in range(5):
     for _j in range(3):
         _MOVES[FINGER_JOINTS[_f, _j + 1 :], _f, _j] = True
 _MOVES_FLAT = _MOVES.reshape(21, 15)
-_ROTATED_FJ = FINGER_JOINTS[:, :3]  # (5, 3) hand indices of the rotated joints
-_ROTATED = _ROTATED_FJ.reshape(-1)
-
-
-def _pose(model: HandModel, ang: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Euler angles ``(N, 5, 3, 3)`` → TBS rotations ``(N, 5, 3, 3, 3)``, globals ``(N, 21, 3, 3)`` and
-    positions ``(N, 21, 3)``."""
-    Q = euler_to_tbs(ang[..., 0], ang[..., 1], ang[..., 2])
-    G, p = model.fk(local_from_tbs(Q, model.R, model.M))
-    return Q, G, p
-
-
-def _joint_axes(model: HandModel, ang: FloatArray, Q: FloatArray, G: FloatArray) -> FloatArray:
-    """World rotation axes of the 45 Euler angles: ``(N, 15, 3 component, 3 xyz)``.
-
-    Joint k's components rotate about ``F_k Q_kᵀ e`` with ``e`` = x, Rx(a)·y and Rx(a)·Ry(b)·z
-    (``Q = Rx(a) Ry(b) Rz(c)``, §0.2), ``F_k = G_h M_k`` (§3); a point downstream moves by ``w × (p − p_k)``.
-    """
-    a, b = ang[..., 0], ang[..., 1]
-    ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
-    e = np.zeros((*ang.shape[:-1], 3, 3))  # (N, 5, 3, xyz, component): e as columns
-    e[..., 0, 0] = 1.0
-    e[..., 1, 1], e[..., 2, 1] = ca, sa
-    e[..., 0, 2], e[..., 1, 2], e[..., 2, 2] = sb, -sa * cb, ca * cb
-    F = G[:, _ROTATED_FJ] @ model.M[_ROTATED_FJ - 1]  # (N, 5, 3, 3, 3)
-    axes = F @ np.swapaxes(Q, -1, -2) @ e  # columns = the world axes
-    return np.swapaxes(axes, -1, -2).reshape(len(G), 15, 3, 3)
+_ROTATED = FINGER_JOINTS[:, :3].reshape(-1)  # (15,) hand indices of the rotated joints
 
 
 def _rows(axes: FloatArray, p: FloatArray, frame: IntArray, joints: IntArray, grad: FloatArray) -> FloatArray:
@@ -203,7 +178,7 @@ def refine_contacts(
     low = np.broadcast_to(np.asarray(bounds[0], dtype=np.float64), ang_all.shape)
     high = np.broadcast_to(np.asarray(bounds[1], dtype=np.float64), ang_all.shape)
     near = settings.pair_near()
-    _, _, p0 = _pose(model, ang_all)
+    _, _, p0 = pose_from_angles(model, ang_all)
     d0 = pair_distances(p0, model.sigma)
     involved = (d_src_all < near) | (d0 < np.minimum(d_src_all, near))  # (T, 115)
     active = np.flatnonzero(np.any(involved, axis=1))
@@ -234,7 +209,7 @@ def _solve(
     """
     ang = ang0.copy()
     lam = np.full(len(ang), settings.damping)
-    pose = _pose(model, ang)
+    pose = pose_from_angles(model, ang)
     live = np.arange(len(ang))  # frames still iterating
     for _ in range(settings.iterations):
         if live.size == 0:
@@ -278,7 +253,7 @@ def _step(
     cost = _cost(r, ang, ang0, settings.prior)
     # only the weighted residuals (a few per frame) get Jacobian rows, sorted by frame
     frame, _, pair = np.nonzero(w > 0)
-    rows = _rows(_joint_axes(model, ang, Q, G), p, frame, joints[pair], grad[frame, pair])
+    rows = _rows(joint_axes(model, ang, Q, G), p, frame, joints[pair], grad[frame, pair])
     rows *= w[w > 0][:, None]  # ∂r/∂θ = w ∂d/∂θ
     # per frame JᵀJ and Jᵀr through a zero-padded (n, K, 45) Jacobian
     counts = np.bincount(frame, minlength=n)
@@ -295,7 +270,7 @@ def _step(
     else:
         step = -np.linalg.solve(Jt @ J + c * np.eye(45), g)
     cand = np.clip(ang + step.reshape(ang.shape), *bounds)
-    cand_pose = _pose(model, cand)
+    cand_pose = pose_from_angles(model, cand)
     rc, _ = _residuals(pair_distances(cand_pose[2], model.sigma, pairs), d_src, near)
     return cost, cand, cand_pose, _cost(rc, cand, ang0, settings.prior)
 
@@ -309,8 +284,11 @@ def constrain_tbs(
     fps: float,
     clamp: bool = True,
     contacts: ContactRefinement | None = ContactRefinement(),
+    semantics: SemanticRefinement | None = None,
+    source_asm: ArrayLike | None = None,
 ) -> FloatArray:
-    """The decode-side constraints on a retargeted hand, in the target's own TBS space.
+    """The decode-side steps on a retargeted hand, in the target's own TBS space, in this order: the limit
+    clamp, the semantic refinement, the contact refinement.
 
     Args:
         Q: ``(T, 5, 3, 3, 3) float64`` the target's TBS rotations (e.g. the network's decoded output).
@@ -318,25 +296,33 @@ def constrain_tbs(
         source_tbs: ``(T, 5, 3, 3, 3) float64`` the source's TBS rotations on the target's side (mirrored
             for a mirrored pair).
         source_distances: ``(T, 115) float64`` the source's contact distances (σ_A units).
-        fps: the clip's frame rate (1/s), for the temporal smoothing of the contact corrections.
+        fps: the clip's frame rate (1/s), for the temporal smoothing of the corrections.
         clamp: keep every angle inside :data:`~service.geometry.metrics.PLAUSIBLE_LIMITS`, widened where the
             source leaves them (:func:`~service.geometry.metrics.limit_bounds`).
         contacts: the contact refinement's settings (``None``: off).
+        semantics: the semantic refinement's settings (:mod:`service.geometry.semantic`; ``None``: off).
+        source_asm: ``(T, 1740)`` the source's flat ASM on the target's side; needed by ``semantics``.
 
     Returns:
-        ``(T, 5, 3, 3, 3) float64`` (``Q`` itself when both are off).
+        ``(T, 5, 3, 3, 3) float64`` (``Q`` itself when all are off).
     """
     q = check_shape(Q, "T 5 3 3 3", "Q")
-    if not clamp and contacts is None:
+    if not clamp and contacts is None and semantics is None:
         return q
     if clamp:
         low, high = limit_bounds(PLAUSIBLE_LIMITS, allow=source_tbs)
     else:
         low, high = np.full(q.shape[:-1], -np.inf), np.full(q.shape[:-1], np.inf)
     ang = np.clip(limit_angles(q), low, high)
+    src_angles = limit_angles(np.asarray(source_tbs, dtype=np.float64))
+    if semantics is not None:
+        if source_asm is None:
+            raise ValueError("the semantic refinement needs source_asm")
+        delta = optimise_asm(model, ang, source_asm, (low, high), semantics.iterations)[0] - ang
+        delta = smooth_corrections(delta, src_angles, fps, semantics.smooth_seconds, semantics.same_pose)
+        ang = np.clip(ang + delta, low, high)
     if contacts is not None:
         delta = refine_contacts(model, ang, source_distances, (low, high), contacts) - ang
-        src_angles = limit_angles(np.asarray(source_tbs, dtype=np.float64))
         delta = smooth_corrections(delta, src_angles, fps, contacts.smooth_seconds, contacts.same_pose)
         ang = np.clip(ang + delta, low, high)
     return euler_to_tbs(ang[..., 0], ang[..., 1], ang[..., 2])

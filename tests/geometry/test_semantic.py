@@ -1,0 +1,98 @@
+"""The semantic refinement (service.geometry.semantic): the ASM-direction Jacobian, the solver climbing the
+real metric inside its bounds, and constrain_tbs with it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from service.geometry import metrics
+from service.geometry.asm import asm, asm_features
+from service.geometry.contact import pair_distances
+from service.geometry.kinematics import pose_from_angles
+from service.geometry.refine import constrain_tbs
+from service.geometry.semantic import (
+    SemanticRefinement,
+    _unit,
+    asm_vectors,
+    jacobian,
+    optimise_asm,
+    residuals,
+)
+from tests.geometry.hands import random_model
+
+LOW, HIGH = metrics.PLAUSIBLE_LIMITS.bounds()
+BENT = np.array([0.0, 0.5, 0.0])  # (twist, bend, splay) offset: curled hands
+
+
+def random_angles(rng: np.random.Generator, n: int) -> np.ndarray:
+    return np.clip(rng.normal(0.0, 0.4, (n, 5, 3, 3)) + BENT, LOW, HIGH)
+
+
+def source_asm(model, rng: np.random.Generator, n: int) -> np.ndarray:
+    _, G, p = pose_from_angles(model, random_angles(rng, n))
+    return asm_features(G, p, model.M)
+
+
+def s_finger(model, ang: np.ndarray, src: np.ndarray) -> float:
+    _, G, p = pose_from_angles(model, ang)
+    a, b = asm_vectors(src), asm_vectors(asm_features(G, p, model.M))
+    return metrics.s_finger(a[:, :, :20], b[:, :, :20])[1]
+
+
+def test_asm_vectors_is_the_asm_in_frame_point_order() -> None:
+    model = random_model(np.random.default_rng(1))
+    _, G, p = pose_from_angles(model, np.random.default_rng(2).normal(0.0, 0.3, (3, 5, 3, 3)))
+    D_F, D_P = asm(G, p, model.M)
+    v = asm_vectors(asm_features(G, p, model.M))
+    np.testing.assert_array_equal(v[:, :, :20], D_F)
+    np.testing.assert_array_equal(v[:, :, 20:], D_P)
+
+
+def test_jacobian_matches_finite_differences() -> None:
+    rng = np.random.default_rng(0)
+    model = random_model(rng)
+    n = 3
+    ang = rng.normal(0.0, 0.3, (n, 5, 3, 3))
+    u_src = _unit(asm_vectors(source_asm(random_model(rng), rng, n)))[0]
+    r, pose = residuals(model, ang, u_src)
+    J = jacobian(model, ang, pose)  # (n, 45, 29, 20, 3): (q, m, k, c)
+    eps = 1e-6
+    for q in range(45):
+        bumped = ang.reshape(n, 45).copy()
+        bumped[:, q] += eps
+        fd = (residuals(model, bumped.reshape(ang.shape), u_src)[0] - r) / eps  # (n, 20, 29, 3)
+        np.testing.assert_allclose(J[:, q], np.swapaxes(fd, 1, 2), atol=1e-4 * max(1.0, np.abs(fd).max()))
+
+
+def test_optimise_raises_s_finger_inside_the_bounds_and_reports_its_cost() -> None:
+    rng = np.random.default_rng(3)
+    src_model, dst = random_model(rng), random_model(rng)
+    src = source_asm(src_model, rng, 8)
+    start = np.clip(np.zeros((8, 5, 3, 3)), LOW, HIGH)
+    ang, cost = optimise_asm(dst, start, src, (LOW, HIGH), iterations=6)
+    assert np.all(ang >= LOW) and np.all(ang <= HIGH)
+    before, after = s_finger(dst, start, src), s_finger(dst, ang, src)
+    assert after > before + 0.01, (before, after)
+    r, _ = residuals(dst, ang, _unit(asm_vectors(src))[0])
+    np.testing.assert_allclose(cost, np.sum(r**2, axis=(1, 2, 3)))
+
+
+def test_constrain_tbs_with_semantics_beats_the_plain_clamp_and_needs_the_source_asm() -> None:
+    rng = np.random.default_rng(4)
+    src_model, dst = random_model(rng), random_model(rng)
+    T = 6
+    src_ang = random_angles(rng, T)
+    Q_src = metrics.euler_to_tbs(src_ang[..., 0], src_ang[..., 1], src_ang[..., 2])
+    _, G, p = pose_from_angles(src_model, src_ang)
+    src = asm_features(G, p, src_model.M)
+    d_src = pair_distances(p)
+    kw = {"fps": 30.0, "contacts": None}
+    plain = constrain_tbs(Q_src, dst, Q_src, d_src, **kw)
+    refined = constrain_tbs(Q_src, dst, Q_src, d_src, semantics=SemanticRefinement(), source_asm=src, **kw)
+    low, high = metrics.limit_bounds(metrics.PLAUSIBLE_LIMITS, allow=Q_src)
+    ang = metrics.limit_angles(refined)
+    assert np.all(ang >= low - 1e-9) and np.all(ang <= high + 1e-9)
+    assert s_finger(dst, ang, src) > s_finger(dst, metrics.limit_angles(plain), src) + 0.003
+    with pytest.raises(ValueError, match="source_asm"):
+        constrain_tbs(Q_src, dst, Q_src, d_src, semantics=SemanticRefinement(), **kw)
