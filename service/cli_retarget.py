@@ -87,6 +87,13 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="mode asrn: skip the contact refinement (default: pinches and rings stay closed)",
     )
     p.add_argument(
+        "--semantic",
+        dest="semantic_refinement",
+        action="store_true",
+        help="mode asrn: also refine every frame towards the source's semantic matrix (higher S_finger, "
+        "≈ 7 ms per frame and hand)",
+    )
+    p.add_argument(
         "--hands",
         metavar="SRC:DST",
         action="append",
@@ -300,10 +307,11 @@ def _offline(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, r
                 "frame_policy": args.frame_policy or "native",
                 "anatomical_clamp": args.anatomical_clamp,
                 "keep_contacts": args.keep_contacts,
+                "semantic_refinement": args.semantic_refinement,
                 "outputs": ["json", "glb"] if fmt == "glb" else ["json"],
-                "max_frames": settings.job_max_frames,
                 "sync": False,
             }
+            request["max_frames"] = settings.max_frames(request, sync=False)
             out = usecases.retarget(state, request)
             report.step("writing")
             data = out[fmt]
@@ -359,6 +367,7 @@ def _remote(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, re
                 "mode": args.mode,
                 "anatomical_clamp": args.anatomical_clamp,
                 "keep_contacts": args.keep_contacts,
+                "semantic_refinement": args.semantic_refinement,
             }
             if hands:
                 body["hands"] = hands

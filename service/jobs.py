@@ -165,7 +165,7 @@ class JobRunner:
                 job.tenant,
                 job.request,
                 outputs=["json", "glb"],
-                max_frames=self.settings.job_max_frames,
+                max_frames=self.settings.max_frames(job.request, sync=False),
                 sync=False,
             )
             crashes = 0

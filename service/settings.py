@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -41,6 +43,12 @@ class Settings(BaseSettings):
     )
     sync_max_frames: int = Field(default=3000, ge=1, description="longest clip POST /v1/retarget accepts")
     job_max_frames: int = Field(default=200_000, ge=1, description="longest clip POST /v1/jobs accepts")
+    sync_semantic_max_frames: int = Field(
+        default=600, ge=1, description="the same with semantic_refinement (≈ 7 ms per frame and hand)"
+    )
+    job_semantic_max_frames: int = Field(
+        default=60_000, ge=1, description="the same for jobs (≈ 15 min of one worker here)"
+    )
     max_nodes_per_motion: int = Field(default=2000, ge=1, description="most animated nodes in one motion")
     request_timeout_s: float = Field(
         default=120.0, gt=0, description="a synchronous task running longer is killed"
@@ -108,6 +116,14 @@ class Settings(BaseSettings):
             max_json_depth=self.max_rig_json_depth,
             max_data_uri_bytes=int(self.max_rig_data_uri_mb * 2**20),
         )
+
+    def max_frames(self, request: Mapping[str, Any], *, sync: bool) -> int:
+        """The longest clip this retarget request (its validated fields) may have: the sync or job limit,
+        lower with ``semantic_refinement`` in mode ``asrn``."""
+        limit = self.sync_max_frames if sync else self.job_max_frames
+        if request.get("semantic_refinement") and request.get("mode", "asrn") == "asrn":
+            return min(limit, self.sync_semantic_max_frames if sync else self.job_semantic_max_frames)
+        return limit
 
     @property
     def max_upload_bytes(self) -> int:

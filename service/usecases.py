@@ -229,6 +229,7 @@ def retarget(state: WorkerState, request: dict[str, Any]) -> dict[str, Any]:
         frame_policy=request.get("frame_policy", "native"),
         anatomical_clamp=bool(request.get("anatomical_clamp", True)),
         keep_contacts=bool(request.get("keep_contacts", True)),
+        semantic_refinement=bool(request.get("semantic_refinement", False)),
         scores="json" in request["outputs"],  # a GLB carries no scores: skip them (docs/performance.md)
     )
     out: dict[str, Any] = {"frames": int(result.frames), "json": None, "glb": None, "glb_warnings": []}

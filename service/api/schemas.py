@@ -204,6 +204,13 @@ class RetargetRequest(BaseModel):
         "touch) a fingertip, a phalanx or the palm, so that pinches and rings stay closed and no contact "
         "is invented (docs/api.md)",
     )
+    semantic_refinement: bool = Field(
+        default=False,
+        description="mode asrn only: before the contact refinement, move the fingers towards the source's "
+        "semantic matrix (ASM) directions, a few solver iterations per frame from the network's output: "
+        "higher S_finger, most on real hand-authored poses; ≈ 7 ms per frame and hand, so clips are limited "
+        "to S2H_SYNC_SEMANTIC_MAX_FRAMES (jobs: S2H_JOB_SEMANTIC_MAX_FRAMES) frames (docs/api.md)",
+    )
     hands: dict[Side, Side] | None = Field(
         default=None,
         description="source side → target side; default: same side where both rigs have it, a one-hand rig "

@@ -36,6 +36,7 @@ from service.geometry.hand import FINGERS, HandModel
 from service.geometry.mirror import mirror_asm_flat, mirror_tbs
 from service.geometry.quat import sixd_to_matrix
 from service.geometry.refine import ContactRefinement, constrain_tbs
+from service.geometry.semantic import SemanticRefinement
 from service.geometry.tbs import local_from_tbs, tbs_from_local
 from service.retarget.errors import RetargetInputError
 from service.retarget.motion import Motion
@@ -168,10 +169,11 @@ def _asrn(
     frame_policy: FramePolicy,
     clamp: bool,
     contacts: bool,
+    semantics: bool,
 ) -> Array:
-    """One network call over all frames of one pair, then the decode-side constraints
-    (:func:`service.geometry.refine.constrain_tbs`: the source-widened limit clamp if ``clamp``, the contact
-    refinement if ``contacts``). Returns L_B (T, 21, 3, 3)."""
+    """One network call over all frames of one pair, then the decode-side steps
+    (:func:`service.geometry.refine.constrain_tbs`: the source-widened limit clamp if ``clamp``, the semantic
+    refinement if ``semantics``, the contact refinement if ``contacts``). Returns L_B (T, 21, 3, 3)."""
     frames = feat.flat.shape[0]
     times = network_times(frames, fps) if frame_policy == "resample" and fps > NETWORK_FPS else None
     steps = frames if times is None else len(times)
@@ -186,18 +188,19 @@ def _asrn(
         q = rotations_to_frames(q, times, frames, fps)
     if dst.model.side == "left":
         q = mirror_tbs(q)
-    if clamp or contacts:
+    if clamp or contacts or semantics:
+        mirrored = src.model.side != dst.model.side
         q_src = tbs_from_local(L_src, src.model.R, src.model.M)
-        if src.model.side != dst.model.side:
-            q_src = mirror_tbs(q_src)
         q = constrain_tbs(
             q,
             dst.model,
-            q_src,
+            mirror_tbs(q_src) if mirrored else q_src,
             feat.contacts,
             fps=fps,
             clamp=clamp,
             contacts=ContactRefinement() if contacts else None,
+            semantics=SemanticRefinement() if semantics else None,
+            source_asm=(mirror_asm_flat(feat.flat) if mirrored else feat.flat) if semantics else None,
         )
     return local_from_tbs(q, dst.model.R, dst.model.M)
 
@@ -277,6 +280,7 @@ def retarget(
     scores: bool = True,
     anatomical_clamp: bool = True,
     keep_contacts: bool = True,
+    semantic_refinement: bool = False,
 ) -> RetargetResult:
     """Retarget ``motion`` (source node-local rotations) onto ``target``'s fingers.
 
@@ -289,8 +293,10 @@ def retarget(
     clamps the network's TBS Euler angles into :data:`~service.geometry.metrics.PLAUSIBLE_LIMITS` (§6.3),
     widened per frame to wherever the source joint itself goes (so never more violations than the source);
     ``keep_contacts`` refines the frames where the source has fingertip contacts
-    (:mod:`service.geometry.refine`; docs/api.md has the measurements). Raises :class:`RetargetInputError` for
-    unknown nodes, impossible hand mappings or an unknown mode or policy.
+    (:mod:`service.geometry.refine`; docs/api.md has the measurements). ``semantic_refinement`` (off by
+    default: ≈ 7 ms per frame and hand) first moves the fingers towards the source's ASM directions
+    (:mod:`service.geometry.semantic`, 5 iterations from the network's output). Raises
+    :class:`RetargetInputError` for unknown nodes, impossible hand mappings or an unknown mode or policy.
     """
     if frame_policy not in FRAME_POLICIES:
         raise RetargetInputError(f"frame_policy must be one of {list(FRAME_POLICIES)}, got {frame_policy!r}")
@@ -314,7 +320,16 @@ def retarget(
         if mode == "asrn":
             assert model is not None and feat is not None
             L_dst = _asrn(
-                src, dst, L_src, feat, model, motion.fps, frame_policy, anatomical_clamp, keep_contacts
+                src,
+                dst,
+                L_src,
+                feat,
+                model,
+                motion.fps,
+                frame_policy,
+                anatomical_clamp,
+                keep_contacts,
+                semantic_refinement,
             )
         elif mode == "tbs_copy":
             q = tbs_from_local(L_src, src.model.R, src.model.M)

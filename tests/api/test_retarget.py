@@ -131,6 +131,26 @@ async def test_asrn_keeps_semantics_at_least_as_well_as_copy_on_average(
     assert np.mean(totals["asrn"]) >= np.mean(totals["copy"]) - 0.01, totals
 
 
+async def test_semantic_refinement_raises_s_finger_on_the_real_poses(
+    app: FastAPI, rig_ids: dict[str, str]
+) -> None:
+    """Off by default; on, every real target rig's S_finger (the scores the service itself reports) rises."""
+    async with client_for(app, None) as client:
+        for target in TARGETS[1:]:
+            body = {"source_rig": rig_ids[SOURCE], "target_rig": rig_ids[target], "motion": godot_poses()}
+            runs = {
+                name: (await client.post("/v1/retarget", json={**body, **fields})).json()
+                for name, fields in (
+                    ("default", {}),
+                    ("off", {"semantic_refinement": False}),
+                    ("on", {"semantic_refinement": True}),
+                )
+            }
+            assert runs["default"]["rotations"] == runs["off"]["rotations"]
+            (default,), (on,) = runs["default"]["scores"].values(), runs["on"]["scores"].values()
+            assert on["s_finger_offdiag"] > default["s_finger_offdiag"] + 0.005, (target, default, on)
+
+
 @pytest.mark.parametrize("field", ["anatomical_clamp", "keep_contacts"])
 async def test_the_decode_side_switches_reach_the_network_output(
     app: FastAPI, rig_ids: dict[str, str], field: str

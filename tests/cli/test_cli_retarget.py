@@ -99,15 +99,17 @@ def test_offline_json_every_mode(tmp_path: Path, motion_file: Path, tiny_model: 
 
 
 def test_offline_decode_switches(tmp_path: Path, motion_file: Path) -> None:
-    """--no-clamp / --no-contacts reach the pipeline: the raw network output differs from the default."""
+    """--no-clamp / --no-contacts / --semantic reach the pipeline: each output differs from the default."""
     rotations = {}
-    for name, flags in (("default", []), ("raw", ["--no-clamp", "--no-contacts"])):
+    variants = {"default": [], "raw": ["--no-clamp", "--no-contacts"], "semantic": ["--semantic"]}
+    for name, flags in variants.items():
         out = tmp_path / f"{name}.json"
         r = s2h(HAND_L, SUPERHERO, "--motion", motion_file, "-o", out, "-q", *flags)
         assert r.returncode == 0, r.stderr
         rotations[name] = json.loads(out.read_text())["rotations"]
-    assert rotations["default"].keys() == rotations["raw"].keys()
+    assert rotations["default"].keys() == rotations["raw"].keys() == rotations["semantic"].keys()
     assert rotations["default"] != rotations["raw"]
+    assert rotations["default"] != rotations["semantic"]
 
 
 def test_offline_mirrored_hands_and_stdout(tmp_path: Path, motion_file: Path) -> None:

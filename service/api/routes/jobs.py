@@ -56,12 +56,13 @@ async def create_job(
         ),
     ] = None,
 ) -> Response:
-    """Same body as ``POST /v1/retarget``; clips up to ``S2H_JOB_MAX_FRAMES`` frames.
+    """Same body as ``POST /v1/retarget``; clips up to ``S2H_JOB_MAX_FRAMES`` frames
+    (``S2H_JOB_SEMANTIC_MAX_FRAMES`` with ``semantic_refinement``).
 
     With ``Idempotency-Key``, a retried submission (same key, same body, same tenant) answers the job it
     created the first time instead of starting another one, on any replica."""
     body = await retarget_body(request)  # the RetargetRequest schema, without pydantic on every float
-    check_motion_size(body, settings, settings.job_max_frames, sync=False)
+    check_motion_size(body, settings, settings.max_frames(body.request, sync=False), sync=False)
     await load_rig(store, tenant, body.request["source_rig"], "source_rig")  # 404 now, not later in the job
     await load_rig(store, tenant, body.request["target_rig"], "target_rig")
     request_json = body.json_request()  # stored as JSON (the job runner may be another replica)

@@ -61,19 +61,16 @@ async def retarget(
 
     ``Accept: application/json`` (default) gives node-local rotations (x, y, z, w) for every mapped finger
     joint of the target plus scores; ``Accept: model/gltf-binary`` gives the target rig with one animation.
-    Clips over ``S2H_SYNC_MAX_FRAMES`` frames get 413: POST them to ``/v1/jobs``.
+    Clips over ``S2H_SYNC_MAX_FRAMES`` frames (``S2H_SYNC_SEMANTIC_MAX_FRAMES`` with
+    ``semantic_refinement``) get 413: POST them to ``/v1/jobs``.
     """
     body = await retarget_body(request)  # the RetargetRequest schema, without pydantic on every float
     representation = choose(request.headers.get("accept"))
-    check_motion_size(body, settings, settings.sync_max_frames, sync=True)
+    max_frames = settings.max_frames(body.request, sync=True)
+    check_motion_size(body, settings, max_frames, sync=True)
     pool.ensure_capacity()  # refuse before reading the rigs from the store
     payload = await task_payload(
-        store,
-        tenant,
-        body.request,
-        outputs=[representation],
-        max_frames=settings.sync_max_frames,
-        sync=True,
+        store, tenant, body.request, outputs=[representation], max_frames=max_frames, sync=True
     )
     out = await pool.run("service.usecases:retarget", payload, timeout_s=settings.request_timeout_s)
     metrics.frames.labels(body.mode).inc(int(out["frames"]))

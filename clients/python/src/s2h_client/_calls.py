@@ -143,6 +143,7 @@ def retarget_body(
     frame_policy: FramePolicy | None = None,
     anatomical_clamp: bool | None = None,
     keep_contacts: bool | None = None,
+    semantic_refinement: bool | None = None,
 ) -> dict[str, Any]:
     body: dict[str, Any] = {
         "source_rig": source_rig.id if isinstance(source_rig, Rig) else source_rig,
@@ -158,6 +159,8 @@ def retarget_body(
         body["anatomical_clamp"] = anatomical_clamp
     if keep_contacts is not None:
         body["keep_contacts"] = keep_contacts
+    if semantic_refinement is not None:
+        body["semantic_refinement"] = semantic_refinement
     return body
 
 

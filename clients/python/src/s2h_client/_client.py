@@ -164,6 +164,7 @@ class S2HClient(_Base):
         frame_policy: FramePolicy | None = ...,
         anatomical_clamp: bool | None = ...,
         keep_contacts: bool | None = ...,
+        semantic_refinement: bool | None = ...,
         accept: Literal["json"] = ...,
     ) -> RetargetResult: ...
     @overload
@@ -178,6 +179,7 @@ class S2HClient(_Base):
         frame_policy: FramePolicy | None = ...,
         anatomical_clamp: bool | None = ...,
         keep_contacts: bool | None = ...,
+        semantic_refinement: bool | None = ...,
         accept: Literal["glb"],
     ) -> bytes: ...
     def retarget(
@@ -191,6 +193,7 @@ class S2HClient(_Base):
         frame_policy: FramePolicy | None = None,
         anatomical_clamp: bool | None = None,
         keep_contacts: bool | None = None,
+        semantic_refinement: bool | None = None,
         accept: Accept = "json",
     ) -> RetargetResult | bytes:
         """Retarget a clip synchronously: a :class:`RetargetResult` (``accept="json"``) or GLB bytes.
@@ -198,12 +201,22 @@ class S2HClient(_Base):
         ``hands`` maps source side → target side (default: the service's). ``frame_policy`` (mode asrn):
         ``"native"`` runs the network on the clip's frames, ``"resample"`` at its 5 fps training rate and
         slerps back (default: the service's). ``anatomical_clamp`` / ``keep_contacts`` (mode asrn): the
-        service's decode-side limit clamp and contact refinement (default: the service's, on). Not retried.
+        service's decode-side limit clamp and contact refinement (default: the service's, on);
+        ``semantic_refinement`` (mode asrn): its semantic pass (default: off; ≈ 7 ms per frame and hand, and
+        shorter clips only). Not retried.
         Clips longer than the service's synchronous limit raise :class:`PayloadTooLarge`: use
         :meth:`submit_job`.
         """
         body = _calls.retarget_body(
-            source_rig, target_rig, motion, mode, hands, frame_policy, anatomical_clamp, keep_contacts
+            source_rig,
+            target_rig,
+            motion,
+            mode,
+            hands,
+            frame_policy,
+            anatomical_clamp,
+            keep_contacts,
+            semantic_refinement,
         )
         return _calls.result(self._send(_calls.retarget(body, accept)), accept)
 
@@ -219,6 +232,7 @@ class S2HClient(_Base):
         frame_policy: FramePolicy | None = None,
         anatomical_clamp: bool | None = None,
         keep_contacts: bool | None = None,
+        semantic_refinement: bool | None = None,
         idempotency_key: str | None = None,
     ) -> Job:
         """Start an asynchronous retarget (same arguments as :meth:`retarget`).
@@ -227,7 +241,15 @@ class S2HClient(_Base):
         retried like a GET: a repeated submission answers the job the first one created.
         """
         body = _calls.retarget_body(
-            source_rig, target_rig, motion, mode, hands, frame_policy, anatomical_clamp, keep_contacts
+            source_rig,
+            target_rig,
+            motion,
+            mode,
+            hands,
+            frame_policy,
+            anatomical_clamp,
+            keep_contacts,
+            semantic_refinement,
         )
         return _calls.job(self._send(_calls.submit_job(body, idempotency_key)))
 
@@ -354,6 +376,7 @@ class AsyncS2HClient(_Base):
         frame_policy: FramePolicy | None = ...,
         anatomical_clamp: bool | None = ...,
         keep_contacts: bool | None = ...,
+        semantic_refinement: bool | None = ...,
         accept: Literal["json"] = ...,
     ) -> RetargetResult: ...
     @overload
@@ -368,6 +391,7 @@ class AsyncS2HClient(_Base):
         frame_policy: FramePolicy | None = ...,
         anatomical_clamp: bool | None = ...,
         keep_contacts: bool | None = ...,
+        semantic_refinement: bool | None = ...,
         accept: Literal["glb"],
     ) -> bytes: ...
     async def retarget(
@@ -381,10 +405,19 @@ class AsyncS2HClient(_Base):
         frame_policy: FramePolicy | None = None,
         anatomical_clamp: bool | None = None,
         keep_contacts: bool | None = None,
+        semantic_refinement: bool | None = None,
         accept: Accept = "json",
     ) -> RetargetResult | bytes:
         body = _calls.retarget_body(
-            source_rig, target_rig, motion, mode, hands, frame_policy, anatomical_clamp, keep_contacts
+            source_rig,
+            target_rig,
+            motion,
+            mode,
+            hands,
+            frame_policy,
+            anatomical_clamp,
+            keep_contacts,
+            semantic_refinement,
         )
         return _calls.result(await self._send(_calls.retarget(body, accept)), accept)
 
@@ -400,10 +433,19 @@ class AsyncS2HClient(_Base):
         frame_policy: FramePolicy | None = None,
         anatomical_clamp: bool | None = None,
         keep_contacts: bool | None = None,
+        semantic_refinement: bool | None = None,
         idempotency_key: str | None = None,
     ) -> Job:
         body = _calls.retarget_body(
-            source_rig, target_rig, motion, mode, hands, frame_policy, anatomical_clamp, keep_contacts
+            source_rig,
+            target_rig,
+            motion,
+            mode,
+            hands,
+            frame_policy,
+            anatomical_clamp,
+            keep_contacts,
+            semantic_refinement,
         )
         return _calls.job(await self._send(_calls.submit_job(body, idempotency_key)))
 

@@ -73,7 +73,8 @@ export type paths = {
         put?: never;
         /**
          * Start a retarget job
-         * @description Same body as ``POST /v1/retarget``; clips up to ``S2H_JOB_MAX_FRAMES`` frames.
+         * @description Same body as ``POST /v1/retarget``; clips up to ``S2H_JOB_MAX_FRAMES`` frames
+         *     (``S2H_JOB_SEMANTIC_MAX_FRAMES`` with ``semantic_refinement``).
          *
          *     With ``Idempotency-Key``, a retried submission (same key, same body, same tenant) answers the job it
          *     created the first time instead of starting another one, on any replica.
@@ -137,7 +138,8 @@ export type paths = {
          *
          *     ``Accept: application/json`` (default) gives node-local rotations (x, y, z, w) for every mapped finger
          *     joint of the target plus scores; ``Accept: model/gltf-binary`` gives the target rig with one animation.
-         *     Clips over ``S2H_SYNC_MAX_FRAMES`` frames get 413: POST them to ``/v1/jobs``.
+         *     Clips over ``S2H_SYNC_MAX_FRAMES`` frames (``S2H_SYNC_SEMANTIC_MAX_FRAMES`` with
+         *     ``semantic_refinement``) get 413: POST them to ``/v1/jobs``.
          */
         post: operations["retarget-retarget"];
         delete?: never;
@@ -420,6 +422,12 @@ export type components = {
             mode: "asrn" | "tbs_copy" | "copy";
             /** Motion */
             motion: components["schemas"]["MotionTracks"] | components["schemas"]["MotionAnimation"];
+            /**
+             * Semantic Refinement
+             * @description mode asrn only: before the contact refinement, move the fingers towards the source's semantic matrix (ASM) directions, a few solver iterations per frame from the network's output: higher S_finger, most on real hand-authored poses; ≈ 7 ms per frame and hand, so clips are limited to S2H_SYNC_SEMANTIC_MAX_FRAMES (jobs: S2H_JOB_SEMANTIC_MAX_FRAMES) frames (docs/api.md)
+             * @default false
+             */
+            semantic_refinement: boolean;
             /**
              * Source Rig
              * @description id of the rig the motion was made for
