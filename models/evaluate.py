@@ -47,6 +47,7 @@ from service.geometry import tbs as gtbs
 from service.geometry.baselines import copy_retarget, tbs_copy
 from service.geometry.canonical import canonical_frame
 from service.geometry.hand import HAND_PARENTS
+from service.geometry.semantic import SemanticRefinement
 from service.inference.model import AsrnModel
 from service.rigs.register import register_rig
 
@@ -59,10 +60,13 @@ METHODS = (
     "ASRN (30 fps input)",
     "ASRN + limit clamp",
     "ASRN + clamp + contacts",
+    "ASRN + clamp + semantic + contacts",
 )
 """Rows. "ASRN" is the network alone; "+ limit clamp" and "+ contacts" are the service's decode-side steps
 (service.geometry.refine.constrain_tbs, the default of mode ``asrn``); "TBS Copy + contacts" shows what the
-contact refinement does without the network."""
+contact refinement does without the network; "+ semantic" is the opt-in ``semantic_refinement``
+(service.geometry.semantic)."""
+SEMANTIC = "ASRN + clamp + semantic + contacts"
 SERVICE_DEFAULT = "ASRN + clamp + contacts"
 """The row that is what the service's mode ``asrn`` computes with its default settings."""
 
@@ -89,12 +93,25 @@ def asrn_local(model: AsrnModel, asm_flat: np.ndarray, dst: mdata.Rig) -> tuple[
 
 
 def constrained(
-    Q: np.ndarray, dst: mdata.Rig, Q_src: np.ndarray, d_src: np.ndarray, contacts: bool
+    Q: np.ndarray,
+    dst: mdata.Rig,
+    Q_src: np.ndarray,
+    d_src: np.ndarray,
+    contacts: bool,
+    semantic_asm: np.ndarray | None = None,
 ) -> np.ndarray:
     """The service's decode-side steps on TBS rotations ``Q`` (T, 5, 3, 3, 3) -> L_B: the limit clamp
-    widened by the source's own pose, and optionally the contact refinement (service.geometry.refine)."""
+    widened by the source's own pose, optionally the semantic refinement towards the source's flat ASM
+    ``semantic_asm`` (T, 1740), and optionally the contact refinement (service.geometry.refine)."""
     Qc = grefine.constrain_tbs(
-        Q, dst.model, Q_src, d_src, fps=5.0, contacts=grefine.ContactRefinement() if contacts else None
+        Q,
+        dst.model,
+        Q_src,
+        d_src,
+        fps=5.0,
+        contacts=grefine.ContactRefinement() if contacts else None,
+        semantics=None if semantic_asm is None else SemanticRefinement(),
+        source_asm=semantic_asm,
     )
     return gtbs.local_from_tbs(Qc, dst.model.R, dst.model.M)
 
@@ -234,7 +251,9 @@ def run_pairs(
     step = motion.FPS // 5
     for src, dst, kind, L5, asm30, truth in clips(rigs, per_rig, on_rig, targets):
         Q_src = gtbs.tbs_from_local(L5, src.model.R, src.model.M)
-        d_src = gcontact.pair_distances(src.model.fk(L5)[1])
+        G_a, p_a = src.model.fk(L5)
+        d_src = gcontact.pair_distances(p_a)
+        asm_src = gasm.asm_features(G_a, p_a, src.model.M)
         L_asrn, Q_asrn = asrn_local(model, asm30[::step], dst)
         outs = {
             "Copy": copy_retarget(L5),
@@ -244,6 +263,7 @@ def run_pairs(
             "ASRN (30 fps input)": asrn_local(model, asm30, dst)[0][::step],
             "ASRN + limit clamp": constrained(Q_asrn, dst, Q_src, d_src, contacts=False),
             "ASRN + clamp + contacts": constrained(Q_asrn, dst, Q_src, d_src, contacts=True),
+            SEMANTIC: constrained(Q_asrn, dst, Q_src, d_src, contacts=True, semantic_asm=asm_src),
         }
         for m, L_dst in outs.items():
             score(accs[m], src, dst, L5, L_dst, kind, truth)
@@ -320,6 +340,7 @@ POSE_METHODS: dict[str, dict[str, Any]] = {
     "ASRN": {"mode": "asrn", "anatomical_clamp": False, "keep_contacts": False},
     "ASRN + limit clamp": {"mode": "asrn", "keep_contacts": False},
     SERVICE_DEFAULT: {"mode": "asrn"},
+    SEMANTIC: {"mode": "asrn", "semantic_refinement": True},
 }
 
 
@@ -485,10 +506,12 @@ def report(result: dict[str, Any], manifest: dict[str, Any]) -> str:
         t = result["tables"][name]
         lines += ["", f"## Table: {title}, held-out motions", "", *table_lines(t), ""]
         lines += [
-            "Targets: the network alone, then what the service computes by default (clamp + contacts):",
+            "Targets: the network alone, what the service computes by default (clamp + contacts), and with "
+            "the opt-in `semantic_refinement`:",
             "",
             *target_lines(t),
             *target_lines(t, SERVICE_DEFAULT),
+            *target_lines(t, SEMANTIC),
         ]
     rp = result.get("real_poses") or {}
     if rp:
