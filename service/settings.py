@@ -44,10 +44,10 @@ class Settings(BaseSettings):
     sync_max_frames: int = Field(default=3000, ge=1, description="longest clip POST /v1/retarget accepts")
     job_max_frames: int = Field(default=200_000, ge=1, description="longest clip POST /v1/jobs accepts")
     sync_semantic_max_frames: int = Field(
-        default=600, ge=1, description="the same with semantic_refinement (≈ 7 ms per frame and hand)"
+        default=600, ge=1, description="the same with semantic_refinement (≈ 5 ms per frame and hand)"
     )
     job_semantic_max_frames: int = Field(
-        default=60_000, ge=1, description="the same for jobs (≈ 15 min of one worker here)"
+        default=60_000, ge=1, description="the same for jobs (≈ 10 min of one worker here, two hands)"
     )
     max_nodes_per_motion: int = Field(default=2000, ge=1, description="most animated nodes in one motion")
     request_timeout_s: float = Field(

@@ -10,13 +10,14 @@ over every ASM vector (§4.2: 380 finger pairs off the diagonal, 180 palm pairs;
 so it climbs exactly the cosines that S_finger and S_palm (§7.1) average. It is the code's
 ``TBSOptimizer`` (§9) with a second-order solver instead of Adam and the limits as hard bounds instead of a
 penalty. models/ceiling.py runs it to convergence to measure how high S_finger can go; the service runs a
-few iterations from the network's output (``semantic_refinement``, off by default: ≈ 1.3 ms per frame, hand
+few iterations from the network's output (``semantic_refinement``, off by default: ≈ 1 ms per frame, hand
 and iteration).
 
-Jacobian (analytic; tests/geometry/test_semantic.py checks it against finite differences): an angle about
-the world axis ``w`` at joint ``c`` moves the points downstream by ``w × (p − c)`` and turns the frames of its
-joint and of those downstream, so ``∂D_{k,m} = (s_m − s_k) F_kᵀ (w × (p_m − c)) / σ`` with ``s_m`` = 1 if
-point m moves and ``s_k`` = 1 if frame k turns (a pair that moves rigidly does not change).
+Jacobian (analytic; tests/geometry/test_semantic.py checks the normal equations built from it against finite
+differences): an angle about the world axis ``w`` at joint ``c`` moves the points downstream by
+``w × (p − c)`` and turns the frames of its joint and of those downstream, so
+``∂D_{k,m} = (s_m − s_k) F_kᵀ (w × (p_m − c)) / σ`` with ``s_m`` = 1 if point m moves and ``s_k`` = 1 if
+frame k turns (a pair that moves rigidly does not change).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from service.geometry.conventions import TOL, BoolArray, FloatArray, check_shape
 from service.geometry.hand import FINGER_JOINTS, ROTATED, HandModel
 from service.geometry.kinematics import joint_axes, pose_from_angles
 
-__all__ = ["SemanticRefinement", "asm_vectors", "jacobian", "optimise_asm", "residuals"]
+__all__ = ["SemanticRefinement", "asm_vectors", "normal_equations", "optimise_asm", "residuals"]
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,7 @@ _OFF_DIAGONAL = np.ones((20, 29))
 _OFF_DIAGONAL[np.arange(20), np.arange(20)] = 0.0
 _SIGN_QMK = np.repeat(
     np.transpose((_MOVES[None] - _ROTATES[:, None]) * _OFF_DIAGONAL[..., None], (2, 1, 0)), 3, axis=0
-)[..., None]
+)[..., None].astype(np.float32)
 """``(45, 29, 20, 1)``: ``s_m − s_k`` in :func:`jacobian`'s ``(q, m, k)`` order, 0 on the diagonal."""
 
 
@@ -90,9 +91,16 @@ def residuals(model: HandModel, ang: FloatArray, u_src: FloatArray) -> tuple[Flo
     return (u - u_src) * _OFF_DIAGONAL[..., None], (Q, G, p, u, norm)
 
 
-def jacobian(model: HandModel, ang: FloatArray, pose: Pose) -> FloatArray:
-    """``(N, 45, 29, 20, 3)``: ∂(û_B)_{k,m,c}/∂θ_q of :func:`residuals` (module docstring), in
-    ``(q, m, k, c)`` order (one batched matrix product per frame)."""
+def normal_equations(
+    model: HandModel, ang: FloatArray, pose: Pose, r: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """``JᵀJ (N, 45, 45)`` and ``Jᵀr (N, 45, 1)`` of the residuals ``r (N, 20, 29, 3)`` at ``pose``, without
+    forming the projected Jacobian ``J = ∂û/∂θ``.
+
+    With ``dD = ∂D/∂θ`` (module docstring) and ``a = û·dD``, ``∂û = (dD − û a) / |D|``, so over each vector's
+    three components ``∂û·∂û' = (dD·dD' − a a') / |D|²`` and ``∂û·r = (dD·r − a (û·r)) / |D|``: two matrix
+    products. ``a`` is ``s (F_k û)ᵀ (w × (p_m − c))``, ``F_k û`` the world direction from joint k to point
+    m. The products run in float32 (they only steer the step; the costs that accept it are float64)."""
     Q, G, p, u, norm = pose
     n = len(ang)
     axes = joint_axes(model, ang, Q, G).reshape(n, 45, 3)  # world axis of every Euler angle
@@ -100,14 +108,25 @@ def jacobian(model: HandModel, ang: FloatArray, pose: Pose) -> FloatArray:
     pts = np.concatenate([pn[:, 1:], np.einsum("ah,nhx->nax", _ANCHOR_MAP, pn)], axis=1)  # (N, 29, 3)
     pivot = np.repeat(pn[:, ROTATED], 3, axis=1)  # (N, 45, 3)
     moved = np.cross(axes[:, :, None, :], pts[:, None, :, :] - pivot[:, :, None, :])  # (N, 45, 29, 3)
-    frames = np.swapaxes(G[:, 1:] @ model.M, 1, 2).reshape(n, 3, 60)  # F_k as (x, (k, c))
-    dD: FloatArray = (moved.reshape(n, 45 * 29, 3) @ frames).reshape(n, 45, 29, 20, 3)  # F_kᵀ (w × (p_m − c))
+    frames = G[:, 1:] @ model.M  # (N, 20, 3, 3): F_k, columns t, b, s
+    inv = 1.0 / np.maximum(np.swapaxes(norm, 1, 2), TOL.normalize_eps)  # (N, 29, 20, 1)
+    # dD / |D| in (q, m, k, c) order: F_kᵀ (w × (p_m − c)), one batched product per frame
+    frames32 = np.swapaxes(frames, 1, 2).reshape(n, 3, 60).astype(np.float32)  # F_k as (x, (k, c))
+    dD = (moved.astype(np.float32).reshape(n, 45 * 29, 3) @ frames32).reshape(n, 45, 29, 20, 3)
     dD *= _SIGN_QMK
-    u_mk, norm_mk = np.swapaxes(u, 1, 2), np.swapaxes(norm, 1, 2)  # (N, 29, 20, 3), (N, 29, 20, 1)
-    along = np.einsum("nmkc,nqmkc->nqmk", u_mk, dD)
-    dD -= u_mk[:, None] * along[..., None]
-    dD /= np.maximum(norm_mk, TOL.normalize_eps)[:, None]
-    return dD
+    dD *= inv.astype(np.float32)[:, None]
+    # a / |D|: the world direction k → m against w × (p_m − c), per point m a (45, 3) × (3, 20) product
+    world_mk = (frames[:, None] @ np.swapaxes(u, 1, 2)[..., None])[..., 0]  # (N, 29, 20, 3): F_k û
+    a = np.swapaxes(moved, 1, 2) @ np.swapaxes(world_mk, 2, 3)  # (N, 29, 45, 20)
+    a = np.swapaxes(a, 1, 2) * _SIGN_QMK[..., 0] * inv[..., 0][:, None]  # (N, 45, 29, 20)
+    flat_d, flat_a = dD.reshape(n, 45, 1740), a.astype(np.float32).reshape(n, 45, 580)
+    JtJ = flat_d @ np.swapaxes(flat_d, 1, 2) - flat_a @ np.swapaxes(flat_a, 1, 2)
+    r_mk = np.swapaxes(r, 1, 2)  # (N, 29, 20, 3)
+    ur = np.einsum("nkmc,nkmc->nmk", u, r)  # û·r per vector, (N, 29, 20)
+    Jtr = flat_d @ r_mk.reshape(n, 1740, 1).astype(np.float32) - flat_a @ ur.reshape(n, 580, 1).astype(
+        np.float32
+    )
+    return JtJ.astype(np.float64), Jtr.astype(np.float64)
 
 
 def optimise_asm(
@@ -153,10 +172,10 @@ def _solve(
     r, pose = residuals(model, ang, u_src)
     cost = np.sum(r**2, axis=(1, 2, 3))
     for _ in range(iterations):
-        Jt = jacobian(model, ang, pose).reshape(n, 45, 1740)
-        A = Jt @ np.swapaxes(Jt, 1, 2) + lam[:, None, None] * np.eye(45)
-        g = Jt @ np.swapaxes(r, 1, 2).reshape(n, 1740, 1)
-        cand = np.clip(ang - np.linalg.solve(A, g).reshape(ang.shape), lo, hi)
+        JtJ, g = normal_equations(model, ang, pose, r)
+        cand = np.clip(
+            ang - np.linalg.solve(JtJ + lam[:, None, None] * np.eye(45), g).reshape(ang.shape), lo, hi
+        )
         rc, pose_c = residuals(model, cand, u_src)
         cost_c = np.sum(rc**2, axis=(1, 2, 3))
         better = cost_c < cost

@@ -1,5 +1,5 @@
-"""The semantic refinement (service.geometry.semantic): the ASM-direction Jacobian, the solver climbing the
-real metric inside its bounds, and constrain_tbs with it."""
+"""The semantic refinement (service.geometry.semantic): its normal equations against finite differences, the
+solver climbing the real metric inside its bounds, and constrain_tbs with it."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from service.geometry.semantic import (
     SemanticRefinement,
     _unit,
     asm_vectors,
-    jacobian,
+    normal_equations,
     optimise_asm,
     residuals,
 )
@@ -49,20 +49,26 @@ def test_asm_vectors_is_the_asm_in_frame_point_order() -> None:
     np.testing.assert_array_equal(v[:, :, 20:], D_P)
 
 
-def test_jacobian_matches_finite_differences() -> None:
+def test_normal_equations_match_finite_differences() -> None:
     rng = np.random.default_rng(0)
     model = random_model(rng)
     n = 3
     ang = rng.normal(0.0, 0.3, (n, 5, 3, 3))
     u_src = _unit(asm_vectors(source_asm(random_model(rng), rng, n)))[0]
     r, pose = residuals(model, ang, u_src)
-    J = jacobian(model, ang, pose)  # (n, 45, 29, 20, 3): (q, m, k, c)
+    JtJ, Jtr = normal_equations(model, ang, pose, r)
     eps = 1e-6
+    J = np.zeros((n, r[0].size, 45))
     for q in range(45):
         bumped = ang.reshape(n, 45).copy()
         bumped[:, q] += eps
-        fd = (residuals(model, bumped.reshape(ang.shape), u_src)[0] - r) / eps  # (n, 20, 29, 3)
-        np.testing.assert_allclose(J[:, q], np.swapaxes(fd, 1, 2), atol=1e-4 * max(1.0, np.abs(fd).max()))
+        J[:, :, q] = ((residuals(model, bumped.reshape(ang.shape), u_src)[0] - r) / eps).reshape(n, -1)
+    Jt = np.swapaxes(J, 1, 2)
+    scale = np.abs(Jt @ J).max()
+    np.testing.assert_allclose(JtJ, Jt @ J, atol=1e-4 * scale)  # float32 products
+    np.testing.assert_allclose(
+        Jtr, Jt @ r.reshape(n, -1, 1), atol=1e-4 * np.abs(Jt @ r.reshape(n, -1, 1)).max()
+    )
 
 
 def test_optimise_raises_s_finger_inside_the_bounds_and_reports_its_cost() -> None:
