@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -31,52 +32,34 @@ import numpy as np
 
 from models import data as mdata
 from models import evaluate as ev
-from models import motion
-from service.geometry import contact as gcontact
 from service.geometry import metrics as gmetrics
 from service.geometry import tbs as gtbs
-from service.geometry.asm import asm_features
 from service.geometry.baselines import tbs_copy
 from service.geometry.semantic import optimise_asm
 from service.inference.model import AsrnModel
 
 MODELS_DIR = Path(__file__).resolve().parent
 
-METHODS = ("TBS Copy", "ASRN", ev.SERVICE_DEFAULT, "optimum (best of two starts)")
+OPTIMUM = "optimum (best of two starts)"
 
 
-def run_pairs(
-    model: AsrnModel,
-    rigs: list[mdata.Rig],
-    per_rig: list[list[tuple[str, np.ndarray, int]]],
-    on_rig: list[list[np.ndarray]],
-    targets: dict[int, list[int]],
-    iterations: int,
-) -> dict[str, dict[str, float]]:
-    """Like :func:`models.evaluate.run_pairs`, with the optimum as a method."""
-    accs = {m: ev.Accumulator() for m in METHODS}
-    step = motion.FPS // 5
-    for src, dst, kind, L5, asm30, truth in ev.clips(rigs, per_rig, on_rig, targets):
-        Q_src = gtbs.tbs_from_local(L5, src.model.R, src.model.M)
-        G_a, p_a = src.model.fk(L5)
-        d_src = gcontact.pair_distances(p_a)
-        L_asrn, Q_asrn = ev.asrn_local(model, asm30[::step], dst)
-        bounds = gmetrics.limit_bounds(gmetrics.PLAUSIBLE_LIMITS, allow=Q_src)
-        src_flat = asm_features(G_a, p_a, src.model.M)
-        starts = [np.clip(gmetrics.limit_angles(Q), *bounds) for Q in (Q_asrn, Q_src)]
-        (a1, c1), (a2, c2) = (optimise_asm(dst.model, a, src_flat, bounds, iterations) for a in starts)
+def optimum_outputs(iterations: int) -> Callable[[ev.Pair], dict[str, np.ndarray]]:
+    """TBS Copy, the network alone, the service default and the optimum for one pair (L_B each)."""
+
+    def outputs(p: ev.Pair) -> dict[str, np.ndarray]:
+        bounds = gmetrics.limit_bounds(gmetrics.PLAUSIBLE_LIMITS, allow=p.Q_src)
+        starts = [np.clip(gmetrics.limit_angles(Q), *bounds) for Q in (p.Q_asrn, p.Q_src)]
+        (a1, c1), (a2, c2) = (optimise_asm(p.dst.model, a, p.asm_src, bounds, iterations) for a in starts)
         best = np.where((c1 <= c2)[:, None, None, None], a1, a2)
-        outs = {
-            "TBS Copy": tbs_copy(L5, src.model, dst.model),
-            "ASRN": L_asrn,
-            ev.SERVICE_DEFAULT: ev.constrained(Q_asrn, dst, Q_src, d_src, contacts=True),
-            "optimum (best of two starts)": gtbs.local_from_tbs(
-                gmetrics.euler_to_tbs(best[..., 0], best[..., 1], best[..., 2]), dst.model.R, dst.model.M
-            ),
+        Q_best = gmetrics.euler_to_tbs(best[..., 0], best[..., 1], best[..., 2])
+        return {
+            "TBS Copy": tbs_copy(p.L5, p.src.model, p.dst.model),
+            "ASRN": p.L_asrn,
+            ev.SERVICE_DEFAULT: ev.constrained(p.Q_asrn, p.dst, p.Q_src, p.d_src, contacts=True),
+            OPTIMUM: gtbs.local_from_tbs(Q_best, p.dst.model.R, p.dst.model.M),
         }
-        for m, L_dst in outs.items():
-            ev.score(accs[m], src, dst, L5, L_dst, kind, truth)
-    return {m: accs[m].result() for m in METHODS}
+
+    return outputs
 
 
 def study(cfg: ev.EvalConfig, iterations: int) -> dict[str, Any]:
@@ -88,7 +71,8 @@ def study(cfg: ev.EvalConfig, iterations: int) -> dict[str, Any]:
     targets = {"procedural": ev.procedural_targets(cfg, len(proc))}
     if real:
         targets["real"] = ev.real_targets(len(proc), len(rigs))
-    tables = {k: run_pairs(model, rigs, per_rig, on_rig, t, iterations) for k, t in targets.items()}
+    outputs = optimum_outputs(iterations)
+    tables = {k: ev.run_pairs(model, rigs, per_rig, on_rig, t, outputs) for k, t in targets.items()}
     return {"config": {**vars(cfg), "iterations": iterations}, "tables": tables}
 
 

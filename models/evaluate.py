@@ -29,7 +29,7 @@ import argparse
 import json
 import os
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -239,35 +239,65 @@ def real_targets(n: int, n_all: int) -> dict[int, list[int]]:
     return out
 
 
+@dataclass(frozen=True)
+class Pair:
+    """One source clip and one target rig, with what every method starts from (all at 5 fps)."""
+
+    model: AsrnModel
+    src: mdata.Rig
+    dst: mdata.Rig
+    L5: np.ndarray  # (T, 21, 3, 3) source hand-local rotations
+    asm30: np.ndarray  # (T30, 1740) float32 source ASM at 30 fps
+    Q_src: np.ndarray  # (T, 5, 3, 3, 3) source TBS rotations
+    d_src: np.ndarray  # (T, 115) source contact distances
+    asm_src: np.ndarray  # (T, 1740) float64 source ASM
+    L_asrn: np.ndarray  # the network alone: L_B (T, 21, 3, 3) ...
+    Q_asrn: np.ndarray  # ... and its TBS rotations (T, 5, 3, 3, 3)
+
+
+def method_outputs(pair: Pair) -> dict[str, np.ndarray]:
+    """Every :data:`METHODS` row's L_B (T, 21, 3, 3) for one pair."""
+    p, step = pair, motion.FPS // 5
+    return {
+        "Copy": copy_retarget(p.L5),
+        "TBS Copy": tbs_copy(p.L5, p.src.model, p.dst.model),
+        "TBS Copy + contacts": constrained(p.Q_src, p.dst, p.Q_src, p.d_src, contacts=True),
+        "ASRN": p.L_asrn,
+        "ASRN (30 fps input)": asrn_local(p.model, p.asm30, p.dst)[0][::step],
+        "ASRN + limit clamp": constrained(p.Q_asrn, p.dst, p.Q_src, p.d_src, contacts=False),
+        "ASRN + clamp + contacts": constrained(p.Q_asrn, p.dst, p.Q_src, p.d_src, contacts=True),
+        SEMANTIC: constrained(p.Q_asrn, p.dst, p.Q_src, p.d_src, contacts=True, semantic_asm=p.asm_src),
+    }
+
+
 def run_pairs(
     model: AsrnModel,
     rigs: list[mdata.Rig],
     per_rig: list[list[tuple[str, np.ndarray, int]]],
     on_rig: list[list[np.ndarray]],
     targets: dict[int, list[int]],
+    outputs: Callable[[Pair], dict[str, np.ndarray]] = method_outputs,
 ) -> dict[str, dict[str, float]]:
-    """Retarget every source clip of rig a onto each rig in targets[a] with every method; pooled metrics."""
-    accs = {m: Accumulator() for m in METHODS}
+    """Retarget every source clip of rig a onto each rig in targets[a] with every method of ``outputs``;
+    pooled metrics per method."""
+    accs: dict[str, Accumulator] = {}
     step = motion.FPS // 5
     for src, dst, kind, L5, asm30, truth in clips(rigs, per_rig, on_rig, targets):
-        Q_src = gtbs.tbs_from_local(L5, src.model.R, src.model.M)
         G_a, p_a = src.model.fk(L5)
-        d_src = gcontact.pair_distances(p_a)
-        asm_src = gasm.asm_features(G_a, p_a, src.model.M)
-        L_asrn, Q_asrn = asrn_local(model, asm30[::step], dst)
-        outs = {
-            "Copy": copy_retarget(L5),
-            "TBS Copy": tbs_copy(L5, src.model, dst.model),
-            "TBS Copy + contacts": constrained(Q_src, dst, Q_src, d_src, contacts=True),
-            "ASRN": L_asrn,
-            "ASRN (30 fps input)": asrn_local(model, asm30, dst)[0][::step],
-            "ASRN + limit clamp": constrained(Q_asrn, dst, Q_src, d_src, contacts=False),
-            "ASRN + clamp + contacts": constrained(Q_asrn, dst, Q_src, d_src, contacts=True),
-            SEMANTIC: constrained(Q_asrn, dst, Q_src, d_src, contacts=True, semantic_asm=asm_src),
-        }
-        for m, L_dst in outs.items():
-            score(accs[m], src, dst, L5, L_dst, kind, truth)
-    return {m: accs[m].result() for m in METHODS}
+        pair = Pair(
+            model,
+            src,
+            dst,
+            L5,
+            asm30,
+            gtbs.tbs_from_local(L5, src.model.R, src.model.M),
+            gcontact.pair_distances(p_a),
+            gasm.asm_features(G_a, p_a, src.model.M),
+            *asrn_local(model, asm30[::step], dst),
+        )
+        for m, L_dst in outputs(pair).items():
+            score(accs.setdefault(m, Accumulator()), src, dst, L5, L_dst, kind, truth)
+    return {m: a.result() for m, a in accs.items()}
 
 
 def evaluate(cfg: EvalConfig, threads: int = 2) -> dict[str, Any]:
