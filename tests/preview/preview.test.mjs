@@ -61,6 +61,14 @@ async function runMode(mode, runsBefore) {
   return page.evaluate(() => window.__s2h.result);
 }
 
+async function setSemantic(on) {
+  const runs = await page.evaluate(() => window.__s2h.runs);
+  await (on ? page.check('#semantic') : page.uncheck('#semantic'));
+  await page.waitForFunction((n) => window.__s2h.runs > n || window.__s2h.state === 'error', runs);
+  await waitState('ready');
+  return page.evaluate(() => window.__s2h.result);
+}
+
 async function assertRendered(label) {
   await page.evaluate(() => window.__s2h.showMarkers(false));
   for (const id of ['#view-source', '#view-result']) {
@@ -118,6 +126,18 @@ test('the preview retargets a fixture pose in every mode and renders both rigs',
   }
   // the mode switch changes the result (copy keeps hand-local rotations, tbs_copy re-expresses them)
   assert.notDeepEqual(results.copy.jointErrors, results.tbs_copy.jointErrors);
+
+  // the semantic refinement checkbox: asrn again, then with it (the service's own S_finger rises)
+  const asrn = await runMode('asrn', await page.evaluate(() => window.__s2h.runs));
+  assert.equal(asrn.semantic, false);
+  const refined = await setSemantic(true);
+  assert.equal(refined.semantic, true);
+  assert.match(await page.textContent('#cap-result'), /semantic refinement/);
+  assert.ok(
+    refined.scores.left.s_finger_offdiag > asrn.scores.left.s_finger_offdiag,
+    `S_finger ${refined.scores.left.s_finger_offdiag} vs ${asrn.scores.left.s_finger_offdiag}`,
+  );
+  assert.equal((await setSemantic(false)).semantic, false);
 
   // playback: both views follow one clock
   await page.click('#play');

@@ -50,7 +50,9 @@ function setState(state, message = '', isError = false) {
   status.classList.toggle('error', isError);
   const busy = state === 'busy';
   $('run').disabled = busy;
-  for (const id of ['source-rig', 'target-rig', 'motion', 'source-file', 'target-file']) $(id).disabled = busy;
+  for (const id of ['source-rig', 'target-rig', 'motion', 'source-file', 'target-file', 'semantic']) {
+    $(id).disabled = busy;
+  }
   document.querySelectorAll('input[name="mode"]').forEach((r) => (r.disabled = busy));
 }
 
@@ -61,6 +63,11 @@ function fail(err) {
 
 function mode() {
   return document.querySelector('input[name="mode"]:checked').value;
+}
+
+// the opt-in semantic refinement (mode asrn only): its label in captions and its request field
+function semantic(m) {
+  return m === 'asrn' && $('semantic').checked;
 }
 
 function rig(id) {
@@ -182,11 +189,13 @@ async function run() {
     throw new ApiError(0, `cannot map the source's hands (${sides(src)}) onto the target's (${sides(dst)})`);
   }
   const m = mode();
-  setState('busy', `retargeting (${m})…`);
+  const sem = semantic(m);
+  const label = sem ? `${m} + semantic refinement` : m;
+  setState('busy', `retargeting (${label})…`);
   const motion = await motionFor(motionValue, srcId);
   const motionKey = `${srcId}|${motionValue}`;
-  const body = { source_rig: srcId, target_rig: dstId, motion, mode: m };
-  const key = `${motionKey}|${dstId}|${m}`;
+  const body = { source_rig: srcId, target_rig: dstId, motion, mode: m, ...(sem ? { semantic_refinement: true } : {}) };
+  const key = `${motionKey}|${dstId}|${m}|${sem}`;
   const [json, glb, sourceGlb] = await Promise.all([
     cached(cache.json, key, () => api.retargetJson(body)),
     cached(cache.glb, key, () => api.retargetGlb(body)),
@@ -209,7 +218,7 @@ async function run() {
   frameCameras(0);
   renderScores(current, src, dst);
   $('cap-source').textContent = `source: ${src.name} — ${$('motion').selectedOptions[0]?.textContent ?? ''}`;
-  $('cap-result').textContent = `result: ${dst.name} — mode ${m}`;
+  $('cap-result').textContent = `result: ${dst.name} — mode ${label}`;
   const scrub = $('scrub');
   scrub.max = String(Math.max(0, frames - 1));
   scrub.disabled = frames < 2;
@@ -221,6 +230,7 @@ async function run() {
   hook.error = null;
   hook.result = {
     mode: m,
+    semantic: sem,
     frames,
     fps: json.fps,
     scores: json.scores,
@@ -230,7 +240,7 @@ async function run() {
     fingerErrors: current.summary.map((s) => s.fingers),
   };
   const warn = json.warnings?.length ? ` — ${json.warnings.length} warning(s), see below` : '';
-  setState('ready', `${frames} frames at ${json.fps} fps, mode ${m}${warn}`);
+  setState('ready', `${frames} frames at ${json.fps} fps, mode ${label}${warn}`);
 }
 
 function fillPairs(pairs) {
@@ -337,6 +347,7 @@ async function init() {
   if (q.get('motion')) $('motion').value = q.get('motion');
   const qm = q.get('mode');
   if (qm) document.querySelectorAll('input[name="mode"]').forEach((r) => (r.checked = r.value === qm));
+  $('semantic').checked = q.get('semantic') === '1';
   setState('idle', rigs.length ? '' : 'No rigs registered yet: upload a source and a target rig.');
   if (q.get('autorun')) await run();
 }
@@ -345,7 +356,7 @@ $('source-rig').addEventListener('change', guarded(refreshMotions));
 $('source-file').addEventListener('change', guarded(() => upload($('source-file'), 'source')));
 $('target-file').addEventListener('change', guarded(() => upload($('target-file'), 'target')));
 $('run').addEventListener('click', guarded(run));
-document.querySelectorAll('input[name="mode"]').forEach((r) =>
+document.querySelectorAll('input[name="mode"], #semantic').forEach((r) =>
   r.addEventListener('change', guarded(() => (current ? run() : undefined))),
 );
 $('play').addEventListener('click', () => {
