@@ -314,15 +314,18 @@ def constrain_tbs(
     else:
         low, high = np.full(q.shape[:-1], -np.inf), np.full(q.shape[:-1], np.inf)
     ang = np.clip(limit_angles(q), low, high)
-    src_angles = limit_angles(np.asarray(source_tbs, dtype=np.float64))
-    if semantics is not None:
-        if source_asm is None:
-            raise ValueError("the semantic refinement needs source_asm")
-        delta = optimise_asm(model, ang, source_asm, (low, high), semantics.iterations)[0] - ang
-        delta = smooth_corrections(delta, src_angles, fps, semantics.smooth_seconds, semantics.same_pose)
-        ang = np.clip(ang + delta, low, high)
-    if contacts is not None:
-        delta = refine_contacts(model, ang, source_distances, (low, high), contacts) - ang
-        delta = smooth_corrections(delta, src_angles, fps, contacts.smooth_seconds, contacts.same_pose)
-        ang = np.clip(ang + delta, low, high)
+    if semantics is not None or contacts is not None:
+        src_angles = limit_angles(np.asarray(source_tbs, dtype=np.float64))
+
+        def smoothed(solved: FloatArray, step: SemanticRefinement | ContactRefinement) -> FloatArray:
+            delta = smooth_corrections(solved - ang, src_angles, fps, step.smooth_seconds, step.same_pose)
+            return np.clip(ang + delta, low, high)
+
+        if semantics is not None:
+            if source_asm is None:
+                raise ValueError("the semantic refinement needs source_asm")
+            solved = optimise_asm(model, ang, source_asm, (low, high), semantics.iterations)[0]
+            ang = smoothed(solved, semantics)
+        if contacts is not None:
+            ang = smoothed(refine_contacts(model, ang, source_distances, (low, high), contacts), contacts)
     return euler_to_tbs(ang[..., 0], ang[..., 1], ang[..., 2])
