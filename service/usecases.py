@@ -209,7 +209,10 @@ def retarget(state: WorkerState, request: dict[str, Any]) -> dict[str, Any]:
     motion = _motion(state, request["motion"], source)
     max_frames = int(request["max_frames"])
     if motion.frames > max_frames:  # known only now for {"animation": ...} motions
-        raise TooManyFrames.for_clip(motion.frames, max_frames, sync=bool(request.get("sync", True)))
+        semantic = bool(request.get("semantic_refinement")) and request["mode"] == "asrn"
+        raise TooManyFrames.for_clip(
+            motion.frames, max_frames, sync=bool(request.get("sync", True)), semantic=semantic
+        )
     mode = request["mode"]
     if mode == "asrn" and state.model is None:
         raise ModelUnavailable(

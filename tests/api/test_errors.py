@@ -99,6 +99,7 @@ async def test_semantic_refinement_has_its_own_frame_limit_in_mode_asrn(alice: h
     response = await alice.post("/v1/retarget", json=body(motion, semantic_refinement=True))
     problem = assert_problem(response, 413, slug="too-many-frames")
     assert problem["max_frames"] == SYNC_SEMANTIC_MAX_FRAMES and problem["jobs"] == "/v1/jobs"
+    assert "with semantic_refinement" in str(problem["detail"])
     # the limit is the semantic pass's: without it, or in another mode, the clip gets past the size check
     for fields in ({"semantic_refinement": False}, {"semantic_refinement": True, "mode": "copy"}):
         response = await alice.post("/v1/retarget", json=body(motion, **fields))

@@ -38,7 +38,8 @@ def check_motion_size(body: RetargetBody, settings: Settings, max_frames: int, *
             f"the motion animates {body.nodes} nodes; at most {settings.max_nodes_per_motion} are allowed"
         )
     if body.frames > max_frames:
-        raise TooManyFrames.for_clip(body.frames, max_frames, sync=sync)
+        semantic = bool(body.request.get("semantic_refinement")) and body.mode == "asrn"
+        raise TooManyFrames.for_clip(body.frames, max_frames, sync=sync, semantic=semantic)
 
 
 @router.post(
