@@ -2,7 +2,7 @@
 
 Usage::
 
-    python -m models.ceiling                  # test split -> models/CEILING.md (≈ 18 min here)
+    python -m models.ceiling                  # test split -> models/CEILING.md (≈ 11 min here)
     python -m models.ceiling --split val --out /tmp/ceiling.md
 
 Issue 4 asks the retargeted hands' S_finger (off-diagonal, method-spec §7.1) to beat TBS Copy's by 0.03 with
