@@ -35,11 +35,17 @@ log = logging.getLogger("s2h.jobs")
 _ATTEMPTS_AFTER_CRASH = 2
 
 
-async def load_rig(store: Store, tenant: str, rig_id: str, field: str) -> RigRow:
-    row = await run_in_threadpool(store.get_rig, tenant, rig_id)
+def get_rig(store: Store, tenant: str, rig_id: str, field: str) -> RigRow:
+    """The stored rig the request field ``field`` names, or :class:`NotFound` naming the field."""
+    row = store.get_rig(tenant, rig_id)
     if row is None:
         raise NotFound(f"{field}: no rig with id {rig_id!r}", field=field)
     return row
+
+
+async def load_rig(store: Store, tenant: str, rig_id: str, field: str) -> RigRow:
+    """:func:`get_rig` off the event loop."""
+    return await run_in_threadpool(get_rig, store, tenant, rig_id, field)
 
 
 async def task_payload(
@@ -68,12 +74,7 @@ def _read_sides(
 ) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
     """(source side, target side, compact motion); the files only where needed."""
     motion = request["motion"]
-    rows: list[RigRow] = []
-    for field in ("source_rig", "target_rig"):
-        row = store.get_rig(tenant, request[field])
-        if row is None:
-            raise NotFound(f"{field}: no rig with id {request[field]!r}", field=field)
-        rows.append(row)
+    rows = [get_rig(store, tenant, request[field], field) for field in ("source_rig", "target_rig")]
 
     def side(row: RigRow, need_file: bool) -> dict[str, Any]:
         data = None
