@@ -23,6 +23,12 @@ def _default_workers() -> int:
     return max(1, (os.cpu_count() or 2) // 2)
 
 
+def semantic_refinement_on(request: Mapping[str, Any]) -> bool:
+    """Whether a retarget request (its validated fields) runs the semantic pass: asked for, in mode asrn.
+    Its clips have their own, lower limits (:meth:`Settings.max_frames`)."""
+    return bool(request.get("semantic_refinement")) and request.get("mode", "asrn") == "asrn"
+
+
 class Settings(BaseSettings):
     """Typed settings, built once per app in :func:`service.main.create_app` (never at import)."""
 
@@ -119,9 +125,9 @@ class Settings(BaseSettings):
 
     def max_frames(self, request: Mapping[str, Any], *, sync: bool) -> int:
         """The longest clip this retarget request (its validated fields) may have: the sync or job limit,
-        lower with ``semantic_refinement`` in mode ``asrn``."""
+        lower where :func:`semantic_refinement_on`."""
         limit = self.sync_max_frames if sync else self.job_max_frames
-        if request.get("semantic_refinement") and request.get("mode", "asrn") == "asrn":
+        if semantic_refinement_on(request):
             return min(limit, self.sync_semantic_max_frames if sync else self.job_semantic_max_frames)
         return limit
 

@@ -18,6 +18,7 @@ import orjson
 
 from service.errors import InvalidInput, ModelUnavailable, NotFound, TooManyFrames
 from service.rigs.limits import ReadLimits
+from service.settings import semantic_refinement_on
 
 log = logging.getLogger("s2h.usecases")
 
@@ -209,10 +210,8 @@ def retarget(state: WorkerState, request: dict[str, Any]) -> dict[str, Any]:
     motion = _motion(state, request["motion"], source)
     max_frames = int(request["max_frames"])
     if motion.frames > max_frames:  # known only now for {"animation": ...} motions
-        semantic = bool(request.get("semantic_refinement")) and request["mode"] == "asrn"
-        raise TooManyFrames.for_clip(
-            motion.frames, max_frames, sync=bool(request.get("sync", True)), semantic=semantic
-        )
+        sync, semantic = bool(request.get("sync", True)), semantic_refinement_on(request)
+        raise TooManyFrames.for_clip(motion.frames, max_frames, sync=sync, semantic=semantic)
     mode = request["mode"]
     if mode == "asrn" and state.model is None:
         raise ModelUnavailable(

@@ -13,7 +13,7 @@ from service.api.negotiation import GLB, choose
 from service.api.schemas import Problem, RetargetResponse
 from service.errors import InvalidInput, TooManyFrames
 from service.jobs import task_payload
-from service.settings import Settings
+from service.settings import Settings, semantic_refinement_on
 
 router = APIRouter(tags=["retarget"])
 
@@ -38,7 +38,7 @@ def check_motion_size(body: RetargetBody, settings: Settings, max_frames: int, *
             f"the motion animates {body.nodes} nodes; at most {settings.max_nodes_per_motion} are allowed"
         )
     if body.frames > max_frames:
-        semantic = bool(body.request.get("semantic_refinement")) and body.mode == "asrn"
+        semantic = semantic_refinement_on(body.request)
         raise TooManyFrames.for_clip(body.frames, max_frames, sync=sync, semantic=semantic)
 
 
