@@ -143,6 +143,12 @@ class _Features:
         """(T, 115) contact distances (σ units), for the contact refinement and the scores."""
         return pair_distances(self.pos)
 
+    @cached_property
+    def mirrored_flat(self) -> Array:
+        """(T, 1740) the flat ASM mirrored (§10.3), as a target hand on the other side sees it (semantic
+        refinement and scores)."""
+        return mirror_asm_flat(self.flat)
+
     @classmethod
     def of(cls, model: HandModel, L: Array) -> _Features:
         g, p = model.fk(L)
@@ -200,7 +206,7 @@ def _asrn(
             clamp=clamp,
             contacts=ContactRefinement() if contacts else None,
             semantics=SemanticRefinement() if semantics else None,
-            source_asm=(mirror_asm_flat(feat.flat) if mirrored else feat.flat) if semantics else None,
+            source_asm=(feat.mirrored_flat if mirrored else feat.flat) if semantics else None,
         )
     return local_from_tbs(q, dst.model.R, dst.model.M)
 
@@ -225,7 +231,7 @@ def _scores(src: HandModel, feat_a: _Features, dst: HandModel, L_dst: Array) -> 
     """S_palm, S_finger (both forms, and per finger) and contact precision/recall (§7.1) of the result against
     the source;
     the same values as :func:`service.geometry.metrics.s_finger` / ``s_palm`` on the two ASMs."""
-    flat_a = feat_a.flat if src.side == dst.side else mirror_asm_flat(feat_a.flat)
+    flat_a = feat_a.flat if src.side == dst.side else feat_a.mirrored_flat
     feat_b = _Features.of(dst, L_dst)
     frames = flat_a.shape[0]
     c = _cosines(flat_a, feat_b.flat)
