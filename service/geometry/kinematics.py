@@ -6,13 +6,13 @@ from __future__ import annotations
 import numpy as np
 
 from service.geometry.conventions import FloatArray
-from service.geometry.hand import FINGER_JOINTS, HandModel
+from service.geometry.hand import ROTATED, HandModel
 from service.geometry.metrics import euler_to_tbs
 from service.geometry.tbs import local_from_tbs
 
 __all__ = ["joint_axes", "pose_from_angles"]
 
-_ROTATED_FJ = FINGER_JOINTS[:, :3]  # (5, 3) hand indices of the rotated joints
+_ROTATED_FJ = ROTATED.reshape(5, 3)  # (finger, joint j) hand indices of the rotated joints
 
 
 def pose_from_angles(model: HandModel, ang: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:

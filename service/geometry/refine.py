@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike
 
 from service.geometry.contact import CONTACT_PAIRS, pair_distances, pair_gradients
 from service.geometry.conventions import FloatArray, IntArray, check_shape
-from service.geometry.hand import FINGER_JOINTS, HandModel
+from service.geometry.hand import FINGER_JOINTS, ROTATED, HandModel
 from service.geometry.kinematics import joint_axes, pose_from_angles
 from service.geometry.metrics import PLAUSIBLE_LIMITS, euler_to_tbs, limit_angles, limit_bounds
 from service.geometry.semantic import SemanticRefinement, optimise_asm
@@ -77,7 +77,6 @@ for _f in range(5):
     for _j in range(3):
         _MOVES[FINGER_JOINTS[_f, _j + 1 :], _f, _j] = True
 _MOVES_FLAT = _MOVES.reshape(21, 15)
-_ROTATED = FINGER_JOINTS[:, :3].reshape(-1)  # (15,) hand indices of the rotated joints
 
 
 def _rows(axes: FloatArray, p: FloatArray, frame: IntArray, joints: IntArray, grad: FloatArray) -> FloatArray:
@@ -90,7 +89,7 @@ def _rows(axes: FloatArray, p: FloatArray, frame: IntArray, joints: IntArray, gr
     moved = _MOVES_FLAT[joints]  # (M, 3, 15): point s is downstream of rotated joint q
     g = grad[:, :, None, :] * moved[..., None]  # (M, 3, 15, 3)
     moments = np.cross(p[frame[:, None], joints], grad)  # (M, 3, 3): p_h × g
-    v = np.einsum("msq,msx->mqx", moved, moments) - np.cross(p[frame][:, _ROTATED], g.sum(axis=1))
+    v = np.einsum("msq,msx->mqx", moved, moments) - np.cross(p[frame][:, ROTATED], g.sum(axis=1))
     out: FloatArray = np.einsum("mqcx,mqx->mqc", axes[frame], v).reshape(len(frame), 45)
     return out
 
