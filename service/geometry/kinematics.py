@@ -6,13 +6,20 @@ from __future__ import annotations
 import numpy as np
 
 from service.geometry.conventions import FloatArray
-from service.geometry.hand import ROTATED, HandModel
+from service.geometry.hand import FINGER_JOINTS, ROTATED, HandModel
 from service.geometry.metrics import euler_to_tbs
 from service.geometry.tbs import local_from_tbs
 
-__all__ = ["joint_axes", "pose_from_angles"]
+__all__ = ["MOVES", "joint_axes", "pose_from_angles"]
 
 _ROTATED_FJ = ROTATED.reshape(5, 3)  # (finger, joint j) hand indices of the rotated joints
+
+MOVES = np.zeros((21, 15), dtype=bool)
+"""``(21, 15)``: hand joint h moves when rotated joint q (:data:`~service.geometry.hand.ROTATED` order) turns:
+the joints further along the same finger, tip included."""
+for _q, (_f, _j) in enumerate(np.ndindex(5, 3)):
+    MOVES[FINGER_JOINTS[_f, _j + 1 :], _q] = True
+MOVES.setflags(write=False)
 
 
 def pose_from_angles(model: HandModel, ang: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:

@@ -31,8 +31,8 @@ from numpy.typing import ArrayLike
 
 from service.geometry.contact import CONTACT_PAIRS, pair_distances, pair_gradients
 from service.geometry.conventions import FloatArray, IntArray, check_shape
-from service.geometry.hand import FINGER_JOINTS, ROTATED, HandModel
-from service.geometry.kinematics import joint_axes, pose_from_angles
+from service.geometry.hand import ROTATED, HandModel
+from service.geometry.kinematics import MOVES, joint_axes, pose_from_angles
 from service.geometry.metrics import PLAUSIBLE_LIMITS, euler_to_tbs, limit_angles, limit_bounds
 from service.geometry.semantic import SemanticRefinement, optimise_asm
 
@@ -71,14 +71,6 @@ _THUMB_PAIRS = np.array(["thumb" in label and "anchor" not in label for label in
 """``(115,) bool``: the thumb's pairs with another finger (tip–tip or tip–phalanx)."""
 
 
-# (f, j) joint → the hand indices it moves: the joints further along the same finger, tip included
-_MOVES = np.zeros((21, 5, 3), dtype=bool)
-for _f in range(5):
-    for _j in range(3):
-        _MOVES[FINGER_JOINTS[_f, _j + 1 :], _f, _j] = True
-_MOVES_FLAT = _MOVES.reshape(21, 15)
-
-
 def _rows(axes: FloatArray, p: FloatArray, frame: IntArray, joints: IntArray, grad: FloatArray) -> FloatArray:
     """∂d/∂θ of ``M`` pair distances: ``(M, 45)``.
 
@@ -86,7 +78,7 @@ def _rows(axes: FloatArray, p: FloatArray, frame: IntArray, joints: IntArray, gr
     gradient per joint. With ``w`` a joint's axis and ``g`` the gradient at a point ``p_h`` downstream of it,
     ``g · (w × (p_h − p_k)) = w · ((p_h − p_k) × g)``: a sum over the pair's points, one dot per angle.
     """
-    moved = _MOVES_FLAT[joints]  # (M, 3, 15): point s is downstream of rotated joint q
+    moved = MOVES[joints]  # (M, 3, 15): point s is downstream of rotated joint q
     g = grad[:, :, None, :] * moved[..., None]  # (M, 3, 15, 3)
     moments = np.cross(p[frame[:, None], joints], grad)  # (M, 3, 3): p_h × g
     v = np.einsum("msq,msx->mqx", moved, moments) - np.cross(p[frame][:, ROTATED], g.sum(axis=1))

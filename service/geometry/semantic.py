@@ -29,8 +29,8 @@ from numpy.typing import ArrayLike
 
 from service.geometry.asm import _ANCHOR_MAP, DF_CHANNELS, asm_features
 from service.geometry.conventions import TOL, BoolArray, FloatArray, check_shape
-from service.geometry.hand import FINGER_JOINTS, ROTATED, HandModel
-from service.geometry.kinematics import joint_axes, pose_from_angles
+from service.geometry.hand import ROTATED, HandModel
+from service.geometry.kinematics import MOVES, joint_axes, pose_from_angles
 
 __all__ = ["SemanticRefinement", "asm_vectors", "normal_equations", "optimise_asm", "residuals"]
 
@@ -52,11 +52,9 @@ class SemanticRefinement:
 
 
 # s_m − s_k for ASM frame k (0..19), point m (20 joints, 9 anchors), rotated joint q (0..14)
-_ROTATES = np.zeros((20, 15))  # frame k turns with q: k's joint is q's or downstream of it
-_MOVES = np.zeros((29, 15))  # point m moves with q: strictly downstream (the palm anchors never move)
-for _q, (_f, _j) in enumerate(np.ndindex(5, 3)):
-    _ROTATES[FINGER_JOINTS[_f, _j:] - 1, _q] = 1.0
-    _MOVES[FINGER_JOINTS[_f, _j + 1 :] - 1, _q] = 1.0
+_MOVES = np.vstack([MOVES[1:], np.zeros((9, 15), dtype=bool)]).astype(np.float64)  # the anchors never move
+_ROTATES = _MOVES[:20].copy()  # frame k turns with q: k's joint is q's or downstream of it
+_ROTATES[ROTATED - 1, np.arange(15)] = 1.0
 _OFF_DIAGONAL = np.ones((20, 29))
 _OFF_DIAGONAL[np.arange(20), np.arange(20)] = 0.0
 _SIGN_QMK = np.repeat(
