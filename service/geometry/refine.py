@@ -20,6 +20,9 @@ the frames where such a pair exists and solves, per frame, by damped Gauss–New
 
 Frames without near pairs are returned unchanged; the frames that have one cost up to ``iterations`` damped
 Gauss–Newton steps (each an FK pass and the involved pair distances; docs/performance.md has the figures).
+
+:func:`constrain_tbs` runs the decode-side steps in order: the limit clamp, the optional semantic pass
+(:mod:`service.geometry.semantic`) and this one.
 """
 
 from __future__ import annotations
