@@ -10,8 +10,8 @@ over every ASM vector (§4.2: 380 finger pairs off the diagonal, 180 palm pairs;
 so it climbs exactly the cosines that S_finger and S_palm (§7.1) average. It is the code's
 ``TBSOptimizer`` (§9) with a second-order solver instead of Adam and the limits as hard bounds instead of a
 penalty. models/ceiling.py runs it to convergence to measure how high S_finger can go; the service runs a
-few iterations from the network's output (``semantic_refinement``, off by default: ≈ 1 ms per frame, hand
-and iteration).
+few iterations from the network's output (``semantic_refinement``, off by default: ≈ 0.4 ms per frame,
+hand and iteration).
 
 Jacobian (analytic; tests/geometry/test_semantic.py checks the normal equations built from it against finite
 differences): an angle about the world axis ``w`` at joint ``c`` moves the points downstream by
@@ -25,12 +25,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from service.geometry.asm import _ANCHOR_MAP, DF_CHANNELS, asm_features
 from service.geometry.conventions import TOL, BoolArray, FloatArray, check_shape
 from service.geometry.hand import ROTATED, HandModel
-from service.geometry.kinematics import MOVES, joint_axes, pose_from_angles
+from service.geometry.kinematics import joint_axes, pose_from_angles
 
 __all__ = ["SemanticRefinement", "asm_vectors", "normal_equations", "optimise_asm", "residuals"]
 
@@ -51,17 +51,31 @@ class SemanticRefinement:
     same_pose: float = 0.2
 
 
-# s_m − s_k for ASM frame k (0..19), point m (20 joints, 9 anchors), rotated joint q (0..14)
-_MOVES = np.vstack([MOVES[1:], np.zeros((9, 15), dtype=bool)]).astype(np.float64)  # the anchors never move
-_ROTATES = _MOVES[:20].copy()  # frame k turns with q: k's joint is q's or downstream of it
-_ROTATES[ROTATED - 1, np.arange(15)] = 1.0
 _OFF_DIAGONAL = np.ones((20, 29))
 _OFF_DIAGONAL[np.arange(20), np.arange(20)] = 0.0
-_SIGN_QMK = np.repeat(
-    np.transpose((_MOVES[None] - _ROTATES[:, None]) * _OFF_DIAGONAL[..., None], (2, 1, 0)), 3, axis=0
-)[..., None].astype(np.float32)
-"""``(45, 29, 20, 1)``: ``s_m − s_k`` in :func:`normal_equations`' ``(q, m, k)`` order (q = the 45 angles),
-0 on the diagonal."""
+
+
+def _finger_signs() -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """``s_m − s_k`` (module docstring) in :func:`normal_equations`' two row sets, for the 9 angles ``i`` of
+    finger ``f`` (joint ``i // 3``): ``(f, i, kk, 1, m)`` for the vectors from f's frames ``4f + kk`` to every
+    point ``m``, and ``(f, i, k, 1, mm)`` for the vectors from the other fingers' frames ``k`` to f's points
+    ``4f + mm`` (0 for f's own frames, which the first set holds). The diagonal ``m = k`` is 0."""
+    joint = np.arange(9) // 3
+    moves = (np.arange(4)[None, :] > joint[:, None]).astype(np.float64)  # (i, mm): point mm moves
+    turns = (np.arange(4)[None, :] >= joint[:, None]).astype(np.float64)  # (i, kk): frame kk turns
+    frame_rows = np.zeros((5, 9, 4, 29))
+    point_rows = np.zeros((5, 9, 20, 4))
+    for f in range(5):
+        own = slice(4 * f, 4 * f + 4)
+        frame_rows[f] = -turns[:, :, None]  # points of other fingers and the anchors never move with f
+        frame_rows[f, :, :, own] = moves[:, None, :] - turns[:, :, None]
+        frame_rows[f, :, np.arange(4), 4 * f + np.arange(4)] = 0.0
+        point_rows[f] = moves[:, None, :]
+        point_rows[f, :, own] = 0.0
+    return frame_rows[:, :, :, None].astype(np.float32), point_rows[:, :, :, None].astype(np.float32)
+
+
+_FRAME_ROW_SIGNS, _POINT_ROW_SIGNS = _finger_signs()
 
 
 def asm_vectors(flat: ArrayLike) -> FloatArray:
@@ -98,35 +112,75 @@ def normal_equations(
     forming the projected Jacobian ``J = ∂û/∂θ``.
 
     With ``dD = ∂D/∂θ`` (module docstring) and ``a = û·dD``, ``∂û = (dD − û a) / |D|``, so over each vector's
-    three components ``∂û·∂û' = (dD·dD' − a a') / |D|²`` and ``∂û·r = (dD·r − a (û·r)) / |D|``: two matrix
-    products. ``a`` is ``s (F_k û)ᵀ (w × (p_m − c))``, ``F_k û`` the world direction from joint k to point
-    m. The products run in float32 (they only steer the step; the costs that accept it are float64)."""
+    three components ``∂û·∂û' = (dD·dD' − a a') / |D|²`` and ``∂û·r = (dD·r − a (û·r)) / |D|``.
+
+    ``J`` is block-sparse by finger: vector ``(k, m)`` moves only with the angles of k's finger and of m's
+    (the anchors never move). So, per finger ``f`` and its 9 angles, two row sets: the vectors from f's 4
+    frames to all 29 points ("frame rows") and those from the other fingers' frames to f's 4 points ("point
+    rows"). JᵀJ's block (f, f) sums both sets' products; block (f, g) pairs f's frame rows towards g's points
+    with g's point rows from f's frames, plus the transpose of (g, f): ≈ 1/9 of the dense products. They run
+    in float32 (they only steer the step; the costs that accept it are float64)."""
     Q, G, p, u, norm = pose
     n = len(ang)
-    axes = joint_axes(model, ang, Q, G).reshape(n, 45, 3)  # world axis of every Euler angle
+    f32 = np.float32
+    axes = joint_axes(model, ang, Q, G).reshape(n, 5, 9, 3, 1).astype(f32)  # world axis of every angle
     pn = (p - p[:, :1]) / model.sigma  # wrist-relative, σ units (as the ASM)
     pts = np.concatenate([pn[:, 1:], np.einsum("ah,nhx->nax", _ANCHOR_MAP, pn)], axis=1)  # (N, 29, 3)
-    pivot = np.repeat(pn[:, ROTATED], 3, axis=1)  # (N, 45, 3)
-    moved = np.cross(axes[:, :, None, :], pts[:, None, :, :] - pivot[:, :, None, :])  # (N, 45, 29, 3)
-    frames = G[:, 1:] @ model.M  # (N, 20, 3, 3): F_k, columns t, b, s
-    inv = 1.0 / np.maximum(np.swapaxes(norm, 1, 2), TOL.normalize_eps)  # (N, 29, 20, 1)
-    # dD / |D| in (q, m, k, c) order: F_kᵀ (w × (p_m − c)), one batched product per frame
-    frames32 = np.swapaxes(frames, 1, 2).reshape(n, 3, 60).astype(np.float32)  # F_k as (x, (k, c))
-    dD = (moved.astype(np.float32).reshape(n, 45 * 29, 3) @ frames32).reshape(n, 45, 29, 20, 3)
-    dD *= _SIGN_QMK
-    dD *= inv.astype(np.float32)[:, None]
-    # a / |D|: the world direction k → m against w × (p_m − c), per point m a (45, 3) × (3, 20) product
-    world_mk = (frames[:, None] @ np.swapaxes(u, 1, 2)[..., None])[..., 0]  # (N, 29, 20, 3): F_k û
-    a = np.swapaxes(moved, 1, 2) @ np.swapaxes(world_mk, 2, 3)  # (N, 29, 45, 20)
-    a = np.swapaxes(a, 1, 2) * _SIGN_QMK[..., 0] * inv[..., 0][:, None]  # (N, 45, 29, 20)
-    flat_d, flat_a = dD.reshape(n, 45, 1740), a.astype(np.float32).reshape(n, 45, 580)
-    JtJ = flat_d @ np.swapaxes(flat_d, 1, 2) - flat_a @ np.swapaxes(flat_a, 1, 2)
-    r_mk = np.swapaxes(r, 1, 2)  # (N, 29, 20, 3)
-    ur = np.einsum("nkmc,nkmc->nmk", u, r)  # û·r per vector, (N, 29, 20)
-    Jtr = flat_d @ r_mk.reshape(n, 1740, 1).astype(np.float32) - flat_a @ ur.reshape(n, 580, 1).astype(
-        np.float32
-    )
-    return JtJ.astype(np.float64), Jtr.astype(np.float64)
+    pts = np.swapaxes(pts, 1, 2).astype(f32)  # (N, xyz, 29)
+    pivot = np.repeat(pn[:, ROTATED], 3, axis=1).reshape(n, 5, 9, 3, 1).astype(f32)
+    own_pts = pts[:, :, :20].reshape(n, 3, 5, 4).transpose(0, 2, 1, 3)[:, :, None]  # (N, 5, 1, xyz, 4)
+    moved = _cross(axes, pts[:, None, None] - pivot)  # (N, f, i, xyz, 29): w × (p_m − c)
+    moved_own = _cross(axes, own_pts - pivot)  # (N, f, i, xyz, 4): the same for f's own points
+    frames_t = np.swapaxes(G[:, 1:] @ model.M, -1, -2).astype(f32)  # (N, 20, c, xyz): F_kᵀ
+    inv = (1.0 / np.maximum(norm[..., 0], TOL.normalize_eps)).astype(f32)  # (N, 20 k, 29 m)
+    # dD / |D| = (s_m − s_k) F_kᵀ (w × (p_m − c)) / |D|, the two row sets
+    d_fr = (frames_t.reshape(n, 5, 1, 12, 3) @ moved).reshape(n, 5, 9, 4, 3, 29)  # (N, f, i, kk, c, m)
+    d_fr *= _FRAME_ROW_SIGNS * inv.reshape(n, 5, 1, 4, 1, 29)
+    d_pt = (frames_t.reshape(n, 1, 1, 60, 3) @ moved_own).reshape(n, 5, 9, 20, 3, 4)  # (N, f, i, k, c, mm)
+    d_pt *= _POINT_ROW_SIGNS * inv[:, :, :20].reshape(n, 20, 5, 4).transpose(0, 2, 1, 3)[:, :, None, :, None]
+    # a / |D| = û · dD / |D|, û in the same row orders
+    uf = u.astype(f32)
+    u_fr = uf.reshape(n, 5, 4, 29, 3).transpose(0, 1, 2, 4, 3)[:, :, None]  # (N, f, 1, kk, c, m)
+    u_pt = uf[:, :, :20].reshape(n, 20, 5, 4, 3).transpose(0, 2, 1, 4, 3)[:, :, None]  # (N, f, 1, k, c, mm)
+    a_fr = np.einsum("nfikcm,nfzkcm->nfikm", d_fr, u_fr)  # (N, f, i, kk, m)
+    a_pt = np.einsum("nfikcm,nfzkcm->nfikm", d_pt, u_pt)  # (N, f, i, k, mm)
+    rows = (d_fr.reshape(n, 5, 9, 348), d_pt.reshape(n, 5, 9, 240))
+    a_rows = (a_fr.reshape(n, 5, 9, 116), a_pt.reshape(n, 5, 9, 80))
+    diagonal = sum(x @ _t(x) for x in rows) - sum(x @ _t(x) for x in a_rows)  # (N, f, 9, 9)
+    # block (f, g): f's frame rows towards g's points · g's point rows from f's frames, in (kk, c, mm) order
+    towards = d_fr[..., :20].reshape(n, 5, 9, 4, 3, 5, 4).transpose(0, 1, 5, 2, 3, 4, 6)
+    back = d_pt.reshape(n, 5, 9, 5, 4, 3, 4).transpose(0, 3, 1, 2, 4, 5, 6)  # (N, f, g, 9, kk, c, mm) both
+    a_towards = a_fr[..., :20].reshape(n, 5, 9, 4, 5, 4).transpose(0, 1, 4, 2, 3, 5)
+    a_back = a_pt.reshape(n, 5, 9, 5, 4, 4).transpose(0, 3, 1, 2, 4, 5)  # (N, f, g, 9, kk, mm) both
+    cross = _flat(towards) @ _t(_flat(back)) - _flat(a_towards) @ _t(_flat(a_back))  # (N, f, g, 9, 9)
+    blocks = cross + np.swapaxes(_t(cross), 1, 2)
+    blocks[:, np.arange(5), np.arange(5)] += diagonal
+    JtJ = blocks.transpose(0, 1, 3, 2, 4).reshape(n, 45, 45)
+    rf = r.astype(f32)
+    ur = np.einsum("nkmc,nkmc->nkm", uf, rf)  # û·r per vector, (N, 20, 29)
+    r_fr = rf.reshape(n, 5, 4, 29, 3).transpose(0, 1, 2, 4, 3).reshape(n, 5, 348, 1)
+    r_pt = rf[:, :, :20].reshape(n, 20, 5, 4, 3).transpose(0, 2, 1, 4, 3).reshape(n, 5, 240, 1)
+    ur_pt = ur[:, :, :20].reshape(n, 20, 5, 4).transpose(0, 2, 1, 3).reshape(n, 5, 80, 1)
+    Jtr = rows[0] @ r_fr + rows[1] @ r_pt - a_rows[0] @ ur.reshape(n, 5, 116, 1) - a_rows[1] @ ur_pt
+    return JtJ.astype(np.float64), Jtr.reshape(n, 45, 1).astype(np.float64)
+
+
+def _t(x: NDArray[np.float32]) -> NDArray[np.float32]:
+    return np.swapaxes(x, -1, -2)
+
+
+def _flat(x: NDArray[np.float32]) -> NDArray[np.float32]:
+    """``(N, f, g, 9, ...)`` → ``(N, f, g, 9, rows)``."""
+    return x.reshape(*x.shape[:4], -1)
+
+
+def _cross(a: NDArray[np.float32], d: NDArray[np.float32]) -> NDArray[np.float32]:
+    """``a × d`` with the components on axis −2: ``a (..., 3, 1)``, ``d (..., 3, M)`` → ``(..., 3, M)``."""
+    out = np.zeros(np.broadcast_shapes(a.shape, d.shape), dtype=np.float32)
+    out[..., 0, :] = a[..., 1, :] * d[..., 2, :] - a[..., 2, :] * d[..., 1, :]
+    out[..., 1, :] = a[..., 2, :] * d[..., 0, :] - a[..., 0, :] * d[..., 2, :]
+    out[..., 2, :] = a[..., 0, :] * d[..., 1, :] - a[..., 1, :] * d[..., 0, :]
+    return out
 
 
 def optimise_asm(
@@ -147,8 +201,8 @@ def optimise_asm(
         bounds: ``(low, high)``, each ``(5, 3, 3)`` or ``(T, 5, 3, 3)`` radians.
         iterations: Levenberg–Marquardt iterations (damping ×10 after a rejected step, ÷3 after an
             accepted one).
-        chunk: frames solved together (the float32 ``dD`` is ≈ 0.3 MB per frame; 4 and 16 frames measured
-            the same speed, 64 a third slower).
+        chunk: frames solved together (4 / 16 / 64 / 128 frames: 0.48 / 0.37 / 0.36 / 0.39 ms per frame and
+            iteration).
 
     Returns:
         ``(T, 5, 3, 3)`` angles and ``(T,)`` their costs ``Σ ‖û_B − û_A‖²``.
