@@ -166,7 +166,7 @@ def _pair_vectors(p: FloatArray, sel: IntArray) -> tuple[FloatArray, FloatArray]
 
 
 def pair_gradients(
-    pos: ArrayLike, sigma: float, pairs: IntArray | None = None
+    pos: ArrayLike, sigma: ArrayLike, pairs: IntArray | None = None
 ) -> tuple[FloatArray, IntArray, FloatArray]:
     """Contact distances and their gradients with respect to the joints that move them.
 
@@ -176,7 +176,7 @@ def pair_gradients(
 
     Args:
         pos: ``(..., 21, 3) float64`` joint positions (hand order, wrist-relative, rig units).
-        sigma: the hand size in rig units.
+        sigma: the hand size in rig units: one, or one per frame of ``pos``'s leading dims.
         pairs: ``(P,)`` indices into :data:`CONTACT_PAIRS` (default all 115).
 
     Returns:
@@ -188,11 +188,12 @@ def pair_gradients(
     sel = np.arange(N_CONTACT_PAIRS) if pairs is None else np.asarray(pairs)
     v, t = _pair_vectors(p, sel)
     norm = np.linalg.norm(v, axis=-1)
-    u = v / np.maximum(norm, TOL.normalize_eps)[..., None] / sigma
+    s = np.asarray(sigma, dtype=np.float64)[..., None]  # (..., 1)
+    u = v / np.maximum(norm, TOL.normalize_eps)[..., None] / s[..., None]
     weights = np.stack([np.ones_like(t), t - 1.0, -t], axis=-1)  # ∂v/∂(tip, a, b)
     weights[..., _PAIR_A[sel] >= 21, 1:] = 0.0  # anchors are fixed
     grad: FloatArray = weights[..., None] * u[..., None, :]
-    return norm / sigma, _PAIR_JOINTS[sel], grad
+    return norm / s, _PAIR_JOINTS[sel], grad
 
 
 def contact_set(

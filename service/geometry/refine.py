@@ -20,26 +20,38 @@ the frames where such a pair exists and solves, per frame, by damped Gauss–New
 
 Frames without near pairs are returned unchanged; the frames that have one cost up to ``iterations`` damped
 Gauss–Newton steps (each an FK pass and the involved pair distances; docs/performance.md has the figures).
+Several hands (a clip's two) can be refined together (:func:`refine_hands`): their frames share the batches,
+each posed on its own hand, so a short clip pays each step's fixed cost once, not once per hand.
 
 :func:`constrain_tbs` runs the decode-side steps in order: the limit clamp, the optional semantic pass
-(:mod:`service.geometry.semantic`) and this one.
+(:mod:`service.geometry.semantic`) and this one; :func:`constrain_hands` does so for several hands.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from service.geometry.contact import CONTACT_PAIRS, pair_distances, pair_gradients
-from service.geometry.conventions import FloatArray, IntArray, check_shape
+from service.geometry.conventions import BoolArray, FloatArray, IntArray, check_shape
 from service.geometry.hand import ROTATED, HandModel
-from service.geometry.kinematics import MOVES, joint_axes, pose_from_angles
+from service.geometry.kinematics import MOVES, Hands, hands_of, joint_axes, pose_from_angles, take
 from service.geometry.metrics import PLAUSIBLE_LIMITS, euler_to_tbs, limit_angles, limit_bounds
 from service.geometry.semantic import SemanticRefinement, optimise_asm
 
-__all__ = ["ContactRefinement", "constrain_tbs", "refine_contacts", "smooth_corrections"]
+__all__ = [
+    "ContactRefinement",
+    "HandToConstrain",
+    "constrain_hands",
+    "constrain_tbs",
+    "refine_contacts",
+    "refine_hands",
+    "smooth_corrections",
+]
 
 
 @dataclass(frozen=True)
@@ -167,28 +179,83 @@ def refine_contacts(
     Returns:
         ``(T, 5, 3, 3) float64`` refined angles (unchanged in frames without near pairs).
     """
-    ang_all = check_shape(angles, "T 5 3 3", "angles").copy()
-    d_src_all = check_shape(src_distances, "T 115", "src_distances")
-    low = np.broadcast_to(np.asarray(bounds[0], dtype=np.float64), ang_all.shape)
-    high = np.broadcast_to(np.asarray(bounds[1], dtype=np.float64), ang_all.shape)
+    return refine_hands([(model, angles, src_distances, bounds)], settings)[0]
+
+
+def refine_hands(
+    hands: Sequence[tuple[HandModel, ArrayLike, ArrayLike, tuple[ArrayLike, ArrayLike]]],
+    settings: ContactRefinement = ContactRefinement(),
+) -> list[FloatArray]:
+    """:func:`refine_contacts` of several hands (``(model, angles, src_distances, bounds)`` each, e.g. a
+    clip's two): their frames with near pairs are solved in batches of :data:`_CHUNK` frames, a hand's last
+    partial batch shared with the next hand's (a short clip's two hands: one Levenberg–Marquardt loop instead
+    of two)."""
     near = settings.pair_near()
-    _, _, p0 = pose_from_angles(model, ang_all)
-    d0 = pair_distances(p0, model.sigma)
-    involved = (d_src_all < near) | (d0 < np.minimum(d_src_all, near))  # (T, 115)
-    active = np.flatnonzero(np.any(involved, axis=1))
-    for start in range(0, active.size, _CHUNK):
-        idx = active[start : start + _CHUNK]
-        pairs = np.flatnonzero(np.any(involved[idx], axis=0))  # only these can have residuals here
-        d_src = d_src_all[idx][:, pairs]
-        ang_all[idx] = _solve(model, ang_all[idx], d_src, pairs, low[idx], high[idx], settings)
-    return ang_all
+    problems = [_Problem.of(*hand, near=near) for hand in hands]
+    batches: list[list[tuple[int, IntArray]]] = []  # (hand, its frames) per batch
+    for h, problem in enumerate(problems):
+        active = np.flatnonzero(np.any(problem.involved, axis=1))
+        for start in range(0, active.size, _CHUNK):
+            part = (h, active[start : start + _CHUNK])
+            if batches and sum(len(i) for _, i in batches[-1]) + len(part[1]) <= _CHUNK:
+                batches[-1].append(part)
+            else:
+                batches.append([part])
+    for batch in batches:
+        solved = _solve_batch(problems, batch, settings)
+        ends = np.cumsum([len(idx) for _, idx in batch])
+        for (h, idx), end in zip(batch, ends, strict=True):
+            problems[h].angles[idx] = solved[end - len(idx) : end]
+    return [p.angles for p in problems]
+
+
+@dataclass(frozen=True)
+class _Problem:
+    """One hand's contact refinement: ``angles (T, 5, 3, 3)`` (a copy, refined in place), the source's
+    ``d_src (T, 115)``, the bounds ``low``/``high (T, 5, 3, 3)`` and the pairs ``involved (T, 115)`` in each
+    frame (near in the source, or nearer in the start pose than in the source)."""
+
+    model: HandModel
+    angles: FloatArray
+    d_src: FloatArray
+    low: FloatArray
+    high: FloatArray
+    involved: BoolArray
+
+    @classmethod
+    def of(
+        cls,
+        model: HandModel,
+        angles: ArrayLike,
+        src_distances: ArrayLike,
+        bounds: tuple[ArrayLike, ArrayLike],
+        near: FloatArray,
+    ) -> _Problem:
+        ang = check_shape(angles, "T 5 3 3", "angles").copy()
+        d = check_shape(src_distances, f"{len(ang)} 115", "src_distances")
+        low, high = (np.broadcast_to(np.asarray(b, dtype=np.float64), ang.shape) for b in bounds)
+        d0 = pair_distances(pose_from_angles(model, ang)[2], model.sigma)
+        return cls(model, ang, d, low, high, (d < near) | (d0 < np.minimum(d, near)))
 
 
 _CHUNK = 256  # frames solved together
 
 
+def _solve_batch(
+    problems: list[_Problem], batch: list[tuple[int, IntArray]], settings: ContactRefinement
+) -> FloatArray:
+    """:func:`_solve` of the frames ``idx`` of each ``(hand, idx)`` in ``batch``, in that order."""
+
+    def rows(name: str) -> Any:
+        return np.concatenate([getattr(problems[h], name)[idx] for h, idx in batch])
+
+    pairs = np.flatnonzero(np.any(rows("involved"), axis=0))  # only these can have residuals here
+    model = hands_of([p.model for p in problems], np.concatenate([np.full(len(i), h) for h, i in batch]))
+    return _solve(model, rows("angles"), rows("d_src")[:, pairs], pairs, rows("low"), rows("high"), settings)
+
+
 def _solve(
-    model: HandModel,
+    model: Hands,
     ang0: FloatArray,
     d_src: FloatArray,
     pairs: IntArray,
@@ -211,7 +278,7 @@ def _solve(
         at = (ang[live], pose[0][live], pose[1][live], pose[2][live])
         bounds = (lo[live], hi[live])
         cost, cand, cand_pose, cand_cost = _step(
-            model, at, ang0[live], d_src[live], pairs, bounds, lam[live], settings
+            take(model, live), at, ang0[live], d_src[live], pairs, bounds, lam[live], settings
         )
         better = cand_cost < cost
         keep = live[better]
@@ -228,7 +295,7 @@ _RELATIVE = 0.01  # ... or less than this fraction of its cost
 
 
 def _step(
-    model: HandModel,
+    model: Hands,
     at: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
     ang0: FloatArray,
     d_src: FloatArray,
@@ -269,6 +336,17 @@ def _step(
     return cost, cand, cand_pose, _cost(rc, cand, ang0, settings.prior)
 
 
+@dataclass(frozen=True)
+class HandToConstrain:
+    """One retargeted hand for :func:`constrain_hands`: the per-hand arguments of :func:`constrain_tbs`."""
+
+    Q: ArrayLike
+    model: HandModel
+    source_tbs: ArrayLike
+    source_distances: ArrayLike
+    source_asm: ArrayLike | None = None
+
+
 def constrain_tbs(
     Q: ArrayLike,
     model: HandModel,
@@ -300,26 +378,72 @@ def constrain_tbs(
     Returns:
         ``(T, 5, 3, 3, 3) float64`` (``Q`` itself when all are off).
     """
-    q = check_shape(Q, "T 5 3 3 3", "Q")
+    hand = HandToConstrain(Q, model, source_tbs, source_distances, source_asm)
+    return constrain_hands([hand], fps=fps, clamp=clamp, contacts=contacts, semantics=semantics)[0]
+
+
+def constrain_hands(
+    hands: Sequence[HandToConstrain],
+    *,
+    fps: float,
+    clamp: bool = True,
+    contacts: ContactRefinement | None = ContactRefinement(),
+    semantics: SemanticRefinement | None = None,
+) -> list[FloatArray]:
+    """:func:`constrain_tbs` of a clip's hands: the contact refinement solves their frames in shared batches
+    (:func:`refine_hands`)."""
+    qs = [check_shape(h.Q, "T 5 3 3 3", "Q") for h in hands]
     if not clamp and contacts is None and semantics is None:
-        return q
-    if clamp:
-        low, high = limit_bounds(PLAUSIBLE_LIMITS, allow=source_tbs)
-    else:
-        low, high = np.full(q.shape[:-1], -np.inf), np.full(q.shape[:-1], np.inf)
-    ang = np.clip(limit_angles(q), low, high)
-    if semantics is not None or contacts is not None:
-        src_angles = limit_angles(np.asarray(source_tbs, dtype=np.float64))
+        return qs
+    Started = tuple[FloatArray, FloatArray, FloatArray, FloatArray]  # angles, bounds, the source's angles
 
-        def smoothed(solved: FloatArray, step: SemanticRefinement | ContactRefinement) -> FloatArray:
-            delta = smooth_corrections(solved - ang, src_angles, fps, step.smooth_seconds, step.same_pose)
-            return np.clip(ang + delta, low, high)
-
+    def start(i: int) -> Started:
+        hand, q = hands[i], qs[i]
+        if clamp:
+            low, high = limit_bounds(PLAUSIBLE_LIMITS, allow=hand.source_tbs)
+        else:
+            low, high = np.full(q.shape[:-1], -np.inf), np.full(q.shape[:-1], np.inf)
+        ang = np.clip(limit_angles(q), low, high)
+        if semantics is None and contacts is None:
+            return ang, low, high, ang  # nothing to smooth: no source angles needed
+        src_angles = limit_angles(np.asarray(hand.source_tbs, dtype=np.float64))
         if semantics is not None:
-            if source_asm is None:
+            if hand.source_asm is None:
                 raise ValueError("the semantic refinement needs source_asm")
-            solved = optimise_asm(model, ang, source_asm, (low, high), semantics.iterations)[0]
-            ang = smoothed(solved, semantics)
-        if contacts is not None:
-            ang = smoothed(refine_contacts(model, ang, source_distances, (low, high), contacts), contacts)
-    return euler_to_tbs(ang[..., 0], ang[..., 1], ang[..., 2])
+            solved = optimise_asm(hand.model, ang, hand.source_asm, (low, high), semantics.iterations)[0]
+            ang = _smoothed(ang, solved, src_angles, low, high, fps, semantics)
+        return ang, low, high, src_angles
+
+    started = [start(i) for i in range(len(hands))]
+    solved = None
+    if contacts is not None:
+        problems = [
+            (h.model, a, h.source_distances, (lo, hi))
+            for h, (a, lo, hi, _) in zip(hands, started, strict=True)
+        ]
+        solved = refine_hands(problems, contacts)
+
+    def finish(i: int) -> FloatArray:
+        ang, low, high, src_angles = started[i]
+        if solved is not None:
+            assert contacts is not None
+            ang = _smoothed(ang, solved[i], src_angles, low, high, fps, contacts)
+        return euler_to_tbs(ang[..., 0], ang[..., 1], ang[..., 2])
+
+    return [finish(i) for i in range(len(hands))]
+
+
+def _smoothed(
+    ang: FloatArray,
+    solved: FloatArray,
+    src_angles: FloatArray,
+    low: FloatArray,
+    high: FloatArray,
+    fps: float,
+    step: SemanticRefinement | ContactRefinement,
+) -> FloatArray:
+    """``ang`` plus the temporally smoothed corrections ``solved − ang`` (:func:`smooth_corrections`), inside
+    the bounds."""
+    delta = smooth_corrections(solved - ang, src_angles, fps, step.smooth_seconds, step.same_pose)
+    out: FloatArray = np.clip(ang + delta, low, high)
+    return out

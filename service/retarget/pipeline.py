@@ -9,10 +9,13 @@ Per mapped pair of hands (source side → target side):
 3. ``L_B`` → target node-local rotations (and translations for flat hands);
 4. scores between source and result: S_palm, S_finger (both forms, §7.1) and contact precision/recall.
 
-Each pair (hand) goes through the whole chain — features, one network call over all its frames, decoding,
-node-local output and scores. Clips of at least :data:`PARALLEL_MIN_FRAMES` frames run their (usually two)
-pairs in :data:`PAIR_THREADS` threads (numpy's array loops and onnxruntime release the GIL, so a worker's
-second core is used); docs/performance.md has the measurements (it pays on a free core, costs on short clips).
+Each pair (hand) goes through the chain — features, one network call over all its frames, decoding, the
+decode-side steps (mode ``asrn``), node-local output and scores. Clips of at least
+:data:`PARALLEL_MIN_FRAMES` frames run their (usually two) pairs' whole chains in :data:`PAIR_THREADS`
+threads (numpy's array loops and onnxruntime release the GIL, so a worker's second core is used); shorter
+ones run the pairs in turn and the decode-side steps of both hands together, so that their contact
+refinement is one solve (:func:`service.geometry.refine.constrain_hands`); docs/performance.md has the
+measurements.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ from service.geometry.conventions import TOL
 from service.geometry.hand import FINGERS, HandModel
 from service.geometry.mirror import mirror_asm_flat, mirror_tbs
 from service.geometry.quat import sixd_to_matrix
-from service.geometry.refine import ContactRefinement, constrain_tbs
+from service.geometry.refine import ContactRefinement, HandToConstrain, constrain_hands
 from service.geometry.semantic import SemanticRefinement
 from service.geometry.tbs import local_from_tbs, tbs_from_local
 from service.retarget.errors import RetargetInputError
@@ -165,21 +168,11 @@ def _transpose_into(out: NDArray[np.float32], flat: Array) -> None:
         out[:, start : start + _BLOCK] = flat[start : start + _BLOCK].T
 
 
-def _asrn(
-    src: RigHand,
-    dst: RigHand,
-    L_src: Array,
-    feat: _Features,
-    network: Network,
-    fps: float,
-    frame_policy: FramePolicy,
-    clamp: bool,
-    contacts: bool,
-    semantics: bool,
+def _network_tbs(
+    src: RigHand, dst: RigHand, feat: _Features, network: Network, fps: float, frame_policy: FramePolicy
 ) -> Array:
-    """One network call over all frames of one pair, then the decode-side steps
-    (:func:`service.geometry.refine.constrain_tbs`: the source-widened limit clamp if ``clamp``, the semantic
-    refinement if ``semantics``, the contact refinement if ``contacts``). Returns L_B (T, 21, 3, 3)."""
+    """One network call over all frames of one pair, decoded: the target's TBS rotations (T, 5, 3, 3, 3) on
+    its own side."""
     frames = feat.flat.shape[0]
     times = network_times(frames, fps) if frame_policy == "resample" and fps > NETWORK_FPS else None
     steps = frames if times is None else len(times)
@@ -192,23 +185,33 @@ def _asrn(
     q = sixd_to_matrix(d6)  # (T, 5, 3, 3, 3)
     if times is not None:
         q = rotations_to_frames(q, times, frames, fps)
-    if dst.model.side == "left":
-        q = mirror_tbs(q)
-    if clamp or contacts or semantics:
-        mirrored = src.model.side != dst.model.side
-        q_src = tbs_from_local(L_src, src.model.R, src.model.M)
-        q = constrain_tbs(
-            q,
-            dst.model,
+    return mirror_tbs(q) if dst.model.side == "left" else q
+
+
+@dataclass
+class _HandPair:
+    """One hand pair between the pipeline's phases."""
+
+    src: RigHand
+    dst: RigHand
+    L_src: Array  # (T, 21, 3, 3) the source's hand-local rotations
+    feat: _Features | None  # the source's features (mode asrn, or scores)
+    out: Array  # the result: (T, 21, 3, 3) L_B; in mode asrn the target's (T, 5, 3, 3, 3) TBS rotations
+
+    def to_constrain(self, semantics: bool) -> HandToConstrain:
+        """The decode-side steps' inputs: the network's output, and the source's TBS rotations, contact
+        distances and (for the semantic pass) flat ASM as the target's side sees them."""
+        assert self.feat is not None
+        src, dst, feat = self.src.model, self.dst.model, self.feat
+        mirrored = src.side != dst.side
+        q_src = tbs_from_local(self.L_src, src.R, src.M)
+        return HandToConstrain(
+            self.out,
+            dst,
             mirror_tbs(q_src) if mirrored else q_src,
             feat.contacts,
-            fps=fps,
-            clamp=clamp,
-            contacts=ContactRefinement() if contacts else None,
-            semantics=SemanticRefinement() if semantics else None,
-            source_asm=(feat.mirrored_flat if mirrored else feat.flat) if semantics else None,
+            (feat.mirrored_flat if mirrored else feat.flat) if semantics else None,
         )
-    return local_from_tbs(q, dst.model.R, dst.model.M)
 
 
 def _cosines(a: Array, b: Array) -> Array:
@@ -262,11 +265,14 @@ _T = TypeVar("_T")
 _R = TypeVar("_R")
 
 
-def _map_pairs(fn: Callable[[_T], _R], items: Sequence[_T], frames: int) -> list[_R]:
-    """``[fn(x) for x in items]``, in :data:`PAIR_THREADS` threads for more than one item of a long clip."""
+def _in_threads(pairs: int, frames: int) -> bool:
+    """Whether the hand pairs of a clip run in :data:`PAIR_THREADS` threads."""
+    return PAIR_THREADS >= 2 and pairs >= 2 and frames >= PARALLEL_MIN_FRAMES
+
+
+def _map_pairs(fn: Callable[[_T], _R], items: Sequence[_T]) -> list[_R]:
+    """``[fn(x) for x in items]`` in :data:`PAIR_THREADS` threads."""
     global _POOL
-    if PAIR_THREADS < 2 or len(items) < 2 or frames < PARALLEL_MIN_FRAMES:
-        return [fn(x) for x in items]
     with _POOL_LOCK:
         if _POOL is None:
             _POOL = ThreadPoolExecutor(max_workers=PAIR_THREADS, thread_name_prefix="s2h-pair")
@@ -319,46 +325,64 @@ def retarget(
     frames = motion.frames
     src_tree, dst_tree = source.tree, target.tree
 
-    def one_pair(pair: tuple[str, str]) -> tuple[dict[int, Array], dict[int, Array], dict[str, float] | None]:
-        src, dst = source.hands[pair[0]], target.hands[pair[1]]
+    def decode(sides: tuple[str, str]) -> _HandPair:
+        src, dst = source.hands[sides[0]], target.hands[sides[1]]
         L_src = hand_local_rotations(src_tree, src.nodes, node_rot, frames)
         feat = _Features.of(src.model, L_src) if mode == "asrn" or scores else None
         if mode == "asrn":
             assert model is not None and feat is not None
-            L_dst = _asrn(
-                src,
-                dst,
-                L_src,
-                feat,
-                model,
-                motion.fps,
-                frame_policy,
-                anatomical_clamp,
-                keep_contacts,
-                semantic_refinement,
+            return _HandPair(
+                src, dst, L_src, feat, _network_tbs(src, dst, feat, model, motion.fps, frame_policy)
             )
-        elif mode == "tbs_copy":
+        if mode == "tbs_copy":
             q = tbs_from_local(L_src, src.model.R, src.model.M)
             if src.model.side != dst.model.side:
                 q = mirror_tbs(q)
-            L_dst = local_from_tbs(q, dst.model.R, dst.model.M)
-        else:
-            same = src.model.side == dst.model.side
-            L_dst = copy_retarget(L_src if same else _mirror_world(L_src, src.model, dst.model))
-        rotations = node_rotations(dst_tree, dst.nodes, L_dst)
-        translations: dict[int, Array] = {}
-        if dst.nodes.flat:
-            _, pos = dst.model.fk(L_dst)
-            translations = node_translations(dst_tree, dst.nodes, pos)
-        if feat is None or not scores:
-            return rotations, translations, None
-        return rotations, translations, _scores(src.model, feat, dst.model, L_dst)
+            return _HandPair(src, dst, L_src, feat, local_from_tbs(q, dst.model.R, dst.model.M))
+        same = src.model.side == dst.model.side
+        L_dst = copy_retarget(L_src if same else _mirror_world(L_src, src.model, dst.model))
+        return _HandPair(src, dst, L_src, feat, L_dst)
 
+    def constrain(decoded: list[_HandPair]) -> None:
+        """Mode asrn: the decode-side steps of these pairs' hands at once (their contact solves share
+        batches)."""
+        if mode != "asrn":
+            return
+        constrained = constrain_hands(
+            [hp.to_constrain(semantic_refinement) for hp in decoded],
+            fps=motion.fps,
+            clamp=anatomical_clamp,
+            contacts=ContactRefinement() if keep_contacts else None,
+            semantics=SemanticRefinement() if semantic_refinement else None,
+        )
+        for hp, q in zip(decoded, constrained, strict=True):
+            hp.out = q
+
+    def finish(hp: _HandPair) -> tuple[dict[int, Array], dict[int, Array], dict[str, float] | None]:
+        L_dst = local_from_tbs(hp.out, hp.dst.model.R, hp.dst.model.M) if mode == "asrn" else hp.out
+        rotations = node_rotations(dst_tree, hp.dst.nodes, L_dst)
+        translations: dict[int, Array] = {}
+        if hp.dst.nodes.flat:
+            _, pos = hp.dst.model.fk(L_dst)
+            translations = node_translations(dst_tree, hp.dst.nodes, pos)
+        if hp.feat is None or not scores:
+            return rotations, translations, None
+        return rotations, translations, _scores(hp.src.model, hp.feat, hp.dst.model, L_dst)
+
+    def chain(sides: tuple[str, str]) -> tuple[dict[int, Array], dict[int, Array], dict[str, float] | None]:
+        hp = decode(sides)
+        constrain([hp])
+        return finish(hp)
+
+    if _in_threads(len(pairs), frames):  # a long clip: each pair's whole chain in a thread of its own
+        outputs = _map_pairs(chain, pairs)
+    else:  # one pair after the other, the decode-side steps of both hands together
+        decoded = [decode(sides) for sides in pairs]
+        constrain(decoded)
+        outputs = [finish(hp) for hp in decoded]
     result = RetargetResult(mode=mode, fps=motion.fps, frames=frames)
     names = dst_tree.names
-    for (s, d), (rotations, translations, pair_scores) in zip(
-        pairs, _map_pairs(one_pair, pairs, frames), strict=True
-    ):
+    for (s, d), (rotations, translations, pair_scores) in zip(pairs, outputs, strict=True):
         for node, q in rotations.items():
             result.rotations[names[node]] = q
         for node, t in translations.items():

@@ -7,8 +7,15 @@ import pytest
 
 from service.geometry.contact import CONTACT_PAIRS, CONTACT_THRESHOLD, pair_distances, pair_gradients
 from service.geometry.hand import FINGER_ROOTS, WRIST
+from service.geometry.kinematics import hands_of, pose_from_angles
 from service.geometry.metrics import PLAUSIBLE_LIMITS, euler_to_tbs, limit_angles, limit_bounds
-from service.geometry.refine import ContactRefinement, constrain_tbs, refine_contacts, smooth_corrections
+from service.geometry.refine import (
+    ContactRefinement,
+    constrain_tbs,
+    refine_contacts,
+    refine_hands,
+    smooth_corrections,
+)
 from service.geometry.tbs import local_from_tbs
 from tests.geometry.hands import random_model
 
@@ -70,6 +77,32 @@ def test_a_pinch_stays_closed_on_a_hand_of_other_proportions(seed: int) -> None:
     assert np.all(kept < CONTACT_THRESHOLD / 2)  # ... the refinement closes it
     low, high = BOUNDS
     assert np.all(refined >= low - 1e-12) and np.all(refined <= high + 1e-12)
+
+
+def test_a_batch_of_two_hands_poses_each_frame_on_its_own_hand() -> None:
+    rng = np.random.default_rng(5)
+    a, b = random_model(rng), random_model(rng)
+    ang = rng.normal(0.0, 0.3, (4, 5, 3, 3))
+    which = np.array([0, 1, 1, 0])
+    mixed = pose_from_angles(hands_of([a, b], which), ang)
+    for i, model in enumerate((a, b)):
+        alone = pose_from_angles(model, ang[which == i])
+        for x, y in zip(mixed, alone, strict=True):
+            np.testing.assert_allclose(x[which == i], y, rtol=0.0, atol=1e-12)
+    assert hands_of([a, b], np.array([1, 1])) is b
+
+
+def test_two_hands_solved_in_one_batch_keep_their_pinches_as_when_solved_apart() -> None:
+    rng = np.random.default_rng(6)
+    source, left, right = random_model(rng), random_model(rng), random_model(rng)
+    pinch = pinch_on(source)
+    d_src = pair_distances(positions(source, pinch), source.sigma)
+    together = refine_hands([(left, pinch, d_src, BOUNDS), (right, pinch, d_src, BOUNDS)])
+    for model, joint in zip((left, right), together, strict=True):
+        apart = refine_contacts(model, pinch, d_src, BOUNDS)
+        np.testing.assert_allclose(joint, apart, rtol=0.0, atol=1e-4)
+        kept = pair_distances(positions(model, joint), model.sigma)[:, PINCH[0]]
+        assert np.all(kept < CONTACT_THRESHOLD / 2)
 
 
 def test_frames_without_near_pairs_are_untouched_and_invented_contacts_are_pushed_out() -> None:

@@ -62,6 +62,9 @@ TWO_HANDS = RIG.parents[1] / "quaternius-superhero-male" / "Superhero_Male_FullB
 
 @pytest.mark.skipif(not TWO_HANDS.is_file(), reason="fixture rigs not present")
 def test_pairs_in_threads_equal_pairs_in_sequence(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Long clips run each hand pair's whole chain in a thread of its own; short ones run the pairs in turn
+    and solve both hands' contact refinement in shared batches, where the pairs either hand involves are
+    watched in both (none may close beyond the source): the same poses to 1e-4."""
     import numpy as np
 
     import service.retarget.pipeline as pipeline
@@ -84,5 +87,7 @@ def test_pairs_in_threads_equal_pairs_in_sequence(monkeypatch: pytest.MonkeyPatc
     threaded = retarget(record, record, motion, model=model)
     assert list(threaded.rotations) == list(sequential.rotations)
     for name, value in sequential.rotations.items():
-        np.testing.assert_array_equal(value, threaded.rotations[name])
-    assert threaded.scores == sequential.scores
+        np.testing.assert_allclose(value, threaded.rotations[name], rtol=0.0, atol=1e-4)
+    assert threaded.scores.keys() == sequential.scores.keys()
+    for side, scores in sequential.scores.items():
+        assert threaded.scores[side] == pytest.approx(scores, rel=0.0, abs=1e-4)
