@@ -390,60 +390,66 @@ def constrain_hands(
     contacts: ContactRefinement | None = ContactRefinement(),
     semantics: SemanticRefinement | None = None,
 ) -> list[FloatArray]:
-    """:func:`constrain_tbs` of a clip's hands: the contact refinement solves their frames in shared batches
-    (:func:`refine_hands`)."""
+    """:func:`constrain_tbs` of a clip's hands; the semantic and the contact refinement each solve the frames
+    of all hands together (one solver loop for a short clip's two hands instead of two)."""
     qs = [check_shape(h.Q, "T 5 3 3 3", "Q") for h in hands]
     if not clamp and contacts is None and semantics is None:
         return qs
-    Started = tuple[FloatArray, FloatArray, FloatArray, FloatArray]  # angles, bounds, the source's angles
+    bounds = [
+        limit_bounds(PLAUSIBLE_LIMITS, allow=h.source_tbs)
+        if clamp
+        else (np.full(q.shape[:-1], -np.inf), np.full(q.shape[:-1], np.inf))
+        for h, q in zip(hands, qs, strict=True)
+    ]
+    angles = [np.clip(limit_angles(q), *b) for q, b in zip(qs, bounds, strict=True)]
+    if semantics is not None or contacts is not None:
+        src_angles = [limit_angles(np.asarray(h.source_tbs, dtype=np.float64)) for h in hands]
 
-    def start(i: int) -> Started:
-        hand, q = hands[i], qs[i]
-        if clamp:
-            low, high = limit_bounds(PLAUSIBLE_LIMITS, allow=hand.source_tbs)
-        else:
-            low, high = np.full(q.shape[:-1], -np.inf), np.full(q.shape[:-1], np.inf)
-        ang = np.clip(limit_angles(q), low, high)
-        if semantics is None and contacts is None:
-            return ang, low, high, ang  # nothing to smooth: no source angles needed
-        src_angles = limit_angles(np.asarray(hand.source_tbs, dtype=np.float64))
+        def smoothed(
+            solved: list[FloatArray], step: SemanticRefinement | ContactRefinement
+        ) -> list[FloatArray]:
+            return [
+                _smoothed(angles[i], solved[i], src_angles[i], bounds[i], fps, step)
+                for i in range(len(hands))
+            ]
+
         if semantics is not None:
-            if hand.source_asm is None:
-                raise ValueError("the semantic refinement needs source_asm")
-            solved = optimise_asm(hand.model, ang, hand.source_asm, (low, high), semantics.iterations)[0]
-            ang = _smoothed(ang, solved, src_angles, low, high, fps, semantics)
-        return ang, low, high, src_angles
+            angles = smoothed(_optimise_hands(hands, angles, bounds, semantics.iterations), semantics)
+        if contacts is not None:
+            problems = [
+                (h.model, a, h.source_distances, b) for h, a, b in zip(hands, angles, bounds, strict=True)
+            ]
+            angles = smoothed(refine_hands(problems, contacts), contacts)
+    return [euler_to_tbs(a[..., 0], a[..., 1], a[..., 2]) for a in angles]
 
-    started = [start(i) for i in range(len(hands))]
-    solved = None
-    if contacts is not None:
-        problems = [
-            (h.model, a, h.source_distances, (lo, hi))
-            for h, (a, lo, hi, _) in zip(hands, started, strict=True)
-        ]
-        solved = refine_hands(problems, contacts)
 
-    def finish(i: int) -> FloatArray:
-        ang, low, high, src_angles = started[i]
-        if solved is not None:
-            assert contacts is not None
-            ang = _smoothed(ang, solved[i], src_angles, low, high, fps, contacts)
-        return euler_to_tbs(ang[..., 0], ang[..., 1], ang[..., 2])
-
-    return [finish(i) for i in range(len(hands))]
+def _optimise_hands(
+    hands: Sequence[HandToConstrain],
+    angles: list[FloatArray],
+    bounds: list[tuple[FloatArray, FloatArray]],
+    iterations: int,
+) -> list[FloatArray]:
+    """:func:`~service.geometry.semantic.optimise_asm` of several hands' frames in one solve."""
+    if any(h.source_asm is None for h in hands):
+        raise ValueError("the semantic refinement needs source_asm")
+    lengths = [len(a) for a in angles]
+    model = hands_of([h.model for h in hands], np.repeat(np.arange(len(hands)), lengths))
+    low, high = (np.concatenate([b[k] for b in bounds]) for k in (0, 1))
+    src = np.concatenate([np.asarray(h.source_asm, dtype=np.float64) for h in hands])
+    solved = optimise_asm(model, np.concatenate(angles), src, (low, high), iterations)[0]
+    return np.split(solved, np.cumsum(lengths)[:-1])
 
 
 def _smoothed(
     ang: FloatArray,
     solved: FloatArray,
     src_angles: FloatArray,
-    low: FloatArray,
-    high: FloatArray,
+    bounds: tuple[FloatArray, FloatArray],
     fps: float,
     step: SemanticRefinement | ContactRefinement,
 ) -> FloatArray:
     """``ang`` plus the temporally smoothed corrections ``solved − ang`` (:func:`smooth_corrections`), inside
     the bounds."""
     delta = smooth_corrections(solved - ang, src_angles, fps, step.smooth_seconds, step.same_pose)
-    out: FloatArray = np.clip(ang + delta, low, high)
+    out: FloatArray = np.clip(ang + delta, *bounds)
     return out

@@ -29,8 +29,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from service.geometry.asm import _ANCHOR_MAP, DF_CHANNELS, asm_features
 from service.geometry.conventions import TOL, BoolArray, FloatArray, check_shape
-from service.geometry.hand import ROTATED, HandModel
-from service.geometry.kinematics import joint_axes, pose_from_angles
+from service.geometry.hand import ROTATED
+from service.geometry.kinematics import Hands, joint_axes, pose_from_angles, take
 
 __all__ = ["SemanticRefinement", "asm_vectors", "normal_equations", "optimise_asm", "residuals"]
 
@@ -40,13 +40,14 @@ class SemanticRefinement:
     """Settings of the service's semantic pass (:func:`optimise_asm` from the network's output).
 
     Attributes:
-        iterations: Levenberg–Marquardt iterations (chosen on the validation rigs: S_finger 0.9793 / 0.9803 /
-            0.9813 / 0.9824 after 3 / 5 / 8 / 12, at a cost linear in the count).
+        iterations: Levenberg–Marquardt iterations, chosen on the validation rigs as the most that cost what
+            5 did before the block-sparse normal equations (S_finger 0.9680 / 0.9695 / 0.9702 / 0.9707 after
+            5 / 8 / 10 / 12, against 0.9623 without the pass; the cost is linear in the count).
         smooth_seconds, same_pose: the corrections' temporal smoothing, as
             :func:`service.geometry.refine.smooth_corrections`.
     """
 
-    iterations: int = 5
+    iterations: int = 10
     smooth_seconds: float = 0.05
     same_pose: float = 0.2
 
@@ -97,7 +98,7 @@ Pose = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
 """``(Q, G, p, û_B, ‖D_B‖)`` of a batch of angles."""
 
 
-def residuals(model: HandModel, ang: FloatArray, u_src: FloatArray) -> tuple[FloatArray, Pose]:
+def residuals(model: Hands, ang: FloatArray, u_src: FloatArray) -> tuple[FloatArray, Pose]:
     """``(N, 20, 29, 3)`` residuals ``û_B − û_A`` (0 on the diagonal) of angles ``(N, 5, 3, 3)`` and the pose
     they were computed at; ``u_src (N, 20, 29, 3)`` the source's unit ASM vectors."""
     Q, G, p = pose_from_angles(model, ang)
@@ -106,7 +107,7 @@ def residuals(model: HandModel, ang: FloatArray, u_src: FloatArray) -> tuple[Flo
 
 
 def normal_equations(
-    model: HandModel, ang: FloatArray, pose: Pose, r: FloatArray
+    model: Hands, ang: FloatArray, pose: Pose, r: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
     """``JᵀJ (N, 45, 45)`` and ``Jᵀr (N, 45, 1)`` of the residuals ``r (N, 20, 29, 3)`` at ``pose``, without
     forming the projected Jacobian ``J = ∂û/∂θ``.
@@ -124,7 +125,7 @@ def normal_equations(
     n = len(ang)
     f32 = np.float32
     axes = joint_axes(model, ang, Q, G).reshape(n, 5, 9, 3, 1).astype(f32)  # world axis of every angle
-    pn = (p - p[:, :1]) / model.sigma  # wrist-relative, σ units (as the ASM)
+    pn = (p - p[:, :1]) / np.reshape(model.sigma, (-1, 1, 1))  # wrist-relative, σ units (as the ASM)
     pts = np.concatenate([pn[:, 1:], np.einsum("ah,nhx->nax", _ANCHOR_MAP, pn)], axis=1)  # (N, 29, 3)
     pts = np.swapaxes(pts, 1, 2).astype(f32)  # (N, xyz, 29)
     pivot = np.repeat(pn[:, ROTATED], 3, axis=1).reshape(n, 5, 9, 3, 1).astype(f32)
@@ -184,7 +185,7 @@ def _cross(a: NDArray[np.float32], d: NDArray[np.float32]) -> NDArray[np.float32
 
 
 def optimise_asm(
-    model: HandModel,
+    model: Hands,
     angles: ArrayLike,
     src_asm: ArrayLike,
     bounds: tuple[ArrayLike, ArrayLike],
@@ -194,7 +195,7 @@ def optimise_asm(
     """Maximise the ASM cosines against the source, frame by frame, inside ``bounds`` (module docstring).
 
     Args:
-        model: the target hand.
+        model: the target hand, or each frame's (:class:`~service.geometry.kinematics.HandBatch`).
         angles: ``(T, 5, 3, 3) float64`` starting TBS Euler angles (radians), inside ``bounds``.
         src_asm: ``(T, 1740)`` the source's flat ASM (§5.1 layout; on the target's side: mirrored with
             :func:`service.geometry.mirror.mirror_asm_flat` when the sides differ).
@@ -215,12 +216,13 @@ def optimise_asm(
     u_src = _unit(asm_vectors(src))[0]
     for s in range(0, len(ang), chunk):
         sl = slice(s, s + chunk)
-        ang[sl], cost[sl] = _solve(model, ang[sl], u_src[sl], low[sl], high[sl], iterations)
+        frames = take(model, np.arange(len(ang))[sl])
+        ang[sl], cost[sl] = _solve(frames, ang[sl], u_src[sl], low[sl], high[sl], iterations)
     return ang, cost
 
 
 def _solve(
-    model: HandModel, ang: FloatArray, u_src: FloatArray, lo: FloatArray, hi: FloatArray, iterations: int
+    model: Hands, ang: FloatArray, u_src: FloatArray, lo: FloatArray, hi: FloatArray, iterations: int
 ) -> tuple[FloatArray, FloatArray]:
     n = len(ang)
     lam = np.full(n, 1e-2)

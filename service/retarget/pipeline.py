@@ -306,8 +306,8 @@ def retarget(
     widened per frame to wherever the source joint itself goes (so never more violations than the source);
     ``keep_contacts`` refines the frames where the source has fingertip contacts
     (:mod:`service.geometry.refine`; docs/api.md has the measurements). ``semantic_refinement`` (off by
-    default: ≈ 5 ms per frame and hand) first moves the fingers towards the source's ASM directions
-    (:mod:`service.geometry.semantic`, 5 iterations from the network's output). Raises
+    default: ≈ 3–4 ms per frame and hand) first moves the fingers towards the source's ASM directions
+    (:mod:`service.geometry.semantic`, 10 iterations from the network's output). Raises
     :class:`RetargetInputError` for unknown nodes, impossible hand mappings or an unknown mode or policy.
     """
     if frame_policy not in FRAME_POLICIES:

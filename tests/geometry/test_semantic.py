@@ -9,7 +9,7 @@ import pytest
 from service.geometry import metrics
 from service.geometry.asm import asm, asm_features
 from service.geometry.contact import pair_distances
-from service.geometry.kinematics import pose_from_angles
+from service.geometry.kinematics import hands_of, pose_from_angles
 from service.geometry.refine import constrain_tbs
 from service.geometry.semantic import (
     SemanticRefinement,
@@ -82,6 +82,21 @@ def test_optimise_raises_s_finger_inside_the_bounds_and_reports_its_cost() -> No
     assert after > before + 0.01, (before, after)
     r, _ = residuals(dst, ang, _unit(asm_vectors(src))[0])
     np.testing.assert_allclose(cost, np.sum(r**2, axis=(1, 2, 3)))
+
+
+def test_a_batch_of_two_hands_is_solved_as_each_hand_alone() -> None:
+    rng = np.random.default_rng(7)
+    hands = [random_model(rng), random_model(rng)]
+    ang = random_angles(rng, 10)
+    src = np.concatenate([source_asm(random_model(rng), rng, 5) for _ in hands])
+    which = np.repeat([0, 1], 5)
+    joint, joint_cost = optimise_asm(
+        hands_of(hands, which), ang, src, (LOW, HIGH), 4, chunk=4
+    )  # a mixed chunk
+    for i, model in enumerate(hands):
+        alone, cost = optimise_asm(model, ang[which == i], src[which == i], (LOW, HIGH), 4, chunk=4)
+        np.testing.assert_allclose(joint[which == i], alone, rtol=0.0, atol=1e-9)
+        np.testing.assert_allclose(joint_cost[which == i], cost, rtol=1e-9)
 
 
 def test_constrain_tbs_with_semantics_beats_the_plain_clamp_and_needs_the_source_asm() -> None:
