@@ -2,7 +2,7 @@
 
 Usage::
 
-    python -m models.ceiling                  # test split -> models/CEILING.md (≈ 11 min here)
+    python -m models.ceiling                  # test split -> models/CEILING.md (≈ 10 min here)
     python -m models.ceiling --split val --out /tmp/ceiling.md
 
 Issue 4 asks the retargeted hands' S_finger (off-diagonal, method-spec §7.1) to beat TBS Copy's by 0.03 with
@@ -17,7 +17,7 @@ has no settings beyond its iteration count. The optimum is local,
 so the figures are lower bounds on the true ceiling.
 
 The solver is :func:`service.geometry.semantic.optimise_asm` (the service's opt-in semantic refinement runs a
-few of its iterations; here it runs 20 from two starts).
+few of its iterations; here it runs 40 from two starts).
 """
 
 from __future__ import annotations
@@ -114,7 +114,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--split", choices=["test", "val"], default="test")
     ap.add_argument("--out", default=str(MODELS_DIR / "CEILING.md"))
-    ap.add_argument("--iterations", type=int, default=20)
+    ap.add_argument("--iterations", type=int, default=40)
     ap.add_argument("--n_test_rigs", type=int, default=ev.EvalConfig.n_test_rigs)
     args = ap.parse_args()
     cfg = ev.EvalConfig(
