@@ -91,7 +91,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         dest="semantic_refinement",
         action="store_true",
         help="mode asrn: also refine every frame towards the source's semantic matrix (higher S_finger, "
-        "≈ 3–4 ms per frame and hand)",
+        "≈ 2–4 ms per frame and hand)",
     )
     p.add_argument(
         "--hands",

@@ -50,7 +50,7 @@ class Settings(BaseSettings):
     sync_max_frames: int = Field(default=3000, ge=1, description="longest clip POST /v1/retarget accepts")
     job_max_frames: int = Field(default=200_000, ge=1, description="longest clip POST /v1/jobs accepts")
     sync_semantic_max_frames: int = Field(
-        default=600, ge=1, description="the same with semantic_refinement (≈ 3–4 ms per frame and hand)"
+        default=600, ge=1, description="the same with semantic_refinement (≈ 2–4 ms per frame and hand)"
     )
     job_semantic_max_frames: int = Field(
         default=60_000, ge=1, description="the same for jobs (≈ 10 min of one worker here, two hands)"

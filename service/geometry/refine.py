@@ -41,7 +41,7 @@ from service.geometry.conventions import BoolArray, FloatArray, IntArray, check_
 from service.geometry.hand import ROTATED, HandModel
 from service.geometry.kinematics import MOVES, Hands, hands_of, joint_axes, pose_from_angles, take
 from service.geometry.metrics import PLAUSIBLE_LIMITS, euler_to_tbs, limit_angles, limit_bounds
-from service.geometry.semantic import SemanticRefinement, optimise_asm
+from service.geometry.semantic import SemanticRefinement, interpolate_keys, key_frames, optimise_asm
 
 __all__ = [
     "ContactRefinement",
@@ -414,7 +414,8 @@ def constrain_hands(
             ]
 
         if semantics is not None:
-            angles = smoothed(_optimise_hands(hands, angles, bounds, semantics.iterations), semantics)
+            solved = _optimise_hands(hands, angles, bounds, src_angles, fps, semantics)
+            angles = smoothed(solved, semantics)
         if contacts is not None:
             problems = [
                 (h.model, a, h.source_distances, b) for h, a, b in zip(hands, angles, bounds, strict=True)
@@ -427,17 +428,24 @@ def _optimise_hands(
     hands: Sequence[HandToConstrain],
     angles: list[FloatArray],
     bounds: list[tuple[FloatArray, FloatArray]],
-    iterations: int,
+    src_angles: list[FloatArray],
+    fps: float,
+    settings: SemanticRefinement,
 ) -> list[FloatArray]:
-    """:func:`~service.geometry.semantic.optimise_asm` of several hands' frames in one solve."""
+    """:func:`~service.geometry.semantic.optimise_asm` of several hands' key frames
+    (:func:`~service.geometry.semantic.key_frames`) in one solve, the corrections interpolated in between."""
     if any(h.source_asm is None for h in hands):
         raise ValueError("the semantic refinement needs source_asm")
-    lengths = [len(a) for a in angles]
-    model = hands_of([h.model for h in hands], np.repeat(np.arange(len(hands)), lengths))
-    low, high = (np.concatenate([b[k] for b in bounds]) for k in (0, 1))
-    src = np.concatenate([np.asarray(h.source_asm, dtype=np.float64) for h in hands])
-    solved = optimise_asm(model, np.concatenate(angles), src, (low, high), iterations)[0]
-    return np.split(solved, np.cumsum(lengths)[:-1])
+    keys = [key_frames(a, fps, settings) for a in src_angles]
+    model = hands_of([h.model for h in hands], np.repeat(np.arange(len(hands)), [len(k) for k in keys]))
+    low, high = (np.concatenate([b[j][k] for b, k in zip(bounds, keys, strict=True)]) for j in (0, 1))
+    start = np.concatenate([a[k] for a, k in zip(angles, keys, strict=True)])
+    src = np.concatenate(
+        [np.asarray(h.source_asm, dtype=np.float64)[k] for h, k in zip(hands, keys, strict=True)]
+    )
+    solved = optimise_asm(model, start, src, (low, high), settings.iterations)[0]
+    deltas = np.split(solved - start, np.cumsum([len(k) for k in keys])[:-1])
+    return [a + interpolate_keys(k, d, len(a)) for a, k, d in zip(angles, keys, deltas, strict=True)]
 
 
 def _smoothed(

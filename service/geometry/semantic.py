@@ -28,11 +28,19 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from service.geometry.asm import _ANCHOR_MAP, DF_CHANNELS, asm_features
-from service.geometry.conventions import TOL, BoolArray, FloatArray, check_shape
+from service.geometry.conventions import TOL, BoolArray, FloatArray, IntArray, check_shape
 from service.geometry.hand import ROTATED
 from service.geometry.kinematics import Hands, joint_axes, pose_from_angles, take
 
-__all__ = ["SemanticRefinement", "asm_vectors", "normal_equations", "optimise_asm", "residuals"]
+__all__ = [
+    "SemanticRefinement",
+    "asm_vectors",
+    "interpolate_keys",
+    "key_frames",
+    "normal_equations",
+    "optimise_asm",
+    "residuals",
+]
 
 
 @dataclass(frozen=True)
@@ -43,13 +51,43 @@ class SemanticRefinement:
         iterations: Levenberg–Marquardt iterations, chosen on the validation rigs as the most that cost what
             5 did before the block-sparse normal equations (S_finger 0.9680 / 0.9695 / 0.9702 / 0.9707 after
             5 / 8 / 10 / 12, against 0.9623 without the pass; the cost is linear in the count).
+        key_fps: frames solved per second of clip (:func:`key_frames`); the frames between get their
+            corrections interpolated. On 30 fps validation clips S_finger was 0.9733 with every frame solved
+            and 0.9733 / 0.9733 / 0.9732 with 15 / 10 / 6 keys a second, at 1/2, 1/3 and 1/5 of the time.
         smooth_seconds, same_pose: the corrections' temporal smoothing, as
-            :func:`service.geometry.refine.smooth_corrections`.
+            :func:`service.geometry.refine.smooth_corrections`; a source joint turning by more than
+            ``same_pose`` (radians) in one frame also makes both frames keys.
     """
 
     iterations: int = 10
+    key_fps: float = 10.0
     smooth_seconds: float = 0.05
     same_pose: float = 0.2
+
+
+def key_frames(src_angles: ArrayLike, fps: float, settings: SemanticRefinement) -> IntArray:
+    """The frames the semantic pass solves, ``(K,)`` sorted: one every ``1 / key_fps`` s (every frame of a
+    clip at ``key_fps`` or slower), the last, and both frames around each jump of the source (a joint of
+    ``src_angles (T, 5, 3, 3)`` turning by more than ``same_pose`` in one frame), so that corrections are
+    only interpolated across smooth motion and never between unrelated poses."""
+    a = check_shape(src_angles, "T 5 3 3", "src_angles")
+    step = max(1, int(fps / settings.key_fps))
+    jumps = np.flatnonzero(np.abs(np.diff(a, axis=0)).max(axis=(1, 2, 3), initial=0.0) > settings.same_pose)
+    out: IntArray = np.unique(np.r_[np.arange(0, len(a), step), len(a) - 1, jumps, jumps + 1])
+    return out
+
+
+def interpolate_keys(keys: IntArray, values: FloatArray, frames: int) -> FloatArray:
+    """Values at the sorted frames ``keys (K,)`` (``values (K, ...)``, the first and last frame among them)
+    linearly interpolated to all ``frames``: ``(frames, ...)``."""
+    if len(keys) == frames:
+        return values
+    t = np.arange(frames)
+    right = np.clip(np.searchsorted(keys, t), 1, len(keys) - 1)
+    left = right - 1
+    w = ((t - keys[left]) / (keys[right] - keys[left])).reshape(-1, *[1] * (values.ndim - 1))
+    out: FloatArray = (1.0 - w) * values[left] + w * values[right]
+    return out
 
 
 _OFF_DIAGONAL = np.ones((20, 29))

@@ -306,7 +306,7 @@ def retarget(
     widened per frame to wherever the source joint itself goes (so never more violations than the source);
     ``keep_contacts`` refines the frames where the source has fingertip contacts
     (:mod:`service.geometry.refine`; docs/api.md has the measurements). ``semantic_refinement`` (off by
-    default: ≈ 3–4 ms per frame and hand) first moves the fingers towards the source's ASM directions
+    default: ≈ 2–4 ms per frame and hand) first moves the fingers towards the source's ASM directions
     (:mod:`service.geometry.semantic`, 10 iterations from the network's output). Raises
     :class:`RetargetInputError` for unknown nodes, impossible hand mappings or an unknown mode or policy.
     """

@@ -202,7 +202,7 @@ class S2HClient(_Base):
         ``"native"`` runs the network on the clip's frames, ``"resample"`` at its 5 fps training rate and
         slerps back (default: the service's). ``anatomical_clamp`` / ``keep_contacts`` (mode asrn): the
         service's decode-side limit clamp and contact refinement (default: the service's, on);
-        ``semantic_refinement`` (mode asrn): its semantic pass (default: off; ≈ 3–4 ms per frame and hand, and
+        ``semantic_refinement`` (mode asrn): its semantic pass (default: off; ≈ 2–4 ms per frame and hand, and
         shorter clips only). Not retried.
         Clips longer than the service's synchronous limit raise :class:`PayloadTooLarge`: use
         :meth:`submit_job`.

@@ -424,7 +424,7 @@ export type components = {
             motion: components["schemas"]["MotionTracks"] | components["schemas"]["MotionAnimation"];
             /**
              * Semantic Refinement
-             * @description mode asrn only: before the contact refinement, move the fingers towards the source's semantic matrix (ASM) directions, a few solver iterations per frame from the network's output: higher S_finger, most on real hand-authored poses; ≈ 3–4 ms per frame and hand, so clips are limited to S2H_SYNC_SEMANTIC_MAX_FRAMES (jobs: S2H_JOB_SEMANTIC_MAX_FRAMES) frames (docs/api.md)
+             * @description mode asrn only: before the contact refinement, move the fingers towards the source's semantic matrix (ASM) directions, a few solver iterations per frame from the network's output: higher S_finger, most on real hand-authored poses; ≈ 2–4 ms per frame and hand, so clips are limited to S2H_SYNC_SEMANTIC_MAX_FRAMES (jobs: S2H_JOB_SEMANTIC_MAX_FRAMES) frames (docs/api.md)
              * @default false
              */
             semantic_refinement: boolean;
