@@ -21,7 +21,9 @@ the frames where such a pair exists and solves, per frame, by damped Gauss–New
 Frames without near pairs are returned unchanged; the frames that have one cost up to ``iterations`` damped
 Gauss–Newton steps (each an FK pass and the involved pair distances; docs/performance.md has the figures).
 Several hands (a clip's two) can be refined together (:func:`refine_hands`): their frames share the batches,
-each posed on its own hand, so a short clip pays each step's fixed cost once, not once per hand.
+each posed on its own hand, so a short clip pays each step's fixed cost once, not once per hand. On motion
+faster than ``key_fps``, :func:`constrain_hands` solves key frames first and starts the others from the
+keys' interpolated corrections (a warm start that keeps more contacts than the network's pose does).
 
 :func:`constrain_tbs` runs the decode-side steps in order: the limit clamp, the optional semantic pass
 (:mod:`service.geometry.semantic`) and this one; :func:`constrain_hands` does so for several hands.
@@ -62,6 +64,8 @@ class ContactRefinement:
         near: σ units; source pairs nearer than this are kept (2 × the contact threshold of 0.05 σ).
         near_thumb: the same for the thumb's pairs with the other fingers (pinches, the OK ring).
         iterations: Levenberg–Marquardt iterations.
+        key_fps: in :func:`constrain_hands`, key frames per second solved first (:func:`refine_hands`);
+            clips at this rate or slower have every frame solved from the network's pose.
         prior: weight of ``Σ (θ − θ₀)²`` (radians²) against the squared distance errors (σ²).
         damping: initial LM damping (×10 after a rejected step, ÷3 after an accepted one).
         smooth_seconds: the corrections are smoothed over time with a Gaussian of this standard deviation
@@ -72,6 +76,7 @@ class ContactRefinement:
     near: float = 0.1
     near_thumb: float = 0.25
     iterations: int = 16
+    key_fps: float = 10.0
     prior: float = 1e-2
     damping: float = 1e-2
     smooth_seconds: float = 0.05
@@ -185,18 +190,51 @@ def refine_contacts(
 def refine_hands(
     hands: Sequence[tuple[HandModel, ArrayLike, ArrayLike, tuple[ArrayLike, ArrayLike]]],
     settings: ContactRefinement = ContactRefinement(),
+    keys: Sequence[IntArray] | None = None,
 ) -> list[FloatArray]:
     """:func:`refine_contacts` of several hands (``(model, angles, src_distances, bounds)`` each, e.g. a
     clip's two): their frames with near pairs are solved in batches of :data:`_CHUNK` frames, a hand's last
     partial batch shared with the next hand's (a short clip's two hands: one Levenberg–Marquardt loop instead
-    of two)."""
+    of two).
+
+    With ``keys`` (per hand, e.g. :func:`~service.geometry.semantic.key_frames`), the key frames among them
+    and the first and last of each run of such frames are solved first; the others then start from the
+    network's pose plus the keys' corrections interpolated (their prior stays the network's pose). On 30 fps
+    validation clips this warm start kept more contacts than solving every frame from the network's pose
+    (docs/performance.md)."""
     near = settings.pair_near()
     problems = [_Problem.of(*hand, near=near) for hand in hands]
+    active = [np.flatnonzero(np.any(p.involved, axis=1)) for p in problems]
+    if keys is None:
+        _solve_all(problems, active, settings)
+        return [p.solved for p in problems]
+    runs = [np.split(a, np.flatnonzero(np.diff(a) > 1) + 1) if a.size else [] for a in active]
+    first = [
+        np.union1d(np.intersect1d(a, k), [f for run in r for f in (run[0], run[-1])]).astype(np.int64)
+        for a, k, r in zip(active, keys, runs, strict=True)
+    ]
+    _solve_all(problems, first, settings)
+    for p, solved, r in zip(problems, first, runs, strict=True):
+        for run in r:  # the keys' corrections, interpolated along each run, start the other frames
+            is_key = np.isin(run, solved)
+            if is_key.all():
+                continue
+            delta = interpolate_keys(
+                np.flatnonzero(is_key), p.solved[run[is_key]] - p.angles[run[is_key]], len(run)
+            )
+            f = run[~is_key]
+            p.solved[f] = np.clip(p.angles[f] + delta[~is_key], p.low[f], p.high[f])
+    _solve_all(problems, [np.setdiff1d(a, f) for a, f in zip(active, first, strict=True)], settings)
+    return [p.solved for p in problems]
+
+
+def _solve_all(problems: list[_Problem], frames: list[IntArray], settings: ContactRefinement) -> None:
+    """Solve ``frames[h]`` of every hand ``h`` in batches of :data:`_CHUNK` frames (a hand's last partial
+    batch shared with the next hand's), from ``solved`` into ``solved``."""
     batches: list[list[tuple[int, IntArray]]] = []  # (hand, its frames) per batch
-    for h, problem in enumerate(problems):
-        active = np.flatnonzero(np.any(problem.involved, axis=1))
-        for start in range(0, active.size, _CHUNK):
-            part = (h, active[start : start + _CHUNK])
+    for h, idx_h in enumerate(frames):
+        for start in range(0, idx_h.size, _CHUNK):
+            part = (h, idx_h[start : start + _CHUNK])
             if batches and sum(len(i) for _, i in batches[-1]) + len(part[1]) <= _CHUNK:
                 batches[-1].append(part)
             else:
@@ -205,18 +243,19 @@ def refine_hands(
         solved = _solve_batch(problems, batch, settings)
         ends = np.cumsum([len(idx) for _, idx in batch])
         for (h, idx), end in zip(batch, ends, strict=True):
-            problems[h].angles[idx] = solved[end - len(idx) : end]
-    return [p.angles for p in problems]
+            problems[h].solved[idx] = solved[end - len(idx) : end]
 
 
 @dataclass(frozen=True)
 class _Problem:
-    """One hand's contact refinement: ``angles (T, 5, 3, 3)`` (a copy, refined in place), the source's
-    ``d_src (T, 115)``, the bounds ``low``/``high (T, 5, 3, 3)`` and the pairs ``involved (T, 115)`` in each
-    frame (near in the source, or nearer in the start pose than in the source)."""
+    """One hand's contact refinement: the start pose and prior ``angles (T, 5, 3, 3)``, ``solved`` (a copy of
+    it, each frame's start and then its solution), the source's ``d_src (T, 115)``, the bounds
+    ``low``/``high (T, 5, 3, 3)`` and the pairs ``involved (T, 115)`` in each frame (near in the source, or
+    nearer in the start pose than in the source)."""
 
     model: HandModel
     angles: FloatArray
+    solved: FloatArray
     d_src: FloatArray
     low: FloatArray
     high: FloatArray
@@ -231,11 +270,11 @@ class _Problem:
         bounds: tuple[ArrayLike, ArrayLike],
         near: FloatArray,
     ) -> _Problem:
-        ang = check_shape(angles, "T 5 3 3", "angles").copy()
+        ang = check_shape(angles, "T 5 3 3", "angles")
         d = check_shape(src_distances, f"{len(ang)} 115", "src_distances")
         low, high = (np.broadcast_to(np.asarray(b, dtype=np.float64), ang.shape) for b in bounds)
         d0 = pair_distances(pose_from_angles(model, ang)[2], model.sigma)
-        return cls(model, ang, d, low, high, (d < near) | (d0 < np.minimum(d, near)))
+        return cls(model, ang, ang.copy(), d, low, high, (d < near) | (d0 < np.minimum(d, near)))
 
 
 _CHUNK = 256  # frames solved together
@@ -251,7 +290,16 @@ def _solve_batch(
 
     pairs = np.flatnonzero(np.any(rows("involved"), axis=0))  # only these can have residuals here
     model = hands_of([p.model for p in problems], np.concatenate([np.full(len(i), h) for h, i in batch]))
-    return _solve(model, rows("angles"), rows("d_src")[:, pairs], pairs, rows("low"), rows("high"), settings)
+    return _solve(
+        model,
+        rows("angles"),
+        rows("d_src")[:, pairs],
+        pairs,
+        rows("low"),
+        rows("high"),
+        settings,
+        rows("solved"),
+    )
 
 
 def _solve(
@@ -262,13 +310,15 @@ def _solve(
     lo: FloatArray,
     hi: FloatArray,
     settings: ContactRefinement,
+    start: FloatArray,
 ) -> FloatArray:
-    """Levenberg–Marquardt over ``N`` frames at once, each with its own damping: ``(N, 5, 3, 3)`` angles;
-    ``d_src (N, P)`` the source's distances of the contact ``pairs (P,)``.
+    """Levenberg–Marquardt over ``N`` frames at once, each with its own damping: ``(N, 5, 3, 3)`` angles from
+    ``start``, with the prior towards ``ang0``; ``d_src (N, P)`` the source's distances of the contact
+    ``pairs (P,)``.
 
     A frame leaves the loop once an accepted step gains less than :data:`_CONVERGED` (σ²) or 1 % of its cost.
     """
-    ang = ang0.copy()
+    ang = start.copy()
     lam = np.full(len(ang), settings.damping)
     pose = pose_from_angles(model, ang)
     live = np.arange(len(ang))  # frames still iterating
@@ -420,7 +470,8 @@ def constrain_hands(
             problems = [
                 (h.model, a, h.source_distances, b) for h, a, b in zip(hands, angles, bounds, strict=True)
             ]
-            angles = smoothed(refine_hands(problems, contacts), contacts)
+            keys = [key_frames(a, fps, contacts.key_fps, contacts.same_pose) for a in src_angles]
+            angles = smoothed(refine_hands(problems, contacts, keys), contacts)
     return [euler_to_tbs(a[..., 0], a[..., 1], a[..., 2]) for a in angles]
 
 
@@ -436,7 +487,7 @@ def _optimise_hands(
     (:func:`~service.geometry.semantic.key_frames`) in one solve, the corrections interpolated in between."""
     if any(h.source_asm is None for h in hands):
         raise ValueError("the semantic refinement needs source_asm")
-    keys = [key_frames(a, fps, settings) for a in src_angles]
+    keys = [key_frames(a, fps, settings.key_fps, settings.same_pose) for a in src_angles]
     model = hands_of([h.model for h in hands], np.repeat(np.arange(len(hands)), [len(k) for k in keys]))
     low, high = (np.concatenate([b[j][k] for b, k in zip(bounds, keys, strict=True)]) for j in (0, 1))
     start = np.concatenate([a[k] for a, k in zip(angles, keys, strict=True)])

@@ -65,14 +65,14 @@ class SemanticRefinement:
     same_pose: float = 0.2
 
 
-def key_frames(src_angles: ArrayLike, fps: float, settings: SemanticRefinement) -> IntArray:
-    """The frames the semantic pass solves, ``(K,)`` sorted: one every ``1 / key_fps`` s (every frame of a
-    clip at ``key_fps`` or slower), the last, and both frames around each jump of the source (a joint of
-    ``src_angles (T, 5, 3, 3)`` turning by more than ``same_pose`` in one frame), so that corrections are
-    only interpolated across smooth motion and never between unrelated poses."""
+def key_frames(src_angles: ArrayLike, fps: float, key_fps: float, same_pose: float) -> IntArray:
+    """The frames a refinement solves first or alone, ``(K,)`` sorted: one every ``1 / key_fps`` s (every
+    frame of a clip at ``key_fps`` or slower), the last, and both frames around each jump of the source (a
+    joint of ``src_angles (T, 5, 3, 3)`` turning by more than ``same_pose`` radians in one frame), so that
+    corrections are only interpolated across smooth motion and never between unrelated poses."""
     a = check_shape(src_angles, "T 5 3 3", "src_angles")
-    step = max(1, int(fps / settings.key_fps))
-    jumps = np.flatnonzero(np.abs(np.diff(a, axis=0)).max(axis=(1, 2, 3), initial=0.0) > settings.same_pose)
+    step = max(1, int(fps / key_fps))
+    jumps = np.flatnonzero(np.abs(np.diff(a, axis=0)).max(axis=(1, 2, 3), initial=0.0) > same_pose)
     out: IntArray = np.unique(np.r_[np.arange(0, len(a), step), len(a) - 1, jumps, jumps + 1])
     return out
 

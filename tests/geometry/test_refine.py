@@ -105,6 +105,22 @@ def test_two_hands_solved_in_one_batch_keep_their_pinches_as_when_solved_apart()
         assert np.all(kept < CONTACT_THRESHOLD / 2)
 
 
+def test_key_frames_first_then_warm_started_frames_keep_a_moving_pinch() -> None:
+    rng = np.random.default_rng(9)
+    source, target = random_model(rng), random_model(rng)
+    pinch = np.repeat(pinch_on(source)[:1], 10, axis=0)
+    pinch[:, 0:3, :, 1] += np.linspace(0.0, 0.3, 10)[:, None, None]  # middle, ring, pinky curl meanwhile
+    d_src = pair_distances(positions(source, pinch), source.sigma)
+    hand = [(target, pinch, d_src, BOUNDS)]
+    every = refine_hands(hand)[0]
+    np.testing.assert_array_equal(refine_hands(hand, keys=[np.arange(10)])[0], every)  # all keys: the same
+    keyed = refine_hands(hand, keys=[np.array([0, 3, 6, 9])])[0]
+    kept = pair_distances(positions(target, keyed), target.sigma)[:, PINCH[0]]
+    assert np.all(kept < CONTACT_THRESHOLD / 2)
+    low, high = BOUNDS
+    assert np.all(keyed >= low - 1e-12) and np.all(keyed <= high + 1e-12)
+
+
 def test_frames_without_near_pairs_are_untouched_and_invented_contacts_are_pushed_out() -> None:
     rng = np.random.default_rng(3)
     source, target = random_model(rng), random_model(rng)

@@ -123,14 +123,13 @@ def test_constrain_tbs_with_semantics_beats_the_plain_clamp_and_needs_the_source
 
 def test_key_frames_every_tenth_of_a_second_and_around_every_jump_of_the_source() -> None:
     still = np.zeros((31, 5, 3, 3))
-    settings = SemanticRefinement()
-    np.testing.assert_array_equal(key_frames(still, 30.0, settings), np.arange(0, 31, 3))
-    np.testing.assert_array_equal(key_frames(still[:7], 5.0, settings), np.arange(7))  # at 5 fps: all
-    np.testing.assert_array_equal(key_frames(still[:1], 30.0, settings), [0])
+    np.testing.assert_array_equal(key_frames(still, 30.0, 10.0, 0.2), np.arange(0, 31, 3))
+    np.testing.assert_array_equal(key_frames(still[:7], 5.0, 10.0, 0.2), np.arange(7))  # at 5 fps: all
+    np.testing.assert_array_equal(key_frames(still[:1], 30.0, 10.0, 0.2), [0])
     jump = still.copy()
     jump[10:, 2, 1, 1] = 0.5  # a joint bends by 0.5 rad between frames 9 and 10
     np.testing.assert_array_equal(
-        key_frames(jump, 30.0, settings), [0, 3, 6, 9, 10, 12, 15, 18, 21, 24, 27, 30]
+        key_frames(jump, 30.0, 10.0, 0.2), [0, 3, 6, 9, 10, 12, 15, 18, 21, 24, 27, 30]
     )
 
 
@@ -149,7 +148,7 @@ def test_constrain_tbs_solves_unrelated_poses_each_on_its_own() -> None:
     Q_src = metrics.euler_to_tbs(ang[..., 0], ang[..., 1], ang[..., 2])
     _, G, p = pose_from_angles(src_model, ang)
     src, d_src = asm_features(G, p, src_model.M), pair_distances(p)
-    assert len(key_frames(ang, 30.0, SemanticRefinement())) == 6
+    assert len(key_frames(ang, 30.0, 10.0, SemanticRefinement().same_pose)) == 6
     kw = {"fps": 30.0, "contacts": None, "source_asm": src}
     keyed = constrain_tbs(Q_src, dst, Q_src, d_src, semantics=SemanticRefinement(), **kw)
     every = constrain_tbs(Q_src, dst, Q_src, d_src, semantics=SemanticRefinement(key_fps=1e6), **kw)
