@@ -198,9 +198,9 @@ def refine_hands(
     of two).
 
     With ``keys`` (per hand, e.g. :func:`~service.geometry.semantic.key_frames`), the key frames among them
-    and the first and last of each run of such frames are solved first; the others then start from the
-    network's pose plus the keys' corrections interpolated (their prior stays the network's pose). On 30 fps
-    validation clips this warm start kept more contacts than solving every frame from the network's pose
+    and the first and last of each run of such frames are solved first; the others then start from their
+    given angles plus the keys' corrections interpolated (their prior stays at the given angles). On 30 fps
+    validation clips this warm start kept more contacts than solving every frame from the given angles
     (docs/performance.md)."""
     near = settings.pair_near()
     problems = [_Problem.of(*hand, near=near) for hand in hands]
