@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Literal
 
 import numpy as np
@@ -108,6 +109,18 @@ class DegenerateHandError(GeometryError):
 _TOKEN = re.compile(r"^(\.\.\.|\d+|[A-Za-z_]\w*)$")
 
 
+@lru_cache(maxsize=512)
+def _parse_spec(spec: str) -> tuple[bool, tuple[int | str, ...]]:
+    """A :func:`check_shape` pattern as (leading ``...``, the other tokens: sizes as ints, letters as str)."""
+    tokens = spec.split()
+    for tok in tokens:
+        if not _TOKEN.match(tok):  # pragma: no cover - programming error
+            raise ValueError(f"bad shape token {tok!r} in {spec!r}")
+    ellipsis = bool(tokens) and tokens[0] == "..."
+    fixed = tokens[1:] if ellipsis else tokens
+    return ellipsis, tuple(int(t) if t.isdigit() else t for t in fixed)
+
+
 def check_shape(
     x: ArrayLike,
     spec: str,
@@ -130,19 +143,14 @@ def check_shape(
         ShapeError: the shape does not match.
     """
     arr = np.asarray(x, dtype=np.float64)
-    tokens = spec.split()
-    for tok in tokens:
-        if not _TOKEN.match(tok):  # pragma: no cover - programming error
-            raise ValueError(f"bad shape token {tok!r} in {spec!r}")
-    ellipsis = bool(tokens) and tokens[0] == "..."
-    fixed = tokens[1:] if ellipsis else tokens
+    ellipsis, fixed = _parse_spec(spec)
     shape = arr.shape
     if (ellipsis and len(shape) < len(fixed)) or (not ellipsis and len(shape) != len(fixed)):
         raise ShapeError(name, spec, shape)
     tail = shape[len(shape) - len(fixed) :] if fixed else ()
     for tok, size in zip(fixed, tail, strict=True):
-        if tok.isdigit():
-            if int(tok) != size:
+        if isinstance(tok, int):
+            if tok != size:
                 raise ShapeError(name, spec, shape)
         elif dims is not None:
             bound = dims.setdefault(tok, size)

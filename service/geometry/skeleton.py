@@ -46,6 +46,20 @@ def validate_parents(parents: ArrayLike) -> IntArray:
     return p
 
 
+@lru_cache(maxsize=64)
+def _checked(parents: tuple[int, ...]) -> tuple[int, ...]:
+    validate_parents(np.array(parents, dtype=np.int64))
+    return parents
+
+
+def _parents_key(parents: ArrayLike) -> tuple[int, ...]:
+    """:func:`validate_parents` as a tuple, remembered per parent list (FK runs on the same few, often)."""
+    p = np.asarray(parents)
+    if p.ndim == 1 and p.size and np.issubdtype(p.dtype, np.integer):
+        return _checked(tuple(p.tolist()))
+    return tuple(validate_parents(p).tolist())
+
+
 Indexer = slice | IntArray
 
 
@@ -96,8 +110,8 @@ def forward_kinematics(
         SkeletonError: bad parents.
         ShapeError: shapes inconsistent with ``J``.
     """
-    par = validate_parents(parents)
-    n_j = par.size
+    par = _parents_key(parents)
+    n_j = len(par)
     rot = check_shape(local_rot, f"... {n_j} 3 3", "local_rot")
     off = check_shape(offsets, f"... {n_j} 3", "offsets")
     batch = np.broadcast_shapes(rot.shape[:-3], off.shape[:-2])
@@ -107,7 +121,7 @@ def forward_kinematics(
     p = np.zeros((*batch, n_j, 3), dtype=np.float64)
     g[..., 0, :, :] = rot[..., 0, :, :]
     p[..., 0, :] = off[..., 0, :]
-    for js, ps in _levels(tuple(int(v) for v in par)):
+    for js, ps in _levels(par):
         gp = g[..., ps, :, :]  # (..., n, 3, 3)
         g[..., js, :, :] = gp @ rot[..., js, :, :]
         o = off[..., js, :]  # (..., n, 3)
