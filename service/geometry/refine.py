@@ -39,9 +39,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from service.geometry.contact import CONTACT_PAIRS, pair_distances, pair_gradients
+from service.geometry.contact_objective import ContactTerms, contact_residuals, distance_rows, padded_jacobian
 from service.geometry.conventions import BoolArray, FloatArray, IntArray, check_shape
-from service.geometry.hand import ROTATED, HandModel
-from service.geometry.kinematics import MOVES, Hands, hands_of, joint_axes, pose_from_angles, take
+from service.geometry.hand import HandModel
+from service.geometry.kinematics import Hands, hands_of, joint_axes, pose_from_angles, take
 from service.geometry.metrics import PLAUSIBLE_LIMITS, euler_to_tbs, limit_angles, limit_bounds
 from service.geometry.semantic import SemanticRefinement, interpolate_keys, key_frames, optimise_asm
 
@@ -89,35 +90,6 @@ class ContactRefinement:
 
 _THUMB_PAIRS = np.array(["thumb" in label and "anchor" not in label for label in CONTACT_PAIRS])
 """``(115,) bool``: the thumb's pairs with another finger (tip–tip or tip–phalanx)."""
-
-
-def _rows(axes: FloatArray, p: FloatArray, frame: IntArray, joints: IntArray, grad: FloatArray) -> FloatArray:
-    """∂d/∂θ of ``M`` pair distances: ``(M, 45)``.
-
-    ``frame (M,)``, ``joints (M, 3)`` the hand indices each distance depends on, ``grad (M, 3, 3)`` its
-    gradient per joint. With ``w`` a joint's axis and ``g`` the gradient at a point ``p_h`` downstream of it,
-    ``g · (w × (p_h − p_k)) = w · ((p_h − p_k) × g)``: a sum over the pair's points, one dot per angle.
-    """
-    moved = MOVES[joints]  # (M, 3, 15): point s is downstream of rotated joint q
-    g = grad[:, :, None, :] * moved[..., None]  # (M, 3, 15, 3)
-    moments = np.cross(p[frame[:, None], joints], grad)  # (M, 3, 3): p_h × g
-    v = np.einsum("msq,msx->mqx", moved, moments) - np.cross(p[frame][:, ROTATED], g.sum(axis=1))
-    out: FloatArray = np.einsum("mqcx,mqx->mqc", axes[frame], v).reshape(len(frame), 45)
-    return out
-
-
-_CLOSE = 0.15  # σ: a pair's distance error counts ∝ 1 / (d_src + _CLOSE) (full at contact, ½ at 0.15 σ)
-
-
-def _residuals(d: FloatArray, d_src: FloatArray, near: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Weighted residuals ``(N, 2, P)`` (pull, push) and their weights (the residual's ∂/∂d)."""
-    fade = np.clip((near - d_src) / (0.5 * near), 0.0, 1.0)  # 1 below near/2, 0 from near on
-    pull_w = np.sqrt(fade) * _CLOSE / (d_src + _CLOSE)  # the closer the pair, the more its error counts
-    push_to = np.minimum(d_src, near)
-    pull = pull_w * (d - d_src)
-    push_w = np.where(d < push_to, np.sqrt(1.0 - fade), 0.0)
-    push = push_w * (d - push_to)
-    return np.stack([pull, push], axis=1), np.stack([pull_w, push_w], axis=1)
 
 
 def _cost(r: FloatArray, ang: FloatArray, ang0: FloatArray, prior: float) -> FloatArray:
@@ -360,19 +332,13 @@ def _step(
     ang, Q, G, p = at
     n, near = len(ang), settings.pair_near()[pairs]
     d, joints, grad = pair_gradients(p, model.sigma, pairs)
-    r, w = _residuals(d, d_src, near)
+    r, w = contact_residuals(d, d_src, near)
     cost = _cost(r, ang, ang0, settings.prior)
     # only the weighted residuals (a few per frame) get Jacobian rows, sorted by frame
     frame, _, pair = np.nonzero(w > 0)
-    rows = _rows(joint_axes(model, ang, Q, G), p, frame, joints[pair], grad[frame, pair])
-    rows *= w[w > 0][:, None]  # ∂r/∂θ = w ∂d/∂θ
-    # per frame JᵀJ and Jᵀr through a zero-padded (n, K, 45) Jacobian
-    counts = np.bincount(frame, minlength=n)
-    slot = np.arange(frame.size) - np.repeat(np.cumsum(counts) - counts, counts)
-    J = np.zeros((n, max(int(counts.max(initial=0)), 1), 45))
-    J[frame, slot] = rows
-    res = np.zeros(J.shape[:2])
-    res[frame, slot] = r[w > 0]
+    rows = distance_rows(joint_axes(model, ang, Q, G), p, frame, joints[pair], grad[frame, pair])
+    # per frame JᵀJ and Jᵀr through a zero-padded (n, K, 45) Jacobian; ∂r/∂θ = w ∂d/∂θ
+    J, res = padded_jacobian(frame, rows * w[w > 0][:, None], r[w > 0], n)
     Jt = np.swapaxes(J, 1, 2)
     g = Jt @ res[..., None] + settings.prior * (ang - ang0).reshape(n, 45, 1)
     c = (settings.prior + lam)[:, None, None]
@@ -382,7 +348,7 @@ def _step(
         step = -np.linalg.solve(Jt @ J + c * np.eye(45), g)
     cand = np.clip(ang + step.reshape(ang.shape), *bounds)
     cand_pose = pose_from_angles(model, cand)
-    rc, _ = _residuals(pair_distances(cand_pose[2], model.sigma, pairs), d_src, near)
+    rc, _ = contact_residuals(pair_distances(cand_pose[2], model.sigma, pairs), d_src, near)
     return cost, cand, cand_pose, _cost(rc, cand, ang0, settings.prior)
 
 
@@ -464,7 +430,8 @@ def constrain_hands(
             ]
 
         if semantics is not None:
-            solved = _optimise_hands(hands, angles, bounds, src_angles, fps, semantics)
+            near = None if contacts is None else contacts.pair_near()
+            solved = _optimise_hands(hands, angles, bounds, src_angles, fps, semantics, near)
             angles = smoothed(solved, semantics)
         if contacts is not None:
             problems = [
@@ -482,6 +449,7 @@ def _optimise_hands(
     src_angles: list[FloatArray],
     fps: float,
     settings: SemanticRefinement,
+    near: FloatArray | None,
 ) -> list[FloatArray]:
     """:func:`~service.geometry.semantic.optimise_asm` of several hands' key frames
     (:func:`~service.geometry.semantic.key_frames`) in one solve, the corrections interpolated in between."""
@@ -494,7 +462,11 @@ def _optimise_hands(
     src = np.concatenate(
         [np.asarray(h.source_asm, dtype=np.float64)[k] for h, k in zip(hands, keys, strict=True)]
     )
-    solved = optimise_asm(model, start, src, (low, high), settings.iterations)[0]
+    terms = None
+    if near is not None and settings.contact_weight > 0:
+        d_src = np.concatenate([np.asarray(h.source_distances)[k] for h, k in zip(hands, keys, strict=True)])
+        terms = ContactTerms(d_src, near, settings.contact_weight)
+    solved = optimise_asm(model, start, src, (low, high), settings.iterations, contacts=terms)[0]
     deltas = np.split(solved - start, np.cumsum([len(k) for k in keys])[:-1])
     return [a + interpolate_keys(k, d, len(a)) for a, k, d in zip(angles, keys, deltas, strict=True)]
 

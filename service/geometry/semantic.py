@@ -11,7 +11,8 @@ so it climbs exactly the cosines that S_finger and S_palm (§7.1) average. It is
 ``TBSOptimizer`` (§9) with a second-order solver instead of Adam and the limits as hard bounds instead of a
 penalty. models/ceiling.py runs it to convergence to measure how high S_finger can go; the service runs a
 few iterations from the network's output (``semantic_refinement``, off by default: ≈ 0.4 ms per frame,
-hand and iteration).
+hand and iteration), with the contact refinement's objective added (:class:`SemanticRefinement`
+``contact_weight``).
 
 Jacobian (analytic; tests/geometry/test_semantic.py checks the normal equations built from it against finite
 differences): an angle about the world axis ``w`` at joint ``c`` moves the points downstream by
@@ -28,6 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from service.geometry.asm import _ANCHOR_MAP, DF_CHANNELS, asm_features
+from service.geometry.contact_objective import ContactTerms
 from service.geometry.conventions import TOL, BoolArray, FloatArray, IntArray, check_shape
 from service.geometry.hand import ROTATED
 from service.geometry.kinematics import Hands, joint_axes, pose_from_angles, take
@@ -57,12 +59,18 @@ class SemanticRefinement:
         smooth_seconds, same_pose: the corrections' temporal smoothing, as
             :func:`service.geometry.refine.smooth_corrections`; a source joint turning by more than
             ``same_pose`` (radians) in one frame also makes both frames keys.
+        contact_weight: weight of the contact refinement's objective added to the ASM's
+            (:class:`~service.geometry.contact_objective.ContactTerms`; 0 or without the contact pass: off),
+            so that this pass does not open the contacts that the contact pass after it has to close again.
+            Chosen on two validation motion sets (5 fps, the contact pass after it): contact F1 0.832 / 0.892
+            without, 0.854 / 0.908 with 30, 0.847 / 0.898 with 100; S_finger +0.0004 on both.
     """
 
     iterations: int = 10
     key_fps: float = 10.0
     smooth_seconds: float = 0.05
     same_pose: float = 0.2
+    contact_weight: float = 30.0
 
 
 def key_frames(src_angles: ArrayLike, fps: float, key_fps: float, same_pose: float) -> IntArray:
@@ -229,6 +237,7 @@ def optimise_asm(
     bounds: tuple[ArrayLike, ArrayLike],
     iterations: int,
     chunk: int = 16,
+    contacts: ContactTerms | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Maximise the ASM cosines against the source, frame by frame, inside ``bounds`` (module docstring).
 
@@ -242,9 +251,10 @@ def optimise_asm(
             accepted one).
         chunk: frames solved together (4 / 16 / 64 / 128 frames: 0.48 / 0.37 / 0.36 / 0.39 ms per frame and
             iteration).
+        contacts: the contact objective of these ``T`` frames, added to the ASM's (:class:`ContactTerms`).
 
     Returns:
-        ``(T, 5, 3, 3)`` angles and ``(T,)`` their costs ``Σ ‖û_B − û_A‖²``.
+        ``(T, 5, 3, 3)`` angles and ``(T,)`` their costs ``Σ ‖û_B − û_A‖²`` (plus the contact terms').
     """
     ang = check_shape(angles, "T 5 3 3", "angles").copy()
     src = check_shape(src_asm, "T 1740", "src_asm")
@@ -255,24 +265,38 @@ def optimise_asm(
     for s in range(0, len(ang), chunk):
         sl = slice(s, s + chunk)
         frames = take(model, np.arange(len(ang))[sl])
-        ang[sl], cost[sl] = _solve(frames, ang[sl], u_src[sl], low[sl], high[sl], iterations)
+        terms = None if contacts is None else contacts.take(sl)
+        ang[sl], cost[sl] = _solve(frames, ang[sl], u_src[sl], low[sl], high[sl], iterations, terms)
     return ang, cost
 
 
 def _solve(
-    model: Hands, ang: FloatArray, u_src: FloatArray, lo: FloatArray, hi: FloatArray, iterations: int
+    model: Hands,
+    ang: FloatArray,
+    u_src: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    iterations: int,
+    contacts: ContactTerms | None,
 ) -> tuple[FloatArray, FloatArray]:
+    def cost_of(r: FloatArray, pose: Pose) -> FloatArray:
+        out: FloatArray = np.sum(r**2, axis=(1, 2, 3))
+        return out if contacts is None else out + contacts.cost(model, pose[2])
+
     n = len(ang)
     lam = np.full(n, 1e-2)
     r, pose = residuals(model, ang, u_src)
-    cost = np.sum(r**2, axis=(1, 2, 3))
+    cost = cost_of(r, pose)
     for _ in range(iterations):
         JtJ, g = normal_equations(model, ang, pose, r)
+        if contacts is not None:
+            JtJ_c, g_c = contacts.normal_equations(model, ang, *pose[:3])
+            JtJ, g = JtJ + JtJ_c, g + g_c
         cand = np.clip(
             ang - np.linalg.solve(JtJ + lam[:, None, None] * np.eye(45), g).reshape(ang.shape), lo, hi
         )
         rc, pose_c = residuals(model, cand, u_src)
-        cost_c = np.sum(rc**2, axis=(1, 2, 3))
+        cost_c = cost_of(rc, pose_c)
         better = cost_c < cost
         ang[better], r[better], cost[better] = cand[better], rc[better], cost_c[better]
         q, G, p, u, norm = (np.where(_lead(better, x), xc, x) for x, xc in zip(pose, pose_c, strict=True))
