@@ -121,17 +121,21 @@ def smooth_corrections(
     width = seconds * fps
     if width < 0.5 or len(d) < 2:
         return d
-    total = np.zeros_like(d)
-    norm = np.zeros(len(d))
-    for k in range(-int(np.ceil(3 * width)), int(np.ceil(3 * width)) + 1):
-        lo, hi = max(0, -k), min(len(d), len(d) - k)  # frames t with t + k inside the clip
-        if hi <= lo:
-            continue
-        moved = np.abs(a[lo + k : hi + k] - a[lo:hi]).max(axis=(1, 2, 3))
+    reach = int(np.ceil(3 * width))
+    # only frames within reach of a correction get one (the others stay 0): the sums run over those alone
+    corrected = np.any(d != 0.0, axis=(1, 2, 3)).astype(np.float64)
+    t = np.flatnonzero(np.convolve(corrected, np.ones(2 * reach + 1))[reach : reach + len(d)] > 0)
+    total = np.zeros((len(t), *d.shape[1:]))
+    norm = np.zeros(len(t))
+    for k in range(-reach, reach + 1):
+        inside = (t + k >= 0) & (t + k < len(d))
+        src, dst = t[inside] + k, np.flatnonzero(inside)
+        moved = np.abs(a[src] - a[t[inside]]).max(axis=(1, 2, 3), initial=0.0)
         w = np.exp(-0.5 * (k / width) ** 2 - (moved / same_pose) ** 2)
-        total[lo:hi] += w[:, None, None, None] * d[lo + k : hi + k]
-        norm[lo:hi] += w
-    out: FloatArray = total / norm[:, None, None, None]
+        total[dst] += w[:, None, None, None] * d[src]
+        norm[dst] += w
+    out = np.zeros_like(d)
+    out[t] = total / norm[:, None, None, None]
     return out
 
 
@@ -205,8 +209,8 @@ def _solve_all(problems: list[_Problem], frames: list[IntArray], settings: Conta
     batch shared with the next hand's), from ``solved`` into ``solved``."""
     batches: list[list[tuple[int, IntArray]]] = []  # (hand, its frames) per batch
     for h, idx_h in enumerate(frames):
-        for start in range(0, idx_h.size, _CHUNK):
-            part = (h, idx_h[start : start + _CHUNK])
+        for piece in _pieces(idx_h):
+            part = (h, piece)
             if batches and sum(len(i) for _, i in batches[-1]) + len(part[1]) <= _CHUNK:
                 batches[-1].append(part)
             else:
@@ -216,6 +220,15 @@ def _solve_all(problems: list[_Problem], frames: list[IntArray], settings: Conta
         ends = np.cumsum([len(idx) for _, idx in batch])
         for (h, idx), end in zip(batch, ends, strict=True):
             problems[h].solved[idx] = solved[end - len(idx) : end]
+
+
+def _pieces(idx: IntArray) -> list[IntArray]:
+    """``idx`` in pieces of :data:`_CHUNK` frames, a last piece of less than half that joined to the one
+    before (a batch of a few frames costs each solver step's fixed cost as a full one does)."""
+    starts = list(range(0, idx.size, _CHUNK))
+    if len(starts) > 1 and idx.size - starts[-1] < _CHUNK // 2:
+        starts.pop()
+    return np.split(idx, starts[1:]) if idx.size else []
 
 
 @dataclass(frozen=True)

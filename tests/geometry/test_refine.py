@@ -164,3 +164,26 @@ def test_corrections_fade_in_within_a_motion_but_unrelated_poses_stay_apart() ->
     unrelated = np.random.default_rng(5).uniform(-1.0, 1.0, (30, 5, 3, 3))  # one pose per frame
     np.testing.assert_allclose(smooth_corrections(step, unrelated, 30.0, 0.05, 0.2), step, atol=1e-3)
     np.testing.assert_array_equal(smooth_corrections(step, still, 5.0, 0.05, 0.2), step)  # < ½ frame at 5 fps
+
+
+def test_smooth_corrections_is_the_weighted_mean_over_each_frames_window() -> None:
+    rng = np.random.default_rng(11)
+    T, fps, seconds, same_pose = 40, 30.0, 0.05, 0.2
+    delta = np.zeros((T, 5, 3, 3))
+    delta[[5, 6, 20, 39]] = rng.normal(size=(4, 5, 3, 3))  # sparse corrections, one at the clip's end
+    src = np.cumsum(rng.normal(0.0, 0.05, (T, 5, 3, 3)), axis=0)
+    src[25:] += 1.0  # a jump: frames on either side do not blend
+    width, reach = seconds * fps, int(np.ceil(3 * seconds * fps))
+    want = np.zeros_like(delta)
+    for t in range(T):
+        ks = [k for k in range(-reach, reach + 1) if 0 <= t + k < T]
+        w = np.array(
+            [
+                np.exp(-0.5 * (k / width) ** 2 - (np.abs(src[t + k] - src[t]).max() / same_pose) ** 2)
+                for k in ks
+            ]
+        )
+        want[t] = np.tensordot(w, delta[[t + k for k in ks]], axes=1) / w.sum()
+    got = smooth_corrections(delta, src, fps, seconds, same_pose)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15)
+    assert np.all(got[12:15] == 0.0) and np.any(got[4] != 0.0)  # beyond every correction's reach: exactly 0
