@@ -20,7 +20,7 @@ from service.geometry.conventions import FloatArray, IntArray
 from service.geometry.hand import ROTATED
 from service.geometry.kinematics import MOVES, Hands, joint_axes
 
-__all__ = ["ContactTerms", "contact_residuals", "distance_rows", "padded_jacobian"]
+__all__ = ["ContactTerms", "contact_jacobian", "contact_residuals", "distance_rows", "padded_jacobian"]
 
 _CLOSE = 0.15  # σ: a pair's distance error counts ∝ 1 / (d_src + _CLOSE) (full at contact, ½ at 0.15 σ)
 
@@ -79,6 +79,29 @@ def padded_jacobian(
     return J, r
 
 
+def contact_jacobian(
+    model: Hands,
+    pose: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+    d_src: FloatArray,
+    near: FloatArray,
+    pairs: IntArray | None = None,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The weighted residuals of the contact ``pairs`` (default all 115) at ``pose``: the angles
+    ``(N, 5, 3, 3)`` with ``Q, G, p`` from :func:`~service.geometry.kinematics.pose_from_angles`;
+    ``d_src (N, P)``, ``near (P,)``.
+
+    Returns ``r (N, 2, P)`` (:func:`contact_residuals`) and the rows with a weight as a zero-padded Jacobian
+    ``J (N, K, 45)`` (∂r/∂θ = w ∂d/∂θ, the weights held fixed: Gauss–Newton) with their residuals
+    ``(N, K)``."""
+    ang, Q, G, p = pose
+    d, joints, grad = pair_gradients(p, model.sigma, pairs)
+    r, w = contact_residuals(d, d_src, near)
+    frame, _, pair = np.nonzero(w > 0)  # only the weighted residuals (a few per frame), sorted by frame
+    rows = distance_rows(joint_axes(model, ang, Q, G), p, frame, joints[pair], grad[frame, pair])
+    J, res = padded_jacobian(frame, rows * w[w > 0][:, None], r[w > 0], len(ang))
+    return r, J, res
+
+
 @dataclass(frozen=True)
 class ContactTerms:
     """``weight ×`` the contact objective (module docstring) of ``N`` frames, over all 115 pairs, for a
@@ -109,11 +132,7 @@ class ContactTerms:
     ) -> tuple[FloatArray, FloatArray]:
         """Gauss–Newton ``JᵀJ (N, 45, 45)`` and ``Jᵀr (N, 45, 1)`` of the weighted residuals at angles
         ``ang (N, 5, 3, 3)`` posed as ``Q, G, p`` (:func:`~service.geometry.kinematics.pose_from_angles`)."""
-        d, joints, grad = pair_gradients(p, model.sigma)
-        r, w = contact_residuals(d, self.d_src, self.near)
-        frame, _, pair = np.nonzero(w > 0)
-        rows = distance_rows(joint_axes(model, ang, Q, G), p, frame, joints[pair], grad[frame, pair])
-        J, res = padded_jacobian(frame, rows * w[w > 0][:, None], r[w > 0], len(ang))
+        _, J, res = contact_jacobian(model, (ang, Q, G, p), self.d_src, self.near)
         Jt = np.swapaxes(J, 1, 2)
         JtJ: FloatArray = self.weight * (Jt @ J)
         Jtr: FloatArray = self.weight * (Jt @ res[..., None])

@@ -38,11 +38,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from service.geometry.contact import CONTACT_PAIRS, pair_distances, pair_gradients
-from service.geometry.contact_objective import ContactTerms, contact_residuals, distance_rows, padded_jacobian
+from service.geometry.contact import CONTACT_PAIRS, pair_distances
+from service.geometry.contact_objective import ContactTerms, contact_jacobian, contact_residuals
 from service.geometry.conventions import BoolArray, FloatArray, IntArray, check_shape
 from service.geometry.hand import HandModel
-from service.geometry.kinematics import Hands, hands_of, joint_axes, pose_from_angles, take
+from service.geometry.kinematics import Hands, hands_of, pose_from_angles, take
 from service.geometry.metrics import PLAUSIBLE_LIMITS, euler_to_tbs, limit_angles, limit_bounds
 from service.geometry.semantic import SemanticRefinement, interpolate_keys, key_frames, optimise_asm
 
@@ -342,16 +342,10 @@ def _step(
     """One damped Gauss–Newton step for ``n`` frames at ``at`` = (angles, Q, G, p), clipped to ``bounds``.
 
     Returns (cost, candidate angles, candidate pose, candidate cost)."""
-    ang, Q, G, p = at
+    ang = at[0]
     n, near = len(ang), settings.pair_near()[pairs]
-    d, joints, grad = pair_gradients(p, model.sigma, pairs)
-    r, w = contact_residuals(d, d_src, near)
+    r, J, res = contact_jacobian(model, at, d_src, near, pairs)  # JᵀJ, Jᵀr per frame through J (n, K, 45)
     cost = _cost(r, ang, ang0, settings.prior)
-    # only the weighted residuals (a few per frame) get Jacobian rows, sorted by frame
-    frame, _, pair = np.nonzero(w > 0)
-    rows = distance_rows(joint_axes(model, ang, Q, G), p, frame, joints[pair], grad[frame, pair])
-    # per frame JᵀJ and Jᵀr through a zero-padded (n, K, 45) Jacobian; ∂r/∂θ = w ∂d/∂θ
-    J, res = padded_jacobian(frame, rows * w[w > 0][:, None], r[w > 0], n)
     Jt = np.swapaxes(J, 1, 2)
     g = Jt @ res[..., None] + settings.prior * (ang - ang0).reshape(n, 45, 1)
     c = (settings.prior + lam)[:, None, None]

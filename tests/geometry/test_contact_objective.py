@@ -13,27 +13,17 @@ from service.geometry.metrics import PLAUSIBLE_LIMITS, limit_bounds
 from service.geometry.refine import ContactRefinement, refine_contacts
 from service.geometry.semantic import _unit, asm_vectors, optimise_asm, residuals
 from tests.geometry.hands import random_model
+from tests.geometry.test_refine import pinch_on
 
-PINCH = CONTACT_PAIRS.index("tip:index-tip:thumb")
+PINCH = CONTACT_PAIRS.index("tip:index-tip:thumb")  # the pair pinch_on closes
 NEAR = ContactRefinement().pair_near()
 BOUNDS = limit_bounds(PLAUSIBLE_LIMITS)
-
-
-def pinch_angles(model, frames: int) -> np.ndarray:
-    """(frames, 5, 3, 3): fingers a little bent, the thumb tip on the index tip (solved on ``model``)."""
-    ang = np.zeros((frames, 5, 3, 3))
-    ang[..., 1] = 0.3
-    ang[:, 4, 0, 2], ang[:, 4, :, 1] = 0.6, 0.4
-    want = pair_distances(pose_from_angles(model, ang)[2], model.sigma)
-    want[:, PINCH] = 0.0
-    settings = ContactRefinement(iterations=30, near_thumb=0.1, prior=1e-3)
-    return refine_contacts(model, ang, want, BOUNDS, settings)
 
 
 def test_normal_equations_are_gauss_newton_of_the_cost() -> None:
     rng = np.random.default_rng(0)
     source, model = random_model(rng), random_model(rng)
-    pinch = pinch_angles(source, 2)
+    pinch = pinch_on(source)[:2]
     d_src = pair_distances(pose_from_angles(source, pinch)[2], source.sigma)
     terms = ContactTerms(d_src, NEAR, weight=3.0)
     ang = pinch + rng.normal(0.0, 0.05, pinch.shape)
@@ -55,7 +45,7 @@ def test_normal_equations_are_gauss_newton_of_the_cost() -> None:
 def test_the_semantic_pass_with_contact_terms_keeps_a_pinch_closed() -> None:
     rng = np.random.default_rng(3)
     source, target = random_model(rng), random_model(rng)
-    pinch = pinch_angles(source, 3)
+    pinch = pinch_on(source)
     _, G, p = pose_from_angles(source, pinch)
     src_asm, d_src = asm_features(G, p, source.M), pair_distances(p, source.sigma)
     start = refine_contacts(target, pinch, d_src, BOUNDS)  # closed on the target too
