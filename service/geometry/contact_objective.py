@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from service.geometry.contact import pair_distances, pair_gradients
-from service.geometry.conventions import FloatArray, IntArray
+from service.geometry.conventions import FloatArray, IntArray, cross
 from service.geometry.hand import ROTATED
 from service.geometry.kinematics import MOVES, Hands, joint_axes
 
@@ -50,18 +50,9 @@ def distance_rows(
     """
     moved = MOVES[joints]  # (M, 3, 15): point s is downstream of rotated joint q
     g = grad[:, :, None, :] * moved[..., None]  # (M, 3, 15, 3)
-    moments = _cross(p[frame[:, None], joints], grad)  # (M, 3, 3): p_h × g
-    v = np.einsum("msq,msx->mqx", moved, moments) - _cross(p[frame][:, ROTATED], g.sum(axis=1))
+    moments = cross(p[frame[:, None], joints], grad)  # (M, 3, 3): p_h × g
+    v = np.einsum("msq,msx->mqx", moved, moments) - cross(p[frame][:, ROTATED], g.sum(axis=1))
     out: FloatArray = np.einsum("mqcx,mqx->mqc", axes[frame], v).reshape(len(frame), 45)
-    return out
-
-
-def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """``np.cross`` over the last axis (the same products), without its axis handling (small batches)."""
-    out = np.zeros(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
     return out
 
 

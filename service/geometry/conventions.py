@@ -32,7 +32,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -157,6 +157,28 @@ def check_shape(
             if bound != size:
                 raise ShapeError(name, f"{spec} with {tok}={bound}", shape)
     return arr
+
+
+def cross(a: NDArray[Any], b: NDArray[Any], axis: int = -1) -> NDArray[Any]:
+    """``a × b`` with the components on ``axis`` (−1 or −2), broadcast, in the inputs' dtype: the products of
+    ``np.cross`` without its axis handling, which dominates on the solvers' small batches.
+
+    Args:
+        a, b: ``(..., 3)`` (``axis=-1``) or ``(..., 3, M)`` (``axis=-2``).
+
+    Returns:
+        the broadcast shape, laid out as the inputs (no transposed copy).
+    """
+    tail: tuple[slice, ...] = (slice(None),) * (-1 - axis)
+
+    def at(i: int) -> tuple[Any, ...]:  # component i's index
+        return (Ellipsis, i, *tail)
+
+    out = np.zeros(np.broadcast_shapes(a.shape, b.shape), dtype=np.result_type(a, b))
+    out[at(0)] = a[at(1)] * b[at(2)] - a[at(2)] * b[at(1)]
+    out[at(1)] = a[at(2)] * b[at(0)] - a[at(0)] * b[at(2)]
+    out[at(2)] = a[at(0)] * b[at(1)] - a[at(1)] * b[at(0)]
+    return out
 
 
 def normalize(v: FloatArray, eps: float = TOL.normalize_eps) -> FloatArray:

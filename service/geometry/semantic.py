@@ -30,7 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from service.geometry.asm import _ANCHOR_MAP, DF_CHANNELS, asm_features
 from service.geometry.contact_objective import ContactTerms
-from service.geometry.conventions import TOL, BoolArray, FloatArray, IntArray, check_shape
+from service.geometry.conventions import TOL, BoolArray, FloatArray, IntArray, check_shape, cross
 from service.geometry.hand import ROTATED
 from service.geometry.kinematics import Hands, joint_axes, pose_from_angles, take
 
@@ -176,8 +176,8 @@ def normal_equations(
     pts = np.swapaxes(pts, 1, 2).astype(f32)  # (N, xyz, 29)
     pivot = np.repeat(pn[:, ROTATED], 3, axis=1).reshape(n, 5, 9, 3, 1).astype(f32)
     own_pts = pts[:, :, :20].reshape(n, 3, 5, 4).transpose(0, 2, 1, 3)[:, :, None]  # (N, 5, 1, xyz, 4)
-    moved = _cross(axes, pts[:, None, None] - pivot)  # (N, f, i, xyz, 29): w × (p_m − c)
-    moved_own = _cross(axes, own_pts - pivot)  # (N, f, i, xyz, 4): the same for f's own points
+    moved = cross(axes, pts[:, None, None] - pivot, axis=-2)  # (N, f, i, xyz, 29): w × (p_m − c)
+    moved_own = cross(axes, own_pts - pivot, axis=-2)  # (N, f, i, xyz, 4): the same for f's own points
     frames_t = np.swapaxes(G[:, 1:] @ model.M, -1, -2).astype(f32)  # (N, 20, c, xyz): F_kᵀ
     inv = (1.0 / np.maximum(norm[..., 0], TOL.normalize_eps)).astype(f32)  # (N, 20 k, 29 m)
     # dD / |D| = (s_m − s_k) F_kᵀ (w × (p_m − c)) / |D|, the two row sets
@@ -199,8 +199,8 @@ def normal_equations(
     back = d_pt.reshape(n, 5, 9, 5, 4, 3, 4).transpose(0, 3, 1, 2, 4, 5, 6)  # (N, f, g, 9, kk, c, mm) both
     a_towards = a_fr[..., :20].reshape(n, 5, 9, 4, 5, 4).transpose(0, 1, 4, 2, 3, 5)
     a_back = a_pt.reshape(n, 5, 9, 5, 4, 4).transpose(0, 3, 1, 2, 4, 5)  # (N, f, g, 9, kk, mm) both
-    cross = _flat(towards) @ _t(_flat(back)) - _flat(a_towards) @ _t(_flat(a_back))  # (N, f, g, 9, 9)
-    blocks = cross + np.swapaxes(_t(cross), 1, 2)
+    between = _flat(towards) @ _t(_flat(back)) - _flat(a_towards) @ _t(_flat(a_back))  # (N, f, g, 9, 9)
+    blocks = between + np.swapaxes(_t(between), 1, 2)
     blocks[:, np.arange(5), np.arange(5)] += diagonal
     JtJ = blocks.transpose(0, 1, 3, 2, 4).reshape(n, 45, 45)
     rf = r.astype(f32)
@@ -219,15 +219,6 @@ def _t(x: NDArray[np.float32]) -> NDArray[np.float32]:
 def _flat(x: NDArray[np.float32]) -> NDArray[np.float32]:
     """``(N, f, g, 9, ...)`` → ``(N, f, g, 9, rows)``."""
     return x.reshape(*x.shape[:4], -1)
-
-
-def _cross(a: NDArray[np.float32], d: NDArray[np.float32]) -> NDArray[np.float32]:
-    """``a × d`` with the components on axis −2: ``a (..., 3, 1)``, ``d (..., 3, M)`` → ``(..., 3, M)``."""
-    out = np.zeros(np.broadcast_shapes(a.shape, d.shape), dtype=np.float32)
-    out[..., 0, :] = a[..., 1, :] * d[..., 2, :] - a[..., 2, :] * d[..., 1, :]
-    out[..., 1, :] = a[..., 2, :] * d[..., 0, :] - a[..., 0, :] * d[..., 2, :]
-    out[..., 2, :] = a[..., 0, :] * d[..., 1, :] - a[..., 1, :] * d[..., 0, :]
-    return out
 
 
 def optimise_asm(

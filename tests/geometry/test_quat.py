@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given
 
 from service.geometry import quat as Q
-from service.geometry.conventions import ShapeError
+from service.geometry.conventions import ShapeError, cross
 
 from .hands import random_rotation, seeds
 
@@ -92,3 +92,12 @@ def test_shape_errors_are_typed() -> None:
     assert err.value.expected == "... 4"
     assert err.value.actual == (3, 3)
     assert isinstance(err.value, ValueError)
+
+
+def test_cross_is_numpys_on_either_component_axis() -> None:
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(size=(4, 5, 3)), rng.normal(size=(4, 1, 3))
+    np.testing.assert_array_equal(cross(a, b), np.cross(a, b))
+    swapped = cross(np.swapaxes(a, -1, -2), np.swapaxes(b, -1, -2), axis=-2)  # components on axis −2
+    np.testing.assert_array_equal(swapped, np.swapaxes(np.cross(a, b), -1, -2))
+    assert cross(a.astype(np.float32), b.astype(np.float32)).dtype == np.float32
