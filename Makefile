@@ -2,8 +2,9 @@
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
-STAMP   := $(VENV)/.installed-$(shell cat requirements.lock pyproject.toml | sha1sum | cut -c1-12)
-TRAIN_STAMP := $(VENV)/.train-$(shell cat requirements.lock pyproject.toml | sha1sum | cut -c1-12)
+BUILT   := requirements.lock pyproject.toml setup.py service/geometry/_contact_lm.c
+STAMP   := $(VENV)/.installed-$(shell cat $(BUILT) | sha1sum | cut -c1-12)
+TRAIN_STAMP := $(VENV)/.train-$(shell cat $(BUILT) | sha1sum | cut -c1-12)
 HOST    ?= 127.0.0.1
 PORT    ?= 8000
 
@@ -54,7 +55,8 @@ typecheck: $(STAMP) ## mypy (strict for service/geometry and the Python client)
 pytest: $(STAMP) node-deps ## the test suite alone
 	$(BIN)/pytest
 
-system-deps: ## Debian tools the service needs: assimp (FBX → glTF); node/npm for the glTF validator, PostgreSQL for tests/scaling (tests)
+system-deps: ## Debian tools the service needs: a C compiler (the contact solver), assimp (FBX → glTF); node/npm for the glTF validator, PostgreSQL for tests/scaling (tests)
+	@command -v cc >/dev/null || { apt-get update -q && apt-get install -y -q gcc libc6-dev; }
 	@command -v assimp >/dev/null || { apt-get update -q && apt-get install -y -q assimp-utils; }
 	@command -v npm >/dev/null || { apt-get update -q && apt-get install -y -q nodejs npm; }
 	@command -v pg_ctl >/dev/null || ls /usr/lib/postgresql/*/bin/pg_ctl >/dev/null 2>&1 || { apt-get update -q && apt-get install -y -q postgresql; }
@@ -140,4 +142,4 @@ lock: ## re-pin requirements.lock from a fresh resolve of pyproject.toml (all ex
 	/tmp/s2h-lock/bin/pip freeze --exclude-editable | grep -v '^s2h' > requirements.lock
 
 clean: ## remove the virtual environment and caches
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis build service/geometry/*.so

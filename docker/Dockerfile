@@ -1,12 +1,17 @@
 # s2h service image: docker build -f docker/Dockerfile -t s2h .   (build context = the repository root)
-# Stage 1 builds a virtual environment from the pinned lock; stage 2 is the slim runtime: non-root, the
-# shipped ASRN model baked in, assimp for FBX uploads, a HEALTHCHECK on /healthz.
+# Stage 1 builds a virtual environment from the pinned lock (with the contact solver's C extension); stage 2
+# is the slim runtime: non-root, the shipped ASRN model baked in, assimp for FBX uploads, a HEALTHCHECK on
+# /healthz.
 
 FROM python:3.11-slim-bookworm AS build
 ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 WORKDIR /src
-RUN python -m venv /opt/s2h
-COPY pyproject.toml requirements.lock README.md ./
+# a C compiler for the package's one extension (the contact solver, service/geometry/_contact_lm.c)
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends gcc libc6-dev \
+    && rm -rf /var/lib/apt/lists/* \
+    && python -m venv /opt/s2h
+COPY pyproject.toml setup.py requirements.lock README.md ./
 COPY service ./service
 COPY models/__init__.py ./models/__init__.py
 RUN /opt/s2h/bin/pip install --no-cache-dir -c requirements.lock . \

@@ -131,16 +131,9 @@ def contact_distances(pos: ArrayLike, sigma: ArrayLike | None = None) -> Contact
     return ContactDistances(tt, tph, tpa)
 
 
-def pair_distances(
-    pos: ArrayLike, sigma: ArrayLike | None = None, pairs: IntArray | None = None
-) -> FloatArray:
+def pair_distances(pos: ArrayLike, sigma: ArrayLike | None = None) -> FloatArray:
     """The 115 contact distances of :data:`CONTACT_PAIRS`, flat: ``(..., 21, 3)`` → ``(..., 115)``, ÷ σ
-    (see :func:`contact_distances`); with ``pairs (P,)`` only those, ``(..., P)``, by gathering them."""
-    if pairs is not None:
-        p = check_shape(pos, "... 21 3", "pos")
-        s = hand_size(p) if sigma is None else np.asarray(sigma, dtype=np.float64)
-        out: FloatArray = np.linalg.norm(_pair_vectors(p, np.asarray(pairs))[0], axis=-1)
-        return out / np.maximum(s, TOL.normalize_eps)[..., None]
+    (see :func:`contact_distances`)."""
     d = contact_distances(pos, sigma)
     return np.concatenate(
         [
@@ -156,7 +149,7 @@ def _pair_vectors(p: FloatArray, sel: IntArray) -> tuple[FloatArray, FloatArray]
     """Each selected pair's tip minus its closest point on the pair's segment: ``v (..., P, 3)`` (rig units)
     and the closest point's parameter ``t (..., P)`` in [0, 1] (a tip–tip or tip–anchor pair is a segment of
     length 0; ``t = 0``). The same distances as :func:`contact_distances`, by gathering the selected pairs
-    (that one broadcasts over all of them: faster for all 115 on long clips)."""
+    (that one broadcasts over all of them: faster for all 115 on long clips); for the gradients."""
     points = np.concatenate([p, palm_anchors(p)], axis=-2)  # (..., 30, 3)
     tip, a, b = points[..., _PAIR_TIP[sel], :], points[..., _PAIR_A[sel], :], points[..., _PAIR_B[sel], :]
     ab = b - a

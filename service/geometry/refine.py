@@ -39,10 +39,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from service.geometry.contact import CONTACT_PAIRS, pair_distances
-from service.geometry.contact_objective import ContactTerms, contact_jacobian, contact_residuals
+from service.geometry.contact_objective import ContactTerms
+from service.geometry.contact_solver import LMSettings, solve_contacts
 from service.geometry.conventions import BoolArray, FloatArray, IntArray, check_shape
 from service.geometry.hand import HandModel
-from service.geometry.kinematics import Hands, hands_of, pose_from_angles, take
+from service.geometry.kinematics import hands_of, pose_from_angles
 from service.geometry.metrics import PLAUSIBLE_LIMITS, euler_to_tbs, limit_angles, limit_bounds
 from service.geometry.semantic import SemanticRefinement, interpolate_keys, key_frames, optimise_asm
 
@@ -90,11 +91,6 @@ class ContactRefinement:
 
 _THUMB_PAIRS = np.array(["thumb" in label and "anchor" not in label for label in CONTACT_PAIRS])
 """``(115,) bool``: the thumb's pairs with another finger (tip–tip or tip–phalanx)."""
-
-
-def _cost(r: FloatArray, ang: FloatArray, ang0: FloatArray, prior: float) -> FloatArray:
-    out: FloatArray = np.sum(r**2, axis=(1, 2)) + prior * np.sum((ang - ang0) ** 2, axis=(1, 2, 3))
-    return out
 
 
 def smooth_corrections(
@@ -268,95 +264,30 @@ _CHUNK = 256  # frames solved together
 def _solve_batch(
     problems: list[_Problem], batch: list[tuple[int, IntArray]], settings: ContactRefinement
 ) -> FloatArray:
-    """:func:`_solve` of the frames ``idx`` of each ``(hand, idx)`` in ``batch``, in that order."""
+    """Levenberg–Marquardt on the frames ``idx`` of each ``(hand, idx)`` in ``batch``, in that order
+    (:func:`~service.geometry.contact_solver.solve_contacts`): from ``solved``, the prior towards ``angles``,
+    over the pairs involved anywhere in the batch. Each frame has its own damping and leaves once an accepted
+    step gains less than :data:`_CONVERGED` (σ²) or :data:`_RELATIVE` of its cost."""
 
     def rows(name: str) -> Any:
         return np.concatenate([getattr(problems[h], name)[idx] for h, idx in batch])
 
     pairs = np.flatnonzero(np.any(rows("involved"), axis=0))  # only these can have residuals here
-    model = hands_of([p.model for p in problems], np.concatenate([np.full(len(i), h) for h, i in batch]))
-    return _solve(
-        model,
+    return solve_contacts(
+        [p.model for p in problems],
+        np.concatenate([np.full(len(i), h) for h, i in batch]),
+        rows("solved"),
         rows("angles"),
+        (rows("low"), rows("high")),
         rows("d_src")[:, pairs],
         pairs,
-        rows("low"),
-        rows("high"),
-        settings,
-        rows("solved"),
+        settings.pair_near()[pairs],
+        LMSettings(settings.iterations, settings.prior, settings.damping, _CONVERGED, _RELATIVE),
     )
-
-
-def _solve(
-    model: Hands,
-    ang0: FloatArray,
-    d_src: FloatArray,
-    pairs: IntArray,
-    lo: FloatArray,
-    hi: FloatArray,
-    settings: ContactRefinement,
-    start: FloatArray,
-) -> FloatArray:
-    """Levenberg–Marquardt over ``N`` frames at once, each with its own damping: ``(N, 5, 3, 3)`` angles from
-    ``start``, with the prior towards ``ang0``; ``d_src (N, P)`` the source's distances of the contact
-    ``pairs (P,)``.
-
-    A frame leaves the loop once an accepted step gains less than :data:`_CONVERGED` (σ²) or 1 % of its cost.
-    """
-    ang = start.copy()
-    lam = np.full(len(ang), settings.damping)
-    pose = pose_from_angles(model, ang)
-    live = np.arange(len(ang))  # frames still iterating
-    for _ in range(settings.iterations):
-        if live.size == 0:
-            break
-        at = (ang[live], pose[0][live], pose[1][live], pose[2][live])
-        bounds = (lo[live], hi[live])
-        cost, cand, cand_pose, cand_cost = _step(
-            take(model, live), at, ang0[live], d_src[live], pairs, bounds, lam[live], settings
-        )
-        better = cand_cost < cost
-        keep = live[better]
-        ang[keep] = cand[better]
-        for x, xc in zip(pose, cand_pose, strict=True):
-            x[keep] = xc[better]
-        lam[live] = np.where(better, lam[live] / 3.0, lam[live] * 10.0)
-        live = live[~better | (cost - cand_cost > np.maximum(_CONVERGED, _RELATIVE * cost))]
-    return ang
 
 
 _CONVERGED = 1e-7
 _RELATIVE = 0.01  # ... or less than this fraction of its cost
-
-
-def _step(
-    model: Hands,
-    at: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
-    ang0: FloatArray,
-    d_src: FloatArray,
-    pairs: IntArray,
-    bounds: tuple[FloatArray, FloatArray],
-    lam: FloatArray,
-    settings: ContactRefinement,
-) -> tuple[FloatArray, FloatArray, tuple[FloatArray, FloatArray, FloatArray], FloatArray]:
-    """One damped Gauss–Newton step for ``n`` frames at ``at`` = (angles, Q, G, p), clipped to ``bounds``.
-
-    Returns (cost, candidate angles, candidate pose, candidate cost)."""
-    ang = at[0]
-    n, near = len(ang), settings.pair_near()[pairs]
-    r, J, res = contact_jacobian(model, at, d_src, near, pairs)  # JᵀJ, Jᵀr per frame through J (n, K, 45)
-    cost = _cost(r, ang, ang0, settings.prior)
-    Jt = np.swapaxes(J, 1, 2)
-    g = Jt @ res[..., None] + settings.prior * (ang - ang0).reshape(n, 45, 1)
-    c = (settings.prior + lam)[:, None, None]
-    if J.shape[1] < 45:  # (c I + JᵀJ)⁻¹ g = (g − Jᵀ (c I + J Jᵀ)⁻¹ J g) / c (Woodbury): K × K, K rows
-        step: np.ndarray = (Jt @ np.linalg.solve(J @ Jt + c * np.eye(J.shape[1]), J @ g) - g) / c
-    else:
-        step = -np.linalg.solve(Jt @ J + c * np.eye(45), g)
-    cand = np.clip(ang + step.reshape(ang.shape), *bounds)
-    cand_pose = pose_from_angles(model, cand)
-    rc, _ = contact_residuals(pair_distances(cand_pose[2], model.sigma, pairs), d_src, near)
-    return cost, cand, cand_pose, _cost(rc, cand, ang0, settings.prior)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,318 @@
+/* The contact refinement's Levenberg–Marquardt solve, one frame at a time (service/geometry/refine.py has the
+ * method, service/geometry/contact_solver.py the interface and the array layouts).
+ *
+ * The same arithmetic as the batched numpy formulation (service/geometry/contact_objective.py: the pull and
+ * push residuals, their Jacobian rows through the joints' world axes; kinematics.pose_from_angles: TBS Euler
+ * angles → FK), per frame, so each frame stops at its own convergence and pays no per-batch overhead. Plain
+ * C99, no Python API: loaded with ctypes, it runs without the GIL. */
+#include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+#define NQ 15          /* rotated joints (5 fingers × MCP, PIP, DIP) */
+#define NA 45          /* TBS Euler angles: (finger, joint, twist/bend/splay) */
+#define NH 21          /* hand joints */
+#define NPTS 30        /* the hand joints, then the 9 palm anchors */
+#define MAXP 115       /* contact pairs */
+#define MAXK (2 * MAXP) /* weighted residual rows: a pull and a push per pair */
+#define EPS 1e-12      /* TOL.normalize_eps */
+#define CLOSE 0.15     /* contact_objective._CLOSE */
+
+typedef struct {
+    double Q[NQ][3][3];   /* TBS rotations */
+    double G[NH][3][3];   /* global rotations */
+    double p[NPTS][3];    /* positions, then palm anchors */
+} Pose;
+
+typedef struct {
+    const double *R;      /* (21, 3, 3) flattening */
+    const double *M;      /* (20, 3, 3) rest TBS frames */
+    const double *off;    /* (21, 3) rest offsets */
+    double sigma;         /* hand size */
+} Hand;
+
+typedef struct {
+    int n_pairs;
+    const int64_t *tip, *a, *b;  /* (P,) point indices (0..29) of each pair's tip and segment ends */
+    const int64_t *joints;       /* (P, 3) hand joints the pair's distance moves with (anchors: the wrist) */
+    const double *near;          /* (P,) σ */
+    int iterations;
+    double prior, damping, converged, relative;
+} Problem;
+
+static void matmul3(const double a[3][3], const double b[3][3], double out[3][3]) {
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) out[i][j] = a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j];
+}
+
+/* Rx(twist) Ry(bend) Rz(splay), metrics.euler_to_tbs. */
+static void euler(const double *e, double Q[3][3]) {
+    double c0 = cos(e[0]), s0 = sin(e[0]), c1 = cos(e[1]), s1 = sin(e[1]), c2 = cos(e[2]), s2 = sin(e[2]);
+    Q[0][0] = c1 * c2; Q[0][1] = -c1 * s2; Q[0][2] = s1;
+    Q[1][0] = c0 * s2 + s0 * s1 * c2; Q[1][1] = c0 * c2 - s0 * s1 * s2; Q[1][2] = -s0 * c1;
+    Q[2][0] = s0 * s2 - c0 * s1 * c2; Q[2][1] = s0 * c2 + c0 * s1 * s2; Q[2][2] = c0 * c1;
+}
+
+/* Angles → Q, FK (L_h = R_h M_k Q_k M_kᵀ, G_h = G_par L_h, p_h = p_par + G_par o_h; the wrist I at o_0), and
+ * the palm anchors (asm.palm_anchors). */
+static void pose(const double *ang, const Hand *hd, Pose *ps) {
+    const double (*R)[3][3] = (const double (*)[3][3])hd->R;
+    const double (*M)[3][3] = (const double (*)[3][3])hd->M;
+    const double (*off)[3] = (const double (*)[3])hd->off;
+    memset(ps->G[0], 0, sizeof ps->G[0]);
+    ps->G[0][0][0] = ps->G[0][1][1] = ps->G[0][2][2] = 1.0;
+    for (int c = 0; c < 3; c++) ps->p[0][c] = off[0][c];
+    for (int f = 0; f < 5; f++) {
+        for (int j = 0; j < 4; j++) {
+            int h = 1 + 4 * f + j, par = j == 0 ? 0 : h - 1;
+            const double (*gp)[3] = ps->G[par];
+            for (int r = 0; r < 3; r++)
+                ps->p[h][r] = ps->p[par][r] + (gp[r][0] * off[h][0] + gp[r][1] * off[h][1] + gp[r][2] * off[h][2]);
+            if (j == 3) {
+                memcpy(ps->G[h], ps->G[par], sizeof ps->G[h]);
+                continue;
+            }
+            int q = 3 * f + j, k = h - 1;
+            double rm[3][3], rmq[3][3], L[3][3], mt[3][3];
+            euler(ang + 3 * q, ps->Q[q]);
+            matmul3(R[h], M[k], rm);
+            matmul3(rm, ps->Q[q], rmq);
+            for (int r = 0; r < 3; r++)
+                for (int c = 0; c < 3; c++) mt[r][c] = M[k][c][r];
+            matmul3(rmq, mt, L);
+            matmul3(gp, L, ps->G[h]);
+        }
+    }
+    for (int f = 0; f < 5; f++) {
+        const double *w = ps->p[0], *root = ps->p[1 + 4 * f];
+        for (int c = 0; c < 3; c++) {
+            if (f < 4) {
+                ps->p[21 + f][c] = 2.0 / 3.0 * w[c] + 1.0 / 3.0 * root[c];
+                ps->p[25 + f][c] = 1.0 / 3.0 * w[c] + 2.0 / 3.0 * root[c];
+            } else {
+                ps->p[29][c] = 0.5 * w[c] + 0.5 * root[c];
+            }
+        }
+    }
+}
+
+/* Pair i's tip minus its closest point on the segment, v (rig units), and the closest point's parameter t;
+ * returns |v| (contact._pair_vectors). */
+static double pair_vector(const Pose *ps, const Problem *pb, int i, double v[3], double *t) {
+    const double *tip = ps->p[pb->tip[i]], *a = ps->p[pb->a[i]], *b = ps->p[pb->b[i]];
+    double ab[3], ta = 0.0, aa = 0.0;
+    for (int c = 0; c < 3; c++) {
+        ab[c] = b[c] - a[c];
+        ta += (tip[c] - a[c]) * ab[c];
+        aa += ab[c] * ab[c];
+    }
+    double s = ta / fmax(aa, EPS * EPS);
+    s = s < 0.0 ? 0.0 : (s > 1.0 ? 1.0 : s);
+    for (int c = 0; c < 3; c++) v[c] = tip[c] - (a[c] + s * ab[c]);
+    *t = s;
+    return sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+}
+
+/* The pull and push weights of pair i at distance d (contact_objective.contact_residuals), its residuals. */
+static void residual(double d, double d_src, double near, double w[2], double r[2]) {
+    double fade = (near - d_src) / (0.5 * near);
+    fade = fade < 0.0 ? 0.0 : (fade > 1.0 ? 1.0 : fade);
+    double push_to = fmin(d_src, near);
+    w[0] = sqrt(fade) * CLOSE / (d_src + CLOSE);
+    w[1] = d < push_to ? sqrt(1.0 - fade) : 0.0;
+    r[0] = w[0] * (d - d_src);
+    r[1] = w[1] * (d - push_to);
+}
+
+static double prior_cost(const double *ang, const double *ang0, double prior) {
+    double s = 0.0;
+    for (int i = 0; i < NA; i++) s += (ang[i] - ang0[i]) * (ang[i] - ang0[i]);
+    return prior * s;
+}
+
+/* Σ r² over the pairs at ps, plus the prior. */
+static double cost_at(const Pose *ps, const double *ang, const double *ang0, const double *d_src,
+                      const Problem *pb, double sigma) {
+    double s = 0.0, v[3], t, w[2], r[2];
+    for (int i = 0; i < pb->n_pairs; i++) {
+        double d = pair_vector(ps, pb, i, v, &t) / sigma;
+        residual(d, d_src[i], pb->near[i], w, r);
+        s += r[0] * r[0] + r[1] * r[1];
+    }
+    return s + prior_cost(ang, ang0, pb->prior);
+}
+
+/* World rotation axes of the 45 angles (kinematics.joint_axes): axes[q][c] = F_q Q_qᵀ e_c, F_q = G_h M_k. */
+static void joint_axes(const Pose *ps, const double *ang, const Hand *hd, double axes[NQ][3][3]) {
+    const double (*M)[3][3] = (const double (*)[3][3])hd->M;
+    for (int q = 0; q < NQ; q++) {
+        int h = 1 + 4 * (q / 3) + q % 3, k = h - 1;
+        double F[3][3], ca = cos(ang[3 * q]), sa = sin(ang[3 * q]), cb = cos(ang[3 * q + 1]),
+                        sb = sin(ang[3 * q + 1]);
+        double e[3][3] = {{1.0, 0.0, 0.0}, {0.0, ca, sa}, {sb, -sa * cb, ca * cb}};
+        matmul3(ps->G[h], M[k], F);
+        for (int c = 0; c < 3; c++) {
+            double qe[3];
+            for (int r = 0; r < 3; r++)
+                qe[r] = ps->Q[q][0][r] * e[c][0] + ps->Q[q][1][r] * e[c][1] + ps->Q[q][2][r] * e[c][2];
+            for (int r = 0; r < 3; r++) axes[q][c][r] = F[r][0] * qe[0] + F[r][1] * qe[1] + F[r][2] * qe[2];
+        }
+    }
+}
+
+/* ∂|v|/σ / ∂θ of pair i (contact.pair_gradients, contact_objective.distance_rows) into row (45). */
+static void distance_row(const Pose *ps, const Problem *pb, int i, double sigma, const double axes[NQ][3][3],
+                         double *row) {
+    double v[3], t;
+    double norm = pair_vector(ps, pb, i, v, &t);
+    double u[3], scale = 1.0 / fmax(norm, EPS) / sigma;
+    for (int c = 0; c < 3; c++) u[c] = v[c] * scale;
+    double weight[3] = {1.0, t - 1.0, -t};
+    if (pb->a[i] >= NH) weight[1] = weight[2] = 0.0;  /* anchors are fixed */
+    memset(row, 0, NA * sizeof *row);
+    for (int s = 0; s < 3; s++) {
+        int js = (int)pb->joints[3 * i + s];
+        if (js == 0 || weight[s] == 0.0) continue;
+        int f = (js - 1) / 4, jj = (js - 1) % 4;  /* joint js moves with its finger's joints before it */
+        double g[3] = {weight[s] * u[0], weight[s] * u[1], weight[s] * u[2]};
+        for (int j = 0; j < jj && j < 3; j++) {
+            int q = 3 * f + j;
+            const double *pv = ps->p[1 + 4 * f + j], *pj = ps->p[js];
+            double x[3] = {pj[0] - pv[0], pj[1] - pv[1], pj[2] - pv[2]};
+            double m[3] = {x[1] * g[2] - x[2] * g[1], x[2] * g[0] - x[0] * g[2], x[0] * g[1] - x[1] * g[0]};
+            for (int c = 0; c < 3; c++)
+                row[3 * q + c] += axes[q][c][0] * m[0] + axes[q][c][1] * m[1] + axes[q][c][2] * m[2];
+        }
+    }
+}
+
+/* Solve A x = b for a symmetric positive definite A (n × n, row-major, overwritten) by Cholesky. */
+static void spd_solve(double *A, double *b, int n) {
+    for (int j = 0; j < n; j++) {
+        double s = A[j * n + j];
+        for (int k = 0; k < j; k++) s -= A[j * n + k] * A[j * n + k];
+        double d = sqrt(s);
+        A[j * n + j] = d;
+        for (int i = j + 1; i < n; i++) {
+            double x = A[i * n + j];
+            for (int k = 0; k < j; k++) x -= A[i * n + k] * A[j * n + k];
+            A[i * n + j] = x / d;
+        }
+    }
+    for (int i = 0; i < n; i++) {
+        double x = b[i];
+        for (int k = 0; k < i; k++) x -= A[i * n + k] * b[k];
+        b[i] = x / A[i * n + i];
+    }
+    for (int i = n - 1; i >= 0; i--) {
+        double x = b[i];
+        for (int k = i + 1; k < n; k++) x -= A[k * n + i] * b[k];
+        b[i] = x / A[i * n + i];
+    }
+}
+
+/* One damped Gauss–Newton step from ang at ps: the candidate angles, clipped to [lo, hi]. */
+static void lm_step(const Pose *ps, const double *ang, const double *ang0, const double *d_src,
+                    const double *lo, const double *hi, const Problem *pb, const Hand *hd, double lam,
+                    double *cand) {
+    static __thread double J[MAXK][NA];
+    double res[MAXK], axes[NQ][3][3], g[NA];
+    int K = 0;
+    joint_axes(ps, ang, hd, axes);
+    for (int i = 0; i < pb->n_pairs; i++) {
+        double v[3], t, w[2], r[2];
+        double d = pair_vector(ps, pb, i, v, &t) / hd->sigma;
+        residual(d, d_src[i], pb->near[i], w, r);
+        if (w[0] <= 0.0 && w[1] <= 0.0) continue;
+        double row[NA];
+        distance_row(ps, pb, i, hd->sigma, axes, row);
+        for (int kind = 0; kind < 2; kind++) {
+            if (w[kind] <= 0.0) continue;
+            for (int a = 0; a < NA; a++) J[K][a] = w[kind] * row[a];
+            res[K++] = r[kind];
+        }
+    }
+    for (int a = 0; a < NA; a++) {
+        double s = pb->prior * (ang[a] - ang0[a]);
+        for (int k = 0; k < K; k++) s += J[k][a] * res[k];
+        g[a] = s;
+    }
+    double c = pb->prior + lam, step[NA];
+    if (K < NA) {  /* (c I + JᵀJ)⁻¹ g = (g − Jᵀ (c I + J Jᵀ)⁻¹ J g) / c (Woodbury): K × K */
+        double A[NA * NA], y[NA];
+        for (int i = 0; i < K; i++) {
+            for (int j = 0; j <= i; j++) {
+                double s = 0.0;
+                for (int a = 0; a < NA; a++) s += J[i][a] * J[j][a];
+                A[i * K + j] = A[j * K + i] = s + (i == j ? c : 0.0);
+            }
+            double s = 0.0;
+            for (int a = 0; a < NA; a++) s += J[i][a] * g[a];
+            y[i] = s;
+        }
+        spd_solve(A, y, K);
+        for (int a = 0; a < NA; a++) {
+            double s = 0.0;
+            for (int k = 0; k < K; k++) s += J[k][a] * y[k];
+            step[a] = (s - g[a]) / c;
+        }
+    } else {
+        static __thread double B[NA * NA];
+        for (int i = 0; i < NA; i++)
+            for (int j = 0; j <= i; j++) {
+                double s = 0.0;
+                for (int k = 0; k < K; k++) s += J[k][i] * J[k][j];
+                B[i * NA + j] = B[j * NA + i] = s + (i == j ? c : 0.0);
+            }
+        for (int a = 0; a < NA; a++) step[a] = -g[a];
+        spd_solve(B, step, NA);
+    }
+    for (int a = 0; a < NA; a++) {
+        double x = ang[a] + step[a];
+        cand[a] = x < lo[a] ? lo[a] : (x > hi[a] ? hi[a] : x);
+    }
+}
+
+/* Levenberg–Marquardt on one frame: ang from start, the prior towards ang0; λ ÷ 3 after an accepted step,
+ * × 10 after a rejected one; the frame stops once an accepted step gains less than max(converged,
+ * relative × cost). */
+static void solve_frame(double *ang, const double *ang0, const double *d_src, const double *lo,
+                        const double *hi, const Problem *pb, const Hand *hd) {
+    Pose ps, cand_ps;
+    double cand[NA], lam = pb->damping;
+    pose(ang, hd, &ps);
+    double cost = cost_at(&ps, ang, ang0, d_src, pb, hd->sigma);
+    for (int it = 0; it < pb->iterations; it++) {
+        lm_step(&ps, ang, ang0, d_src, lo, hi, pb, hd, lam, cand);
+        pose(cand, hd, &cand_ps);
+        double cand_cost = cost_at(&cand_ps, cand, ang0, d_src, pb, hd->sigma);
+        if (!(cand_cost < cost)) {
+            lam *= 10.0;
+            continue;
+        }
+        double gain = cost - cand_cost;
+        memcpy(ang, cand, sizeof cand);
+        ps = cand_ps;
+        lam /= 3.0;
+        if (!(gain > fmax(pb->converged, pb->relative * cost))) break;
+        cost = cand_cost;
+    }
+}
+
+/* Solve n frames; frame i on hand hand[i] (of the stacked R, M, off, sigma), its angles (n, 45) in ang (the
+ * start, overwritten with the solution), the prior's ang0, the bounds lo/hi (n, 45) and the source's
+ * distances d_src (n, P) of the P pairs. Returns 0, or −1 for more than MAXP pairs. */
+int s2h_solve_contacts(int64_t n, const int64_t *hand, const double *R, const double *M, const double *off,
+                       const double *sigma, double *ang, const double *ang0, const double *lo,
+                       const double *hi, const double *d_src, int64_t n_pairs, const int64_t *tip,
+                       const int64_t *a, const int64_t *b, const int64_t *joints, const double *near,
+                       int64_t iterations, double prior, double damping, double converged, double relative) {
+    if (n_pairs > MAXP) return -1;
+    Problem pb = {(int)n_pairs, tip, a, b, joints, near, (int)iterations, prior, damping, converged, relative};
+    for (int64_t i = 0; i < n; i++) {
+        int64_t h = hand[i];
+        Hand hd = {R + h * NH * 9, M + h * 20 * 9, off + h * NH * 3, sigma[h]};
+        solve_frame(ang + i * NA, ang0 + i * NA, d_src + i * n_pairs, lo + i * NA, hi + i * NA, &pb, &hd);
+    }
+    return 0;
+}

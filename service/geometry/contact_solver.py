@@ -1,0 +1,132 @@
+"""The contact refinement's Levenberg–Marquardt solve (:mod:`service.geometry.refine`) in compiled code.
+
+The solver's work per frame is small (45 angles, FK of 15 joints, a few pair distances and their Jacobian
+rows, a K × K solve), so in numpy a step cost its ≈ 150 array calls whatever the batch size. The C kernel
+``_contact_lm.c`` (built with the package, loaded with :mod:`ctypes`) runs the same arithmetic frame by
+frame: the residuals and rows of :mod:`service.geometry.contact_objective`, the pose of
+:func:`service.geometry.kinematics.pose_from_angles`, each frame stopping at its own convergence. It holds no
+Python state and runs without the GIL (a clip's two hands solve in parallel in the pipeline's pair threads).
+docs/performance.md has the figures.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.util
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cache
+from typing import Any
+
+import numpy as np
+
+from service.geometry.contact import _PAIR_A, _PAIR_B, _PAIR_JOINTS, _PAIR_TIP
+from service.geometry.conventions import FloatArray, IntArray
+from service.geometry.hand import HandModel
+
+__all__ = ["LMSettings", "solve_contacts"]
+
+_MAX_PAIRS = 115
+
+
+@cache
+def _kernel() -> Any:
+    spec = importlib.util.find_spec("service.geometry._contact_lm")
+    if spec is None or spec.origin is None:
+        raise ImportError(
+            "service.geometry._contact_lm is not built: reinstall the package (pip install -e .)"
+        )
+    lib = ctypes.CDLL(spec.origin)
+    f = lib.s2h_solve_contacts
+    i64, f64 = ctypes.c_int64, ctypes.c_double
+    p_i64 = np.ctypeslib.ndpointer(np.int64, flags="C_CONTIGUOUS")
+    p_f64 = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
+    f.argtypes = [i64, p_i64, *[p_f64] * 9, i64, *[p_i64] * 4, p_f64, i64, f64, f64, f64, f64]
+    f.restype = ctypes.c_int
+    return f
+
+
+@dataclass(frozen=True)
+class LMSettings:
+    """The solver's constants.
+
+    Attributes:
+        iterations: the most Levenberg–Marquardt steps per frame.
+        prior: weight of ``Σ (θ − θ₀)²`` (radians²) against the squared distance residuals (σ²).
+        damping: the initial damping (÷ 3 after an accepted step, × 10 after a rejected one).
+        converged, relative: a frame stops once an accepted step gains less than ``max(converged,
+            relative × cost)``.
+    """
+
+    iterations: int
+    prior: float
+    damping: float
+    converged: float
+    relative: float
+
+
+def solve_contacts(
+    models: Sequence[HandModel],
+    hand: IntArray,
+    start: FloatArray,
+    ang0: FloatArray,
+    bounds: tuple[FloatArray, FloatArray],
+    d_src: FloatArray,
+    pairs: IntArray,
+    near: FloatArray,
+    settings: LMSettings,
+) -> FloatArray:
+    """Levenberg–Marquardt on ``N`` frames, each on its own hand and with its own damping.
+
+    Args:
+        models: the hands; ``hand (N,)`` each frame's index into them.
+        start: ``(N, 5, 3, 3) float64`` the starting angles (radians, TBS Euler), inside ``bounds``.
+        ang0: ``(N, 5, 3, 3)`` the prior's angles.
+        bounds: ``(low, high)``, each ``(N, 5, 3, 3)``.
+        d_src: ``(N, P)`` the source's distances (σ units) of the contact ``pairs (P,)`` (indices into
+            :data:`~service.geometry.contact.CONTACT_PAIRS`); ``near (P,)`` their ``near`` (σ).
+        settings: :class:`LMSettings`.
+
+    Returns:
+        ``(N, 5, 3, 3) float64`` the solved angles.
+    """
+    n = len(start)
+    sel = np.ascontiguousarray(pairs, dtype=np.int64)
+    if sel.size > _MAX_PAIRS:
+        raise ValueError(f"at most {_MAX_PAIRS} pairs, got {sel.size}")
+    out = np.array(start, dtype=np.float64, order="C").reshape(n, 45)
+
+    def flat(x: Any, width: int) -> FloatArray:
+        return np.ascontiguousarray(np.broadcast_to(np.reshape(x, (-1, width)), (n, width)), dtype=np.float64)
+
+    status = _kernel()(
+        n,
+        np.ascontiguousarray(hand, dtype=np.int64),
+        _stacked(tuple(models), "R"),
+        _stacked(tuple(models), "M"),
+        _stacked(tuple(models), "rest_offsets"),
+        np.array([m.sigma for m in models], dtype=np.float64),
+        out,
+        flat(ang0, 45),
+        flat(bounds[0], 45),
+        flat(bounds[1], 45),
+        flat(d_src, sel.size) if sel.size else np.zeros((n, 1)),
+        sel.size,
+        np.ascontiguousarray(_PAIR_TIP[sel]),
+        np.ascontiguousarray(_PAIR_A[sel]),
+        np.ascontiguousarray(_PAIR_B[sel]),
+        np.ascontiguousarray(_PAIR_JOINTS[sel]),
+        np.ascontiguousarray(near, dtype=np.float64) if sel.size else np.zeros(1),
+        settings.iterations,
+        settings.prior,
+        settings.damping,
+        settings.converged,
+        settings.relative,
+    )
+    if status != 0:
+        raise ValueError("the contact solver refused its input")
+    return out.reshape(n, 5, 3, 3)
+
+
+def _stacked(models: tuple[HandModel, ...], field: str) -> FloatArray:
+    return np.ascontiguousarray(np.stack([getattr(m, field) for m in models]), dtype=np.float64)

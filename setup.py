@@ -1,0 +1,15 @@
+"""The package's one compiled part (everything else is in pyproject.toml): the contact refinement's solver,
+plain C loaded with ctypes (service/geometry/contact_solver.py)."""
+
+from setuptools import Extension, setup
+
+setup(
+    ext_modules=[
+        Extension(
+            "service.geometry._contact_lm",
+            ["service/geometry/_contact_lm.c"],
+            extra_compile_args=["-O2", "-std=c99"],
+            libraries=["m"],
+        )
+    ]
+)
