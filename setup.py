@@ -6,8 +6,8 @@ from setuptools import Extension, setup
 setup(
     ext_modules=[
         Extension(
-            "service.geometry._contact_lm",
-            ["service/geometry/_contact_lm.c"],
+            "service.geometry._contacts",
+            ["service/geometry/_contacts.c"],
             extra_compile_args=["-O2", "-std=c99"],
             libraries=["m"],
         )

@@ -23,6 +23,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
+from service.geometry import native
 from service.geometry.asm import hand_size, palm_anchors
 from service.geometry.conventions import TOL, BoolArray, FloatArray, IntArray, ShapeError, check_shape
 from service.geometry.hand import FINGER_JOINTS, FINGERS, TIPS, WRIST
@@ -132,17 +133,15 @@ def contact_distances(pos: ArrayLike, sigma: ArrayLike | None = None) -> Contact
 
 
 def pair_distances(pos: ArrayLike, sigma: ArrayLike | None = None) -> FloatArray:
-    """The 115 contact distances of :data:`CONTACT_PAIRS`, flat: ``(..., 21, 3)`` → ``(..., 115)``, ÷ σ
-    (see :func:`contact_distances`)."""
-    d = contact_distances(pos, sigma)
-    return np.concatenate(
-        [
-            d.tip_tip[..., _TT_I, _TT_J],
-            d.tip_phalanx[..., _TP_F, _TP_S],
-            d.tip_palm.reshape((*d.tip_palm.shape[:-2], 45)),
-        ],
-        axis=-1,
-    )
+    """The 115 contact distances of :data:`CONTACT_PAIRS`, flat: ``(..., 21, 3)`` → ``(..., 115)``, ÷ σ: the
+    values of :func:`contact_distances`, computed pair by pair in the compiled kernel
+    (:mod:`service.geometry.native`; ≈ 10 × numpy's broadcast over all pairs)."""
+    p = check_shape(pos, "... 21 3", "pos")
+    lead = p.shape[:-2]
+    s = hand_size(p) if sigma is None else np.broadcast_to(np.asarray(sigma, dtype=np.float64), lead)
+    n = int(np.prod(lead, dtype=np.int64))
+    out = native.pair_distances(p.reshape(n, 21, 3), s.reshape(n), _PAIR_TIP, _PAIR_A, _PAIR_B)
+    return out.reshape((*lead, N_CONTACT_PAIRS))
 
 
 def _pair_vectors(p: FloatArray, sel: IntArray) -> tuple[FloatArray, FloatArray]:

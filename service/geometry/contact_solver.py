@@ -1,25 +1,18 @@
-"""The contact refinement's Levenberg–Marquardt solve (:mod:`service.geometry.refine`) in compiled code.
-
-The solver's work per frame is small (45 angles, FK of 15 joints, a few pair distances and their Jacobian
-rows, a K × K solve), so in numpy a step cost its ≈ 150 array calls whatever the batch size. The C kernel
-``_contact_lm.c`` (built with the package, loaded with :mod:`ctypes`) runs the same arithmetic frame by
-frame: the residuals and rows of :mod:`service.geometry.contact_objective`, the pose of
-:func:`service.geometry.kinematics.pose_from_angles`, each frame stopping at its own convergence. It holds no
-Python state and runs without the GIL (a clip's two hands solve in parallel in the pipeline's pair threads).
-docs/performance.md has the figures.
+"""The contact refinement's Levenberg–Marquardt solve (:mod:`service.geometry.refine`), frame by frame in
+the compiled kernel (:mod:`service.geometry.native`): the residuals and rows of
+:mod:`service.geometry.contact_objective`, the pose of :func:`service.geometry.kinematics.pose_from_angles`,
+each frame stopping at its own convergence.
 """
 
 from __future__ import annotations
 
-import ctypes
-import importlib.util
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cache
 from typing import Any
 
 import numpy as np
 
+from service.geometry import native
 from service.geometry.contact import _PAIR_A, _PAIR_B, _PAIR_JOINTS, _PAIR_TIP
 from service.geometry.conventions import FloatArray, IntArray
 from service.geometry.hand import HandModel
@@ -27,23 +20,6 @@ from service.geometry.hand import HandModel
 __all__ = ["LMSettings", "solve_contacts"]
 
 _MAX_PAIRS = 115
-
-
-@cache
-def _kernel() -> Any:
-    spec = importlib.util.find_spec("service.geometry._contact_lm")
-    if spec is None or spec.origin is None:
-        raise ImportError(
-            "service.geometry._contact_lm is not built: reinstall the package (pip install -e .)"
-        )
-    lib = ctypes.CDLL(spec.origin)
-    f = lib.s2h_solve_contacts
-    i64, f64 = ctypes.c_int64, ctypes.c_double
-    p_i64 = np.ctypeslib.ndpointer(np.int64, flags="C_CONTIGUOUS")
-    p_f64 = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
-    f.argtypes = [i64, p_i64, *[p_f64] * 9, i64, *[p_i64] * 4, p_f64, i64, f64, f64, f64, f64]
-    f.restype = ctypes.c_int
-    return f
 
 
 @dataclass(frozen=True)
@@ -99,7 +75,7 @@ def solve_contacts(
     def flat(x: Any, width: int) -> FloatArray:
         return np.ascontiguousarray(np.broadcast_to(np.reshape(x, (-1, width)), (n, width)), dtype=np.float64)
 
-    status = _kernel()(
+    status = native.lm_solve(
         n,
         np.ascontiguousarray(hand, dtype=np.int64),
         _stacked(tuple(models), "R"),

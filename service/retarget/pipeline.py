@@ -214,20 +214,27 @@ class _HandPair:
         )
 
 
-def _cosines(a: Array, b: Array) -> Array:
-    """Cosine of every ASM vector pair of two flat ASMs (T, 1740) → (T, 580): the 400 D^F entries, then
-    the 180 D^P entries. The formula of :func:`service.geometry.metrics.cosine_similarity`
-    (``x/max(|x|, ε) · y/max(|y|, ε)``, a zero vector giving 0) with ``einsum`` reductions over the
-    contiguous buffers (≈ 5× faster than on the strided D^F/D^P views; equal to ~1e-16)."""
+def _cosine_sums(a: Array, b: Array) -> tuple[Array, float]:
+    """The cosines of every ASM vector pair of two flat ASMs ``(T, 1740)``, summed over the frames: the 400
+    D^F entries as ``(20, 20)`` and the 180 D^P entries as one sum. The formula of
+    :func:`service.geometry.metrics.cosine_similarity` (``x/max(|x|, ε) · y/max(|y|, ε)``, a zero vector
+    giving 0), in blocks of :data:`_BLOCK` frames that stay in cache, each vector's three products summed
+    from the contiguous buffers (≈ 2.5 × the einsum reductions over the whole clip; equal to ~1e-16)."""
     eps2 = TOL.normalize_eps**2
-    x = a.reshape(a.shape[0], 580, 3)
-    y = b.reshape(b.shape[0], 580, 3)
-    dot = np.einsum("tki,tki->tk", x, y)
-    nx2 = np.einsum("tki,tki->tk", x, x)
-    ny2 = np.einsum("tki,tki->tk", y, y)
-    # max(|x|, ε)·max(|y|, ε) = sqrt(max(|x|², ε²)·max(|y|², ε²)): one square root instead of two
-    out: Array = dot / np.sqrt(np.maximum(nx2, eps2) * np.maximum(ny2, eps2))
-    return out
+    by_pair, palm = np.zeros(400), 0.0
+    for start in range(0, a.shape[0], _BLOCK):
+        x, y = a[start : start + _BLOCK], b[start : start + _BLOCK]
+        prod = x * y
+        dot = prod[:, 0::3] + prod[:, 1::3] + prod[:, 2::3]  # (B, 580)
+        np.multiply(x, x, out=prod)
+        nx2 = np.maximum(prod[:, 0::3] + prod[:, 1::3] + prod[:, 2::3], eps2)
+        np.multiply(y, y, out=prod)
+        ny2 = np.maximum(prod[:, 0::3] + prod[:, 1::3] + prod[:, 2::3], eps2)
+        # max(|x|, ε)·max(|y|, ε) = sqrt(max(|x|², ε²)·max(|y|², ε²)): one square root instead of two
+        cos = dot / np.sqrt(nx2 * ny2)
+        by_pair += cos[:, :400].sum(axis=0)
+        palm += float(cos[:, 400:].sum())
+    return by_pair.reshape(20, 20), palm
 
 
 def _scores(src: HandModel, feat_a: _Features, dst: HandModel, L_dst: Array) -> dict[str, float]:
@@ -237,17 +244,16 @@ def _scores(src: HandModel, feat_a: _Features, dst: HandModel, L_dst: Array) -> 
     flat_a = feat_a.flat if src.side == dst.side else feat_a.mirrored_flat
     feat_b = _Features.of(dst, L_dst)
     frames = flat_a.shape[0]
-    c = _cosines(flat_a, feat_b.flat)
-    c_f, c_p = c[:, :400].reshape(frames, 20, 20), c[:, 400:]
+    c_f, palm = _cosine_sums(flat_a, feat_b.flat)
     total = float(np.sum(c_f))
-    diagonal = float(np.einsum("tkk->", c_f))
+    diagonal = float(np.trace(c_f))
     precision, recall = contact_scores_of(feat_a.contacts, feat_b.contacts)
     # per finger: the off-diagonal mean over the rows k of its 4 joints (its relations to every other joint)
-    rows = np.einsum("tkm->k", c_f) - np.einsum("tkk->k", c_f)  # (20,)
+    rows = c_f.sum(axis=1) - np.diag(c_f)  # (20,)
     by_finger = rows.reshape(5, 4).sum(axis=1) / (frames * 4 * 19)
     return {
-        "s_palm": float(np.mean(c_p)),
-        "s_finger": total / c_f.size,
+        "s_palm": palm / (frames * 180),
+        "s_finger": total / (frames * 400),
         "s_finger_offdiag": (total - diagonal) / (frames * 380),
         **{f"s_finger_{name}": float(v) for name, v in zip(FINGERS, by_finger, strict=True)},
         "contact_precision": precision,

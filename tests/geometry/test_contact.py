@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given
 
+from service.geometry.asm import hand_size
 from service.geometry.contact import (
     CONTACT_PAIRS,
     N_CONTACT_PAIRS,
@@ -15,6 +16,7 @@ from service.geometry.contact import (
     pair_distances,
     point_segment_distance,
 )
+from service.geometry.hand import FINGERS
 
 from .hands import random_model, random_pose, random_rotation, seeds
 
@@ -47,6 +49,30 @@ def test_distances_invariant_to_rigid_motion_and_scale(seed: int) -> None:
     )
     assert np.all(np.isinf(d.tip_tip[:, range(5), range(5)]))
     assert np.all(np.isinf(d.tip_phalanx[:, 0, :3]))
+
+
+@given(seeds)
+def test_pair_distances_are_the_contact_distances_by_pair(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    model = random_model(rng)
+    _, p = model.fk(random_pose(rng, model, (2, 3)))
+    p[0, 0, 20] = p[0, 0, 16]  # a touching pair: distance 0
+    d = contact_distances(p, 1.3)
+    by_pair = {
+        **{f"tip:{FINGERS[i]}-tip:{FINGERS[j]}": d.tip_tip[..., i, j] for i in range(5) for j in range(5)},
+        **{
+            f"tip:{FINGERS[f]}-phalanx:{FINGERS[s // 3]}{s % 3 + 1}": d.tip_phalanx[..., f, s]
+            for f in range(5)
+            for s in range(15)
+        },
+        **{f"tip:{FINGERS[f]}-anchor:{n}": d.tip_palm[..., f, n] for f in range(5) for n in range(9)},
+    }
+    flat = pair_distances(p, 1.3)
+    assert flat.shape == (2, 3, 115) and flat[0, 0, CONTACT_PAIRS.index("tip:index-tip:thumb")] == 0.0
+    np.testing.assert_allclose(flat, np.stack([by_pair[name] for name in CONTACT_PAIRS], axis=-1), atol=1e-12)
+    np.testing.assert_allclose(
+        pair_distances(p) * hand_size(p)[..., None], flat * 1.3, atol=1e-12
+    )  # σ per frame
 
 
 def test_pinch_contact_and_scores() -> None:

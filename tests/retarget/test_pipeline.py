@@ -1,9 +1,12 @@
 import numpy as np
 import pytest
 
+from service.geometry import metrics
+from service.geometry.asm import asm
+from service.geometry.contact import contact_scores
 from service.geometry.hand import ROTATED
 from service.retarget import Motion, RetargetInputError, retarget
-from service.retarget.nodes import node_rotations
+from service.retarget.nodes import hand_local_rotations, node_rotations
 from service.retarget.pipeline import hand_pairs
 from tests.geometry.hands import random_pose
 from tests.retarget.rigs import hand_rig
@@ -51,6 +54,29 @@ def test_other_proportions_lose_some_semantics_under_copy() -> None:
     result = retarget(src, dst, motion, mode="tbs_copy")
     assert len(result.rotations) == len(ROTATED)
     assert 0.5 < result.scores["right"]["s_finger_offdiag"] < 1.0
+
+
+def test_the_scores_are_the_metrics_of_the_two_hands_poses() -> None:
+    src, motion = _motion(2, frames=300)  # longer than one block of the scores' sums
+    dst, _ = hand_rig(np.random.default_rng(99), "right")
+    result = retarget(src, dst, motion, mode="tbs_copy")
+
+    def posed(rig, rotations: dict) -> tuple:
+        hand, index = rig.hands["right"], {name: i for i, name in enumerate(rig.tree.names)}
+        nodes = {index[name]: np.asarray(q) for name, q in rotations.items()}
+        G, p = hand.model.fk(hand_local_rotations(rig.tree, hand.nodes, nodes, 300))
+        return (*asm(G, p, hand.model.M), p)
+
+    (fa, pa, posa), (fb, pb, posb) = posed(src, motion.rotations), posed(dst, result.rotations)
+    scores, (code, offdiag) = result.scores["right"], metrics.s_finger(fa, fb)
+    assert scores["s_finger"] == pytest.approx(code, abs=1e-12)
+    assert scores["s_finger_offdiag"] == pytest.approx(offdiag, abs=1e-12)
+    assert scores["s_palm"] == pytest.approx(metrics.s_palm(pa, pb), abs=1e-12)
+    index_rows = metrics.cosine_similarity(fa, fb)[:, 12:16]  # the index finger's 4 joints (k = 12..15)
+    assert scores["s_finger_index"] == pytest.approx(
+        index_rows.sum() / (300 * 4 * 19), abs=1e-12
+    )  # diagonal: 0
+    assert (scores["contact_precision"], scores["contact_recall"]) == contact_scores(posa, posb)
 
 
 def test_bad_requests_name_the_problem() -> None:

@@ -1,10 +1,11 @@
-/* The contact refinement's Levenberg–Marquardt solve, one frame at a time (service/geometry/refine.py has the
- * method, service/geometry/contact_solver.py the interface and the array layouts).
+/* Contact distances and the contact refinement's Levenberg–Marquardt solve, one frame at a time
+ * (service/geometry/refine.py has the method, service/geometry/native.py the interface and the array layouts).
  *
  * The same arithmetic as the batched numpy formulation (service/geometry/contact_objective.py: the pull and
  * push residuals, their Jacobian rows through the joints' world axes; kinematics.pose_from_angles: TBS Euler
- * angles → FK), per frame, so each frame stops at its own convergence and pays no per-batch overhead. Plain
- * C99, no Python API: loaded with ctypes, it runs without the GIL. */
+ * angles → FK), per frame, so each frame stops at its own convergence and pays no per-batch overhead; and
+ * the 115 distances of contact.pair_distances. Plain C99, no Python API: loaded with ctypes, it runs without
+ * the GIL. */
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
@@ -53,6 +54,21 @@ static void euler(const double *e, double Q[3][3]) {
     Q[2][0] = s0 * s2 - c0 * s1 * c2; Q[2][1] = s0 * c2 + c0 * s1 * s2; Q[2][2] = c0 * c1;
 }
 
+/* The 9 palm anchors (asm.palm_anchors) after the 21 joints of p. */
+static void anchors(double p[NPTS][3]) {
+    for (int f = 0; f < 5; f++) {
+        const double *w = p[0], *root = p[1 + 4 * f];
+        for (int c = 0; c < 3; c++) {
+            if (f < 4) {
+                p[21 + f][c] = 2.0 / 3.0 * w[c] + 1.0 / 3.0 * root[c];
+                p[25 + f][c] = 1.0 / 3.0 * w[c] + 2.0 / 3.0 * root[c];
+            } else {
+                p[29][c] = 0.5 * w[c] + 0.5 * root[c];
+            }
+        }
+    }
+}
+
 /* Angles → Q, FK (L_h = R_h M_k Q_k M_kᵀ, G_h = G_par L_h, p_h = p_par + G_par o_h; the wrist I at o_0), and
  * the palm anchors (asm.palm_anchors). */
 static void pose(const double *ang, const Hand *hd, Pose *ps) {
@@ -83,23 +99,14 @@ static void pose(const double *ang, const Hand *hd, Pose *ps) {
             matmul3(gp, L, ps->G[h]);
         }
     }
-    for (int f = 0; f < 5; f++) {
-        const double *w = ps->p[0], *root = ps->p[1 + 4 * f];
-        for (int c = 0; c < 3; c++) {
-            if (f < 4) {
-                ps->p[21 + f][c] = 2.0 / 3.0 * w[c] + 1.0 / 3.0 * root[c];
-                ps->p[25 + f][c] = 1.0 / 3.0 * w[c] + 2.0 / 3.0 * root[c];
-            } else {
-                ps->p[29][c] = 0.5 * w[c] + 0.5 * root[c];
-            }
-        }
-    }
+    anchors(ps->p);
 }
 
 /* Pair i's tip minus its closest point on the segment, v (rig units), and the closest point's parameter t;
  * returns |v| (contact._pair_vectors). */
-static double pair_vector(const Pose *ps, const Problem *pb, int i, double v[3], double *t) {
-    const double *tip = ps->p[pb->tip[i]], *a = ps->p[pb->a[i]], *b = ps->p[pb->b[i]];
+static double segment_vector(const double p[NPTS][3], int64_t i_tip, int64_t i_a, int64_t i_b, double v[3],
+                             double *t) {
+    const double *tip = p[i_tip], *a = p[i_a], *b = p[i_b];
     double ab[3], ta = 0.0, aa = 0.0;
     for (int c = 0; c < 3; c++) {
         ab[c] = b[c] - a[c];
@@ -111,6 +118,10 @@ static double pair_vector(const Pose *ps, const Problem *pb, int i, double v[3],
     for (int c = 0; c < 3; c++) v[c] = tip[c] - (a[c] + s * ab[c]);
     *t = s;
     return sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+}
+
+static double pair_vector(const Pose *ps, const Problem *pb, int i, double v[3], double *t) {
+    return segment_vector((const double (*)[3])ps->p, pb->tip[i], pb->a[i], pb->b[i], v, t);
 }
 
 /* The pull and push weights of pair i at distance d (contact_objective.contact_residuals), its residuals. */
@@ -315,4 +326,17 @@ int s2h_solve_contacts(int64_t n, const int64_t *hand, const double *R, const do
         solve_frame(ang + i * NA, ang0 + i * NA, d_src + i * n_pairs, lo + i * NA, hi + i * NA, &pb, &hd);
     }
     return 0;
+}
+
+/* The distances (÷ sigma[i], floored at EPS) of the P pairs of n posed hands: pos (n, 21, 3), out (n, P). */
+void s2h_pair_distances(int64_t n, const double *pos, const double *sigma, int64_t n_pairs, const int64_t *tip,
+                        const int64_t *a, const int64_t *b, double *out) {
+    double p[NPTS][3], v[3], t;
+    for (int64_t i = 0; i < n; i++) {
+        memcpy(p, pos + i * NH * 3, NH * 3 * sizeof(double));
+        anchors(p);
+        double s = fmax(sigma[i], EPS);
+        for (int64_t k = 0; k < n_pairs; k++)
+            out[i * n_pairs + k] = segment_vector((const double (*)[3])p, tip[k], a[k], b[k], v, &t) / s;
+    }
 }
