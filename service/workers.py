@@ -83,15 +83,31 @@ def problem_of(exc: BaseException) -> dict[str, Any]:
     }
 
 
+#: a worker hands freed heap pages back after a task only once its RSS has grown this much since the last time
+TRIM_GROWTH_MB = 32.0
+
+
 def _malloc_trim() -> Callable[[], object]:
-    """glibc's ``malloc_trim(0)``: hand freed heap pages back to the OS after a task (keeps RSS modest)."""
+    """glibc's ``malloc_trim(0)`` after a task that left the worker :data:`TRIM_GROWTH_MB` larger than after
+    the last trim: long clips' buffers go back to the OS (keeps RSS modest), while a run of small tasks keeps
+    its pages (trimmed after every task, each small request faulted them in again: 2–4 ms of a 30-frame
+    request on the 2-core box, docs/performance.md)."""
     try:
         import ctypes
 
         libc = ctypes.CDLL("libc.so.6")
-        return lambda: libc.malloc_trim(0)
+        libc.malloc_trim  # noqa: B018 - glibc only
     except (OSError, AttributeError):  # not glibc
         return lambda: None
+    floor = current_rss_mb()
+
+    def trim() -> None:
+        nonlocal floor
+        if current_rss_mb() - floor > TRIM_GROWTH_MB:
+            libc.malloc_trim(0)
+            floor = current_rss_mb()
+
+    return trim
 
 
 def _worker_main(conn: Connection, initializer: str | None, init_args: tuple[Any, ...]) -> None:
