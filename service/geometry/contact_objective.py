@@ -1,5 +1,6 @@
 """The contact refinement's objective (:mod:`service.geometry.refine`) as residuals and Jacobian rows that a
-Gauss–Newton solver adds to its own: the contact pass solves it alone, the semantic pass
+Gauss–Newton solver adds to its own: the contact pass solves it alone (the same arithmetic, frame by frame,
+in :mod:`service.geometry.contact_solver`'s kernel; the tests check one against the other), the semantic pass
 (:mod:`service.geometry.semantic`) may add it to its ASM objective (:class:`ContactTerms`), so the fingers
 that the source holds together are kept together while the ASM directions are matched (beyond the paper;
 method-spec §9).

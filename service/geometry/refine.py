@@ -19,9 +19,10 @@ the frames where such a pair exists and solves, per frame, by damped Gauss–New
   same motion only: solved frame by frame, a contact that starts would make the fingers pop.
 
 Frames without near pairs are returned unchanged; the frames that have one cost up to ``iterations`` damped
-Gauss–Newton steps (each an FK pass and the involved pair distances; docs/performance.md has the figures).
-Several hands (a clip's two) can be refined together (:func:`refine_hands`): their frames share the batches,
-each posed on its own hand, so a short clip pays each step's fixed cost once, not once per hand. On motion
+Gauss–Newton steps (each an FK pass and the involved pair distances), solved frame by frame in the compiled
+kernel (:mod:`service.geometry.contact_solver`; docs/performance.md has the figures). Several hands (a
+clip's two) can be refined together (:func:`refine_hands`): their frames share the batches, each posed on its
+own hand. On motion
 faster than ``key_fps``, :func:`constrain_hands` solves key frames first and starts the others from the
 keys' interpolated corrections (a warm start that keeps more contacts than the network's pose does).
 
