@@ -237,12 +237,11 @@ def _cosine_sums(a: Array, b: Array) -> tuple[Array, float]:
     return by_pair.reshape(20, 20), palm
 
 
-def _scores(src: HandModel, feat_a: _Features, dst: HandModel, L_dst: Array) -> dict[str, float]:
-    """S_palm, S_finger (both forms, and per finger) and contact precision/recall (§7.1) of the result against
-    the source;
-    the same values as :func:`service.geometry.metrics.s_finger` / ``s_palm`` on the two ASMs."""
+def _scores(src: HandModel, feat_a: _Features, dst: HandModel, feat_b: _Features) -> dict[str, float]:
+    """S_palm, S_finger (both forms, and per finger) and contact precision/recall (§7.1) of the result
+    (``feat_b``, posed on ``dst``) against the source; the same values as
+    :func:`service.geometry.metrics.s_finger` / ``s_palm`` on the two ASMs."""
     flat_a = feat_a.flat if src.side == dst.side else feat_a.mirrored_flat
-    feat_b = _Features.of(dst, L_dst)
     frames = flat_a.shape[0]
     c_f, palm = _cosine_sums(flat_a, feat_b.flat)
     total = float(np.sum(c_f))
@@ -367,13 +366,14 @@ def retarget(
     def finish(hp: _HandPair) -> tuple[dict[int, Array], dict[int, Array], dict[str, float] | None]:
         L_dst = local_from_tbs(hp.out, hp.dst.model.R, hp.dst.model.M) if mode == "asrn" else hp.out
         rotations = node_rotations(dst_tree, hp.dst.nodes, L_dst)
+        posed = _Features.of(hp.dst.model, L_dst) if hp.feat is not None and scores else None
         translations: dict[int, Array] = {}
-        if hp.dst.nodes.flat:
-            _, pos = hp.dst.model.fk(L_dst)
+        if hp.dst.nodes.flat:  # the result's positions: from the scores' FK when there is one
+            pos = hp.dst.model.fk(L_dst)[1] if posed is None else posed.pos
             translations = node_translations(dst_tree, hp.dst.nodes, pos)
-        if hp.feat is None or not scores:
+        if hp.feat is None or posed is None:
             return rotations, translations, None
-        return rotations, translations, _scores(hp.src.model, hp.feat, hp.dst.model, L_dst)
+        return rotations, translations, _scores(hp.src.model, hp.feat, hp.dst.model, posed)
 
     def chain(sides: tuple[str, str]) -> tuple[dict[int, Array], dict[int, Array], dict[str, float] | None]:
         hp = decode(sides)
