@@ -43,8 +43,10 @@ class WorkerState:
     """What one worker process holds: the ASRN session (loaded once) and a small rig-record cache."""
 
     def __init__(self, model_path: str, intra_op_threads: int) -> None:
+        from service.geometry import native
         from service.inference import AsrnModel, ModelContractError
 
+        native.library()  # the compiled kernel every mode needs: a missing build fails start-up, not requests
         self.model: AsrnModel | None = None
         self.model_error: str | None = None
         try:

@@ -18,7 +18,7 @@ import numpy as np
 
 from service.geometry.conventions import FloatArray, IntArray
 
-__all__ = ["lm_solve", "pair_distances"]
+__all__ = ["library", "lm_solve", "pair_distances"]
 
 _I64, _F64 = ctypes.c_int64, ctypes.c_double
 _INTS = np.ctypeslib.ndpointer(np.int64, flags="C_CONTIGUOUS")
@@ -26,7 +26,9 @@ _FLOATS = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
 
 
 @cache
-def _library() -> Any:
+def library() -> Any:
+    """The loaded kernel (ctypes); raises ``ImportError`` when the package was installed without building it
+    (worker processes load it at start-up, so a missing build shows as a worker that cannot start)."""
     spec = importlib.util.find_spec("service.geometry._contacts")
     if spec is None or spec.origin is None:
         raise ImportError("service.geometry._contacts is not built: reinstall the package (pip install -e .)")
@@ -45,7 +47,7 @@ def pair_distances(pos: FloatArray, sigma: FloatArray, tip: IntArray, a: IntArra
     ``pos (N, 21, 3)`` and then its 9 palm anchors), ÷ ``max(sigma (N,), ε)``."""
     n = len(pos)
     out = np.zeros((n, len(tip)))
-    _library().s2h_pair_distances(
+    library().s2h_pair_distances(
         n, np.ascontiguousarray(pos, dtype=np.float64), np.ascontiguousarray(sigma, dtype=np.float64),
         len(tip), tip, a, b, out,
     )  # fmt: skip
@@ -54,5 +56,5 @@ def pair_distances(pos: FloatArray, sigma: FloatArray, tip: IntArray, a: IntArra
 
 def lm_solve(*args: Any) -> int:
     """``s2h_solve_contacts`` (see ``_contacts.c``) with the arguments in its order; returns its status."""
-    status: int = _library().s2h_solve_contacts(*args)
+    status: int = library().s2h_solve_contacts(*args)
     return status
