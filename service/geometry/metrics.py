@@ -245,7 +245,10 @@ def limit_angles(Q: ArrayLike, limits: AnatomicalLimits = PLAUSIBLE_LIMITS) -> F
 
 
 def limit_bounds(
-    limits: AnatomicalLimits = PLAUSIBLE_LIMITS, allow: ArrayLike | None = None
+    limits: AnatomicalLimits = PLAUSIBLE_LIMITS,
+    allow: ArrayLike | None = None,
+    *,
+    allow_angles: ArrayLike | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """The allowed TBS Euler ranges, widened where ``allow`` (the source's own pose) lies outside them.
 
@@ -253,14 +256,16 @@ def limit_bounds(
         limits: the anatomical ranges.
         allow: optional ``(..., 5, 3, 3, 3) float64`` TBS rotations whose angles are allowed too (per frame
             and joint): a retargeted joint may go as far as the source joint went, never further.
+        allow_angles: instead of ``allow``, its :func:`limit_angles` ``(..., 5, 3, 3)`` (radians), for a
+            caller that has them already.
 
     Returns:
         ``(low, high)``: ``(5, 3, 3)``, or ``(..., 5, 3, 3)`` with ``allow``, radians (twist, bend, splay).
     """
     low, high = limits.bounds()
-    if allow is None:
+    if allow is None and allow_angles is None:
         return low, high
-    a = limit_angles(allow, limits)
+    a = limit_angles(allow, limits) if allow_angles is None else np.asarray(allow_angles, dtype=np.float64)
     return np.minimum(low, a), np.maximum(high, a)
 
 

@@ -121,19 +121,21 @@ def smooth_corrections(
     reach = int(np.ceil(3 * width))
     # only frames within reach of a correction get one (the others stay 0): the sums run over those alone
     corrected = np.any(d != 0.0, axis=(1, 2, 3)).astype(np.float64)
-    t = np.flatnonzero(np.convolve(corrected, np.ones(2 * reach + 1))[reach : reach + len(d)] > 0)
-    total = np.zeros((len(t), *d.shape[1:]))
-    norm = np.zeros(len(t))
-    for k in range(-reach, reach + 1):
-        inside = (t + k >= 0) & (t + k < len(d))
-        src, dst = t[inside] + k, np.flatnonzero(inside)
-        moved = np.abs(a[src] - a[t[inside]]).max(axis=(1, 2, 3), initial=0.0)
-        w = np.exp(-0.5 * (k / width) ** 2 - (moved / same_pose) ** 2)
-        total[dst] += w[:, None, None, None] * d[src]
-        norm[dst] += w
+    frames = np.flatnonzero(np.convolve(corrected, np.ones(2 * reach + 1))[reach : reach + len(d)] > 0)
+    k = np.arange(-reach, reach + 1)
     out = np.zeros_like(d)
-    out[t] = total / norm[:, None, None, None]
+    for start in range(0, len(frames), _SMOOTH_BLOCK):  # (frames × window) gathers of bounded size
+        t = frames[start : start + _SMOOTH_BLOCK]
+        src = t[:, None] + k  # (n, window)
+        inside = (src >= 0) & (src < len(d))
+        src = np.clip(src, 0, len(d) - 1)
+        moved = np.abs(a[src] - a[t][:, None]).max(axis=(2, 3, 4))
+        w = np.where(inside, np.exp(-0.5 * (k / width) ** 2 - (moved / same_pose) ** 2), 0.0)
+        out[t] = np.einsum("nk,nkfjc->nfjc", w, d[src]) / w.sum(axis=1)[:, None, None, None]
     return out
+
+
+_SMOOTH_BLOCK = 512  # frames smoothed at once
 
 
 def refine_contacts(
@@ -350,15 +352,15 @@ def constrain_hands(
     qs = [check_shape(h.Q, "T 5 3 3 3", "Q") for h in hands]
     if not clamp and contacts is None and semantics is None:
         return qs
+    src_angles = [limit_angles(np.asarray(h.source_tbs, dtype=np.float64)) for h in hands]
     bounds = [
-        limit_bounds(PLAUSIBLE_LIMITS, allow=h.source_tbs)
+        limit_bounds(PLAUSIBLE_LIMITS, allow_angles=a)
         if clamp
         else (np.full(q.shape[:-1], -np.inf), np.full(q.shape[:-1], np.inf))
-        for h, q in zip(hands, qs, strict=True)
+        for a, q in zip(src_angles, qs, strict=True)
     ]
     angles = [np.clip(limit_angles(q), *b) for q, b in zip(qs, bounds, strict=True)]
     if semantics is not None or contacts is not None:
-        src_angles = [limit_angles(np.asarray(h.source_tbs, dtype=np.float64)) for h in hands]
 
         def smoothed(
             solved: list[FloatArray], step: SemanticRefinement | ContactRefinement
