@@ -223,7 +223,8 @@ def _solve_all(problems: list[_Problem], frames: list[IntArray], settings: Conta
 
 def _pieces(idx: IntArray) -> list[IntArray]:
     """``idx`` in pieces of :data:`_CHUNK` frames, a last piece of less than half that joined to the one
-    before (a batch of a few frames costs each solver step's fixed cost as a full one does)."""
+    before (the batching of the numpy solver that came before the kernel, kept because a batch's frames
+    watch the pairs involved anywhere in it, so that changing it would change results)."""
     starts = list(range(0, idx.size, _CHUNK))
     if len(starts) > 1 and idx.size - starts[-1] < _CHUNK // 2:
         starts.pop()
@@ -261,7 +262,7 @@ class _Problem:
         return cls(model, ang, ang.copy(), d, low, high, (d < near) | (d0 < np.minimum(d, near)))
 
 
-_CHUNK = 256  # frames solved together
+_CHUNK = 256  # frames solved together (with the union of their involved pairs)
 
 
 def _solve_batch(
