@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import pytest
 
@@ -108,3 +110,19 @@ def test_more_pairs_than_there_are_is_refused() -> None:
         solve_contacts(
             models, hand, start, start, BOUNDS, np.zeros((6, 116)), pairs, NEAR[pairs], settings(1)
         )
+
+
+def test_concurrent_solves_in_threads_match_the_sequential_ones() -> None:
+    """The kernel runs without the GIL (the pipeline's pair threads): its scratch space is per thread."""
+    problems = [problem(seed, frames=40) for seed in (3, 4)]
+    bounds = tuple(np.broadcast_to(b, (40, 5, 3, 3)) for b in BOUNDS)
+
+    def solve(p: tuple) -> np.ndarray:
+        models, hand, start, d_src = p
+        return solve_contacts(models, hand, start, start, bounds, d_src, PAIRS, NEAR[PAIRS], settings(16))
+
+    sequential = [solve(p) for p in problems]
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for _ in range(20):
+            for got, want in zip(pool.map(solve, problems), sequential, strict=True):
+                np.testing.assert_array_equal(got, want)
