@@ -263,9 +263,12 @@ def limit_bounds(
         ``(low, high)``: ``(5, 3, 3)``, or ``(..., 5, 3, 3)`` with ``allow``, radians (twist, bend, splay).
     """
     low, high = limits.bounds()
-    if allow is None and allow_angles is None:
+    if allow_angles is not None:
+        a = np.asarray(allow_angles, dtype=np.float64)
+    elif allow is not None:
+        a = limit_angles(allow, limits)
+    else:
         return low, high
-    a = limit_angles(allow, limits) if allow_angles is None else np.asarray(allow_angles, dtype=np.float64)
     return np.minimum(low, a), np.maximum(high, a)
 
 
