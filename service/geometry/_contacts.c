@@ -26,6 +26,13 @@ typedef struct {
 } Pose;
 
 typedef struct {
+    double v[MAXP][3];    /* each pair's tip minus its closest point on the segment (rig units) */
+    double t[MAXP];       /* the closest point's parameter on the segment */
+    double norm[MAXP];    /* |v| */
+    double cost;          /* Σ r² over the pairs, plus the prior */
+} Eval;
+
+typedef struct {
     const double *R;      /* (21, 3, 3) flattening */
     const double *M;      /* (20, 3, 3) rest TBS frames */
     const double *off;    /* (21, 3) rest offsets */
@@ -120,9 +127,6 @@ static double segment_vector(const double p[NPTS][3], int64_t i_tip, int64_t i_a
     return sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
 }
 
-static double pair_vector(const Pose *ps, const Problem *pb, int i, double v[3], double *t) {
-    return segment_vector((const double (*)[3])ps->p, pb->tip[i], pb->a[i], pb->b[i], v, t);
-}
 
 /* The pull and push weights of pair i at distance d (contact_objective.contact_residuals), its residuals. */
 static void residual(double d, double d_src, double near, double w[2], double r[2]) {
@@ -141,16 +145,17 @@ static double prior_cost(const double *ang, const double *ang0, double prior) {
     return prior * s;
 }
 
-/* Σ r² over the pairs at ps, plus the prior. */
-static double cost_at(const Pose *ps, const double *ang, const double *ang0, const double *d_src,
-                      const Problem *pb, double sigma) {
-    double s = 0.0, v[3], t, w[2], r[2];
+/* The pairs' vectors at ps and the cost there: once per pose, for its cost and (accepted) the next step. */
+static void evaluate(const Pose *ps, const double *ang, const double *ang0, const double *d_src,
+                     const Problem *pb, double sigma, Eval *ev) {
+    double s = 0.0, w[2], r[2];
     for (int i = 0; i < pb->n_pairs; i++) {
-        double d = pair_vector(ps, pb, i, v, &t) / sigma;
-        residual(d, d_src[i], pb->near[i], w, r);
+        ev->norm[i] = segment_vector((const double (*)[3])ps->p, pb->tip[i], pb->a[i], pb->b[i], ev->v[i],
+                                     &ev->t[i]);
+        residual(ev->norm[i] / sigma, d_src[i], pb->near[i], w, r);
         s += r[0] * r[0] + r[1] * r[1];
     }
-    return s + prior_cost(ang, ang0, pb->prior);
+    ev->cost = s + prior_cost(ang, ang0, pb->prior);
 }
 
 /* World rotation axes of the 45 angles (kinematics.joint_axes): axes[q][c] = F_q Q_qᵀ e_c, F_q = G_h M_k. */
@@ -172,12 +177,10 @@ static void joint_axes(const Pose *ps, const double *ang, const Hand *hd, double
 }
 
 /* ∂|v|/σ / ∂θ of pair i (contact.pair_gradients, contact_objective.distance_rows) into row (45). */
-static void distance_row(const Pose *ps, const Problem *pb, int i, double sigma, const double axes[NQ][3][3],
-                         double *row) {
-    double v[3], t;
-    double norm = pair_vector(ps, pb, i, v, &t);
-    double u[3], scale = 1.0 / fmax(norm, EPS) / sigma;
-    for (int c = 0; c < 3; c++) u[c] = v[c] * scale;
+static void distance_row(const Pose *ps, const Eval *ev, const Problem *pb, int i, double sigma,
+                         const double axes[NQ][3][3], double *row) {
+    double u[3], scale = 1.0 / fmax(ev->norm[i], EPS) / sigma, t = ev->t[i];
+    for (int c = 0; c < 3; c++) u[c] = ev->v[i][c] * scale;
     double weight[3] = {1.0, t - 1.0, -t};
     if (pb->a[i] >= NH) weight[1] = weight[2] = 0.0;  /* anchors are fixed */
     memset(row, 0, NA * sizeof *row);
@@ -222,8 +225,9 @@ static void spd_solve(double *A, double *b, int n) {
     }
 }
 
-/* One damped Gauss–Newton step from ang at ps: the candidate angles, clipped to [lo, hi]. */
-static void lm_step(const Pose *ps, const double *ang, const double *ang0, const double *d_src,
+/* One damped Gauss–Newton step from ang at ps (its pairs evaluated in ev): the candidate angles, clipped to
+ * [lo, hi]. */
+static void lm_step(const Pose *ps, const Eval *ev, const double *ang, const double *ang0, const double *d_src,
                     const double *lo, const double *hi, const Problem *pb, const Hand *hd, double lam,
                     double *cand) {
     static __thread double J[MAXK][NA];
@@ -231,12 +235,11 @@ static void lm_step(const Pose *ps, const double *ang, const double *ang0, const
     int K = 0;
     joint_axes(ps, ang, hd, axes);
     for (int i = 0; i < pb->n_pairs; i++) {
-        double v[3], t, w[2], r[2];
-        double d = pair_vector(ps, pb, i, v, &t) / hd->sigma;
-        residual(d, d_src[i], pb->near[i], w, r);
+        double w[2], r[2];
+        residual(ev->norm[i] / hd->sigma, d_src[i], pb->near[i], w, r);
         if (w[0] <= 0.0 && w[1] <= 0.0) continue;
         double row[NA];
-        distance_row(ps, pb, i, hd->sigma, axes, row);
+        distance_row(ps, ev, pb, i, hd->sigma, axes, row);
         for (int kind = 0; kind < 2; kind++) {
             if (w[kind] <= 0.0) continue;
             for (int a = 0; a < NA; a++) J[K][a] = w[kind] * row[a];
@@ -290,23 +293,24 @@ static void lm_step(const Pose *ps, const double *ang, const double *ang0, const
 static void solve_frame(double *ang, const double *ang0, const double *d_src, const double *lo,
                         const double *hi, const Problem *pb, const Hand *hd) {
     Pose ps, cand_ps;
+    Eval ev, cand_ev;
     double cand[NA], lam = pb->damping;
     pose(ang, hd, &ps);
-    double cost = cost_at(&ps, ang, ang0, d_src, pb, hd->sigma);
+    evaluate(&ps, ang, ang0, d_src, pb, hd->sigma, &ev);
     for (int it = 0; it < pb->iterations; it++) {
-        lm_step(&ps, ang, ang0, d_src, lo, hi, pb, hd, lam, cand);
+        lm_step(&ps, &ev, ang, ang0, d_src, lo, hi, pb, hd, lam, cand);
         pose(cand, hd, &cand_ps);
-        double cand_cost = cost_at(&cand_ps, cand, ang0, d_src, pb, hd->sigma);
-        if (!(cand_cost < cost)) {
+        evaluate(&cand_ps, cand, ang0, d_src, pb, hd->sigma, &cand_ev);
+        if (!(cand_ev.cost < ev.cost)) {
             lam *= 10.0;
             continue;
         }
-        double gain = cost - cand_cost;
+        double gain = ev.cost - cand_ev.cost, before = ev.cost;
         memcpy(ang, cand, sizeof cand);
         ps = cand_ps;
+        ev = cand_ev;
         lam /= 3.0;
-        if (!(gain > fmax(pb->converged, pb->relative * cost))) break;
-        cost = cand_cost;
+        if (!(gain > fmax(pb->converged, pb->relative * before))) break;
     }
 }
 

@@ -13,13 +13,11 @@ from typing import Any
 import numpy as np
 
 from service.geometry import native
-from service.geometry.contact import _PAIR_A, _PAIR_B, _PAIR_JOINTS, _PAIR_TIP
+from service.geometry.contact import _PAIR_A, _PAIR_B, _PAIR_JOINTS, _PAIR_TIP, N_CONTACT_PAIRS
 from service.geometry.conventions import FloatArray, IntArray
 from service.geometry.hand import HandModel
 
 __all__ = ["LMSettings", "solve_contacts"]
-
-_MAX_PAIRS = 115
 
 
 @dataclass(frozen=True)
@@ -68,8 +66,8 @@ def solve_contacts(
     """
     n = len(start)
     sel = np.ascontiguousarray(pairs, dtype=np.int64)
-    if sel.size > _MAX_PAIRS:
-        raise ValueError(f"at most {_MAX_PAIRS} pairs, got {sel.size}")
+    if sel.size > N_CONTACT_PAIRS:
+        raise ValueError(f"at most {N_CONTACT_PAIRS} pairs, got {sel.size}")
     out = np.array(start, dtype=np.float64, order="C").reshape(n, 45)
 
     def flat(x: Any, width: int) -> FloatArray:

@@ -169,8 +169,8 @@ def refine_hands(
 ) -> list[FloatArray]:
     """:func:`refine_contacts` of several hands (``(model, angles, src_distances, bounds)`` each, e.g. a
     clip's two): their frames with near pairs are solved in batches of :data:`_CHUNK` frames, a hand's last
-    partial batch shared with the next hand's (a short clip's two hands: one Levenberg–Marquardt loop instead
-    of two).
+    partial batch shared with the next hand's (a short clip's two hands: one solver call, over the pairs
+    either involves).
 
     With ``keys`` (per hand, e.g. :func:`~service.geometry.semantic.key_frames`), the key frames among them
     and the first and last of each run of such frames are solved first; the others then start from their
