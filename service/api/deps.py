@@ -1,4 +1,8 @@
-"""Dependencies: typed aliases over ``app.state`` (settings, store, pool, metrics) and the tenant (auth)."""
+"""Dependencies: typed aliases over ``app.state`` (settings, store, pool, metrics) and the tenant (auth).
+
+All are ``async``: none blocks, and FastAPI runs a plain ``def`` dependency in its thread pool, a thread hop
+each (five per request, ≈ 1.5 ms of a small request on the 2-core box; docs/performance.md).
+"""
 
 from __future__ import annotations
 
@@ -22,22 +26,22 @@ T = TypeVar("T")
 OPEN_TENANT = "default"
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     settings: Settings = request.app.state.settings
     return settings
 
 
-def get_store(request: Request) -> Store:
+async def get_store(request: Request) -> Store:
     store: Store = request.app.state.store
     return store
 
 
-def get_pool(request: Request) -> WorkerPool:
+async def get_pool(request: Request) -> WorkerPool:
     pool: WorkerPool = request.app.state.pool
     return pool
 
 
-def get_metrics(request: Request) -> Metrics:
+async def get_metrics(request: Request) -> Metrics:
     metrics: Metrics = request.app.state.metrics
     return metrics
 
@@ -47,7 +51,7 @@ def key_digest(key: bytes) -> bytes:
     return hashlib.sha256(key).digest()
 
 
-def get_tenant(request: Request) -> str:
+async def get_tenant(request: Request) -> str:
     """The caller's tenant. Open mode (no ``S2H_API_KEYS``): everyone is ``default``.
 
     Keys are compared as SHA-256 digests with :func:`hmac.compare_digest` against every configured key (no
