@@ -2,7 +2,7 @@
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
-BUILT   := requirements.lock pyproject.toml setup.py service/geometry/_contacts.c
+BUILT   := requirements.lock pyproject.toml setup.py service/geometry/_kernels.c
 STAMP   := $(VENV)/.installed-$(shell cat $(BUILT) | sha1sum | cut -c1-12)
 TRAIN_STAMP := $(VENV)/.train-$(shell cat $(BUILT) | sha1sum | cut -c1-12)
 HOST    ?= 127.0.0.1

@@ -6,7 +6,7 @@
 FROM python:3.11-slim-bookworm AS build
 ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 WORKDIR /src
-# a C compiler for the package's one extension (the contact solver, service/geometry/_contacts.c)
+# a C compiler for the package's one extension (service/geometry/_kernels.c)
 RUN apt-get update \
     && apt-get install -y --no-install-recommends gcc libc6-dev \
     && rm -rf /var/lib/apt/lists/* \

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from service.geometry import native
 from service.geometry.conventions import TOL, DegenerateHandError, FloatArray, ShapeError, check_shape
 from service.geometry.hand import FINGER_ROOTS, MIDDLE1, WRIST, HandModel
 
@@ -28,6 +29,7 @@ __all__ = [
     "asm_flat",
     "asm_from_local",
     "asm_unflat",
+    "hand_features",
     "hand_size",
     "palm_anchors",
     "semantic_weights",
@@ -152,6 +154,31 @@ def asm_features(global_rot: ArrayLike, pos: ArrayLike, M: ArrayLike) -> FloatAr
         ``(..., 1740) float64`` equal to ``asm_flat(*asm(global_rot, pos, M))``.
     """
     return _asm_buffer(global_rot, pos, M)
+
+
+def hand_features(local_rot: ArrayLike, model: HandModel) -> tuple[FloatArray, FloatArray]:
+    """FK (§3) of hand-local rotations on ``model`` and their flat ASM (§4.2 in the §5.1 layout), frame by
+    frame in the compiled kernel (:mod:`service.geometry.native`): the values of ``model.fk`` and
+    :func:`asm_features` (to ≈ 1e-15, tested), without numpy's per-call overhead (≈ 3.5 × faster at 30 and
+    at 300 frames; docs/performance.md).
+
+    Args:
+        local_rot: ``(..., 21, 3, 3) float64`` hand-local rotations.
+        model: the hand.
+
+    Returns:
+        ``(pos (..., 21, 3) float64`` positions in rig units, ``flat (..., 1740) float64)``.
+
+    Raises:
+        ShapeError: ``local_rot`` is not ``(..., 21, 3, 3)``.
+        DegenerateHandError: σ = 0 in some frame.
+    """
+    L = check_shape(local_rot, "... 21 3 3", "local_rot")
+    lead = L.shape[:-3]
+    pos, flat, status = native.hand_features(L.reshape(-1, 21, 3, 3), model.rest_offsets, model.M)
+    if status:
+        raise DegenerateHandError("hand size σ = ‖p_Middle1 − p_wrist‖ is zero")
+    return pos.reshape((*lead, 21, 3)), flat.reshape((*lead, ASM_CHANNELS))
 
 
 def asm_from_local(local_rot: ArrayLike, model: HandModel) -> tuple[FloatArray, FloatArray]:

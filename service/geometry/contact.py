@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike
 from service.geometry import native
 from service.geometry.asm import hand_size, palm_anchors
 from service.geometry.conventions import TOL, BoolArray, FloatArray, IntArray, ShapeError, check_shape
-from service.geometry.hand import FINGER_JOINTS, FINGERS, TIPS, WRIST
+from service.geometry.hand import FINGER_JOINTS, FINGERS, TIPS, WRIST, HandModel
 
 __all__ = [
     "CONTACT_PAIRS",
@@ -40,6 +40,7 @@ __all__ = [
     "pair_distances",
     "pair_gradients",
     "point_segment_distance",
+    "posed_pair_distances",
 ]
 
 CONTACT_THRESHOLD = 0.05
@@ -142,6 +143,16 @@ def pair_distances(pos: ArrayLike, sigma: ArrayLike | None = None) -> FloatArray
     n = int(np.prod(lead, dtype=np.int64))
     out = native.pair_distances(p.reshape(n, 21, 3), s.reshape(n), _PAIR_TIP, _PAIR_A, _PAIR_B)
     return out.reshape((*lead, N_CONTACT_PAIRS))
+
+
+def posed_pair_distances(model: HandModel, angles: ArrayLike) -> FloatArray:
+    """:func:`pair_distances` (÷ the rest σ of ``model``) of ``model`` posed with TBS Euler angles
+    ``(N, 5, 3, 3)`` (:func:`~service.geometry.kinematics.pose_from_angles`), in the compiled kernel:
+    ``(N, 115) float64``."""
+    ang = check_shape(angles, "N 5 3 3", "angles")
+    return native.posed_distances(
+        model.R, model.M, model.rest_offsets, model.sigma, ang.reshape(-1, 45), _PAIR_TIP, _PAIR_A, _PAIR_B
+    )
 
 
 def _pair_vectors(p: FloatArray, sel: IntArray) -> tuple[FloatArray, FloatArray]:

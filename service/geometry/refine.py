@@ -39,12 +39,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from service.geometry.contact import CONTACT_PAIRS, pair_distances
+from service.geometry.contact import CONTACT_PAIRS, posed_pair_distances
 from service.geometry.contact_objective import ContactTerms
 from service.geometry.contact_solver import LMSettings, solve_contacts
 from service.geometry.conventions import BoolArray, FloatArray, IntArray, check_shape
 from service.geometry.hand import HandModel
-from service.geometry.kinematics import hands_of, pose_from_angles
+from service.geometry.kinematics import hands_of
 from service.geometry.metrics import PLAUSIBLE_LIMITS, euler_to_tbs, limit_angles, limit_bounds
 from service.geometry.semantic import SemanticRefinement, interpolate_keys, key_frames, optimise_asm
 
@@ -258,7 +258,7 @@ class _Problem:
         ang = check_shape(angles, "T 5 3 3", "angles")
         d = check_shape(src_distances, f"{len(ang)} 115", "src_distances")
         low, high = (np.broadcast_to(np.asarray(b, dtype=np.float64), ang.shape) for b in bounds)
-        d0 = pair_distances(pose_from_angles(model, ang)[2], model.sigma)
+        d0 = posed_pair_distances(model, ang)
         return cls(model, ang, ang.copy(), d, low, high, (d < near) | (d0 < np.minimum(d, near)))
 
 

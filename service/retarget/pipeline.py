@@ -13,9 +13,10 @@ Each pair (hand) goes through the chain — features, one network call over all 
 decode-side steps (mode ``asrn``), node-local output and scores. Clips of at least
 :data:`PARALLEL_MIN_FRAMES` frames run their (usually two) pairs' whole chains in :data:`PAIR_THREADS`
 threads (numpy's array loops and onnxruntime release the GIL, so a worker's second core is used); shorter
-ones run the pairs in turn and the decode-side steps of both hands together, so that their contact
-refinement is one solve (:func:`service.geometry.refine.constrain_hands`); docs/performance.md has the
-measurements.
+ones decode their pairs (features and network call) in those threads, so that the two network calls
+overlap, then take the decode-side steps of both hands together, so that their contact refinement is one
+solve (:func:`service.geometry.refine.constrain_hands`), and finish the pairs in turn; docs/performance.md
+has the measurements.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from typing import TYPE_CHECKING, Literal, Protocol, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from service.geometry.asm import asm_features
+from service.geometry.asm import hand_features
 from service.geometry.baselines import copy_retarget
 from service.geometry.canonical import CANONICAL_MIRROR, canonical_frame
 from service.geometry.contact import contact_scores_of, pair_distances
@@ -154,8 +155,7 @@ class _Features:
 
     @classmethod
     def of(cls, model: HandModel, L: Array) -> _Features:
-        g, p = model.fk(L)
-        return cls(p, asm_features(g, p, model.M))
+        return cls(*hand_features(L, model))
 
 
 _BLOCK = 256
@@ -168,24 +168,39 @@ def _transpose_into(out: NDArray[np.float32], flat: Array) -> None:
         out[:, start : start + _BLOCK] = flat[start : start + _BLOCK].T
 
 
-def _network_tbs(
-    src: RigHand, dst: RigHand, feat: _Features, network: Network, fps: float, frame_policy: FramePolicy
-) -> Array:
-    """One network call over all frames of one pair, decoded: the target's TBS rotations (T, 5, 3, 3, 3) on
-    its own side."""
-    frames = feat.flat.shape[0]
-    times = network_times(frames, fps) if frame_policy == "resample" and fps > NETWORK_FPS else None
-    steps = frames if times is None else len(times)
-    asm_in = np.zeros((1, 1740, steps), dtype=np.float32)  # written once, in the network's layout
-    _transpose_into(asm_in[0], feat.flat if times is None else to_times(feat.flat, fps, times))
-    if src.model.side == "left":  # §10.3 as mirror_asm_flat: negate every channel with c = 1 (exact)
-        np.negative(asm_in[0, 1::3], out=asm_in[0, 1::3])
-    (rot6d,) = network.run(asm_in, dst.static[None])
-    d6 = rot6d.astype(np.float64).T.reshape(-1, 5, 3, 6)  # (T, 5, 3, 6), channel (f·3 + j)·6 + d
-    q = sixd_to_matrix(d6)  # (T, 5, 3, 3, 3)
-    if times is not None:
-        q = rotations_to_frames(q, times, frames, fps)
-    return mirror_tbs(q) if dst.model.side == "left" else q
+@dataclass(frozen=True)
+class _NetworkCall:
+    """One pair's network input: ``asm (1, 1740, steps)``, ``static (1, 243)`` float32, and the network
+    times when the clip is resampled (:mod:`service.retarget.resample`)."""
+
+    asm: NDArray[np.float32]
+    static: NDArray[np.float32]
+    times: Array | None
+
+    @classmethod
+    def of(
+        cls, src: RigHand, dst: RigHand, feat: _Features, fps: float, frame_policy: FramePolicy
+    ) -> _NetworkCall:
+        frames = feat.flat.shape[0]
+        times = network_times(frames, fps) if frame_policy == "resample" and fps > NETWORK_FPS else None
+        steps = frames if times is None else len(times)
+        asm_in = np.zeros((1, 1740, steps), dtype=np.float32)  # written once, in the network's layout
+        _transpose_into(asm_in[0], feat.flat if times is None else to_times(feat.flat, fps, times))
+        if src.model.side == "left":  # §10.3 as mirror_asm_flat: negate every channel with c = 1 (exact)
+            np.negative(asm_in[0, 1::3], out=asm_in[0, 1::3])
+        return cls(asm_in, dst.static[None], times)
+
+    def run(self, network: Network) -> NDArray[np.float32]:
+        """The network's ``(1, 90, steps)`` output."""
+        return network.run(self.asm, self.static)
+
+    def decoded(self, rot6d: NDArray[np.float32], dst: RigHand, frames: int, fps: float) -> Array:
+        """The output decoded: the target's TBS rotations ``(T, 5, 3, 3, 3)`` on its own side."""
+        d6 = rot6d[0].astype(np.float64).T.reshape(-1, 5, 3, 6)  # (T, 5, 3, 6), channel (f·3 + j)·6 + d
+        q = sixd_to_matrix(d6)  # (T, 5, 3, 3, 3)
+        if self.times is not None:
+            q = rotations_to_frames(q, self.times, frames, fps)
+        return mirror_tbs(q) if dst.model.side == "left" else q
 
 
 @dataclass
@@ -262,7 +277,7 @@ def _scores(src: HandModel, feat_a: _Features, dst: HandModel, feat_b: _Features
 
 #: threads the hand pairs of one call run in (1 = one after the other) ...
 PAIR_THREADS = 2
-#: ... for clips of at least this many frames (shorter ones: thread hand-off costs more than it saves)
+#: ... for clips of at least this many frames (shorter ones: only their decoding, for the network calls)
 PARALLEL_MIN_FRAMES = 256
 _POOL: ThreadPoolExecutor | None = None
 _POOL_LOCK = threading.Lock()
@@ -330,23 +345,33 @@ def retarget(
     frames = motion.frames
     src_tree, dst_tree = source.tree, target.tree
 
-    def decode(sides: tuple[str, str]) -> _HandPair:
+    def features(sides: tuple[str, str]) -> _HandPair:
+        """The pair with the source's hand-local rotations and features (``out``: a placeholder until
+        :func:`decode`)."""
         src, dst = source.hands[sides[0]], target.hands[sides[1]]
         L_src = hand_local_rotations(src_tree, src.nodes, node_rot, frames)
         feat = _Features.of(src.model, L_src) if mode == "asrn" or scores else None
+        return _HandPair(src, dst, L_src, feat, L_src)
+
+    def network_call(hp: _HandPair) -> _NetworkCall:
+        assert hp.feat is not None
+        return _NetworkCall.of(hp.src, hp.dst, hp.feat, motion.fps, frame_policy)
+
+    def decode(hp: _HandPair, ran: tuple[_NetworkCall, NDArray[np.float32]] | None = None) -> _HandPair:
+        """``hp.out`` by mode (``ran``: mode asrn's network call for ``hp`` and its output, if run)."""
+        src, dst, L_src = hp.src.model, hp.dst.model, hp.L_src
         if mode == "asrn":
-            assert model is not None and feat is not None
-            return _HandPair(
-                src, dst, L_src, feat, _network_tbs(src, dst, feat, model, motion.fps, frame_policy)
-            )
-        if mode == "tbs_copy":
-            q = tbs_from_local(L_src, src.model.R, src.model.M)
-            if src.model.side != dst.model.side:
-                q = mirror_tbs(q)
-            return _HandPair(src, dst, L_src, feat, local_from_tbs(q, dst.model.R, dst.model.M))
-        same = src.model.side == dst.model.side
-        L_dst = copy_retarget(L_src if same else _mirror_world(L_src, src.model, dst.model))
-        return _HandPair(src, dst, L_src, feat, L_dst)
+            assert model is not None
+            if ran is None:
+                call = network_call(hp)
+                ran = call, call.run(model)
+            hp.out = ran[0].decoded(ran[1], hp.dst, frames, motion.fps)
+        elif mode == "tbs_copy":
+            q = tbs_from_local(L_src, src.R, src.M)
+            hp.out = local_from_tbs(mirror_tbs(q) if src.side != dst.side else q, dst.R, dst.M)
+        else:
+            hp.out = copy_retarget(L_src if src.side == dst.side else _mirror_world(L_src, src, dst))
+        return hp
 
     def constrain(decoded: list[_HandPair]) -> None:
         """Mode asrn: the decode-side steps of these pairs' hands at once (their contact solves share
@@ -376,14 +401,21 @@ def retarget(
         return rotations, translations, _scores(hp.src.model, hp.feat, hp.dst.model, posed)
 
     def chain(sides: tuple[str, str]) -> tuple[dict[int, Array], dict[int, Array], dict[str, float] | None]:
-        hp = decode(sides)
+        hp = decode(features(sides))
         constrain([hp])
         return finish(hp)
 
     if _in_threads(len(pairs), frames):  # a long clip: each pair's whole chain in a thread of its own
         outputs = _map_pairs(chain, pairs)
-    else:  # one pair after the other, the decode-side steps of both hands together
-        decoded = [decode(sides) for sides in pairs]
+    else:  # the decode-side steps of both hands together
+        prepared = [features(sides) for sides in pairs]
+        if mode == "asrn" and PAIR_THREADS >= 2 and len(prepared) >= 2:  # the network calls at the same time
+            assert model is not None
+            calls = [network_call(hp) for hp in prepared]
+            ran = zip(calls, _map_pairs(lambda call: call.run(model), calls), strict=True)
+            decoded = [decode(hp, r) for hp, r in zip(prepared, ran, strict=True)]
+        else:
+            decoded = [decode(hp) for hp in prepared]
         constrain(decoded)
         outputs = [finish(hp) for hp in decoded]
     result = RetargetResult(mode=mode, fps=motion.fps, frames=frames)

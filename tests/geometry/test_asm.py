@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -12,11 +14,12 @@ from service.geometry.asm import (
     asm_flat,
     asm_from_local,
     asm_unflat,
+    hand_features,
     hand_size,
     palm_anchors,
     semantic_weights,
 )
-from service.geometry.conventions import ShapeError
+from service.geometry.conventions import DegenerateHandError, ShapeError
 from service.geometry.hand import HAND_PARENTS
 from service.geometry.skeleton import forward_kinematics
 
@@ -125,3 +128,27 @@ def test_features_equal_flat_and_per_frame_m_broadcasts() -> None:
     single = asm(g[0, 0], p[0, 0], model.M)[0]
     assert single.shape == (20, 20, 3)
     np.testing.assert_allclose(single, asm(g, p, model.M)[0][0, 0], atol=1e-15)
+
+
+@given(seeds)
+def test_hand_features_kernel_equals_numpy_fk_and_asm(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    model = random_model(rng, "left" if seed % 2 else "right")
+    loc = random_pose(rng, model, (2, 3)) if seed % 3 else random_local(rng, (2, 3))
+    loc[..., 0, :, :] = random_rotation(rng, (2, 3))  # a rotated root moves everything (G_0 = L_0)
+    g, p = model.fk(loc)
+    pos, flat = hand_features(loc, model)
+    assert pos.shape == (2, 3, 21, 3) and flat.shape == (2, 3, 1740)
+    np.testing.assert_allclose(pos, p, atol=1e-12)
+    np.testing.assert_allclose(flat, asm_features(g, p, model.M), atol=1e-12)
+    assert np.all(asm_unflat(flat)[0][..., np.arange(20), np.arange(20), :] == 0.0)  # exactly zero diagonal
+
+
+def test_hand_features_refuse_a_degenerate_hand_and_bad_shapes() -> None:
+    rng = np.random.default_rng(4)
+    model = random_model(rng)
+    flat_hand = dataclasses.replace(model, rest_offsets=np.zeros((21, 3)))  # every joint at the wrist
+    with pytest.raises(DegenerateHandError):
+        hand_features(random_local(rng, (2,)), flat_hand)
+    with pytest.raises(ShapeError):
+        hand_features(np.zeros((2, 20, 3, 3)), model)

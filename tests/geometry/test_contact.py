@@ -15,8 +15,10 @@ from service.geometry.contact import (
     contact_set,
     pair_distances,
     point_segment_distance,
+    posed_pair_distances,
 )
 from service.geometry.hand import FINGERS
+from service.geometry.kinematics import pose_from_angles
 
 from .hands import random_model, random_pose, random_rotation, seeds
 
@@ -118,3 +120,12 @@ def test_pair_distances_match_a_loop_over_the_labels() -> None:
             f, j = FINGERS.index(what[:-1]), int(what[-1])
             expected.append(point_segment_distance(a, p[FINGER_JOINTS[f, j - 1]], p[FINGER_JOINTS[f, j]]))
     np.testing.assert_allclose(pair_distances(p), np.array(expected) / sigma, rtol=1e-12)
+
+
+@given(seeds)
+def test_posed_pair_distances_are_those_of_the_pose(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    model = random_model(rng, "left" if seed % 2 else "right")
+    ang = rng.uniform(-0.6, 1.2, (4, 5, 3, 3))
+    _, _, p = pose_from_angles(model, ang)
+    np.testing.assert_allclose(posed_pair_distances(model, ang), pair_distances(p, model.sigma), atol=1e-12)

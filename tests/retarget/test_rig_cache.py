@@ -62,9 +62,10 @@ TWO_HANDS = RIG.parents[1] / "quaternius-superhero-male" / "Superhero_Male_FullB
 
 @pytest.mark.skipif(not TWO_HANDS.is_file(), reason="fixture rigs not present")
 def test_pairs_in_threads_equal_pairs_in_sequence(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Long clips run each hand pair's whole chain in a thread of its own; short ones run the pairs in turn
-    and solve both hands' contact refinement in shared batches, where the pairs either hand involves are
-    watched in both (none may close beyond the source): the same poses to 1e-4."""
+    """Long clips run each hand pair's whole chain in a thread of its own; short ones run only their network
+    calls in the threads (the same poses exactly) and solve both hands' contact refinement in shared batches,
+    where the pairs either hand involves are watched in both (none may close beyond the source): the same
+    poses to 1e-4."""
     import numpy as np
 
     import service.retarget.pipeline as pipeline
@@ -83,6 +84,10 @@ def test_pairs_in_threads_equal_pairs_in_sequence(monkeypatch: pytest.MonkeyPatc
     monkeypatch.setattr(pipeline, "PAIR_THREADS", 1)
     sequential = retarget(record, record, motion, model=model)
     monkeypatch.setattr(pipeline, "PAIR_THREADS", 2)
+    overlapped = retarget(record, record, motion, model=model)  # a short clip: only the network calls at once
+    assert overlapped.rotations.keys() == sequential.rotations.keys()
+    for name, value in sequential.rotations.items():
+        np.testing.assert_array_equal(overlapped.rotations[name], value)
     monkeypatch.setattr(pipeline, "PARALLEL_MIN_FRAMES", 1)
     threaded = retarget(record, record, motion, model=model)
     assert list(threaded.rotations) == list(sequential.rotations)

@@ -1,11 +1,16 @@
-/* Contact distances and the contact refinement's Levenberg–Marquardt solve, one frame at a time
- * (service/geometry/refine.py has the method, service/geometry/native.py the interface and the array layouts).
+/* The service's compiled kernels, one frame at a time (service/geometry/native.py has the interface and the
+ * array layouts):
  *
- * The same arithmetic as the batched numpy formulation (service/geometry/contact_objective.py: the pull and
- * push residuals, their Jacobian rows through the joints' world axes; kinematics.pose_from_angles: TBS Euler
- * angles → FK), per frame, so each frame stops at its own convergence and pays no per-batch overhead; and
- * the 115 distances of contact.pair_distances. Plain C99, no Python API: loaded with ctypes, it runs without
- * the GIL. */
+ * - the features of posed hands: FK (§3) and the flat ASM (§4.2 in the §5.1 layout), the arithmetic of
+ *   skeleton.forward_kinematics and asm.asm_features (the numpy reference, which training uses);
+ * - contact distances, and the contact refinement's Levenberg–Marquardt solve (service/geometry/refine.py has
+ *   the method): the same arithmetic as the batched numpy formulation (service/geometry/contact_objective.py:
+ *   the pull and push residuals, their Jacobian rows through the joints' world axes;
+ *   kinematics.pose_from_angles: TBS Euler angles → FK), per frame, so each frame stops at its own
+ *   convergence and pays no per-batch overhead; and the 115 distances of contact.pair_distances.
+ *
+ * At the service's sizes numpy spends this work in array-call overhead. Plain C99, no Python API: loaded with
+ * ctypes, it runs without the GIL. */
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
@@ -342,5 +347,78 @@ void s2h_pair_distances(int64_t n, const double *pos, const double *sigma, int64
         double s = fmax(sigma[i], EPS);
         for (int64_t k = 0; k < n_pairs; k++)
             out[i * n_pairs + k] = segment_vector((const double (*)[3])p, tip[k], a[k], b[k], v, &t) / s;
+    }
+}
+
+/* FK of one frame of hand-local rotations (skeleton.forward_kinematics on the hand's parents: the first joint
+ * of each finger on the wrist, the others on the joint before): G_h = G_par L_h, p_h = p_par + G_par o_h, the
+ * root G_0 = L_0 at o_0. */
+static void hand_fk(const double L[NH][3][3], const double off[NH][3], double G[NH][3][3], double p[NH][3]) {
+    memcpy(G[0], L[0], sizeof G[0]);
+    for (int c = 0; c < 3; c++) p[0][c] = off[0][c];
+    for (int h = 1; h < NH; h++) {
+        int par = (h - 1) % 4 == 0 ? 0 : h - 1;
+        for (int r = 0; r < 3; r++)
+            p[h][r] = p[par][r] + (G[par][r][0] * off[h][0] + G[par][r][1] * off[h][1] + G[par][r][2] * off[h][2]);
+        matmul3(G[par], L[h], G[h]);
+    }
+}
+
+/* The flat ASM of one posed hand (asm._asm_buffer): positions made wrist-relative and divided by
+ * σ = |p_Middle1 − p_wrist|, D^F_{k,m} = F_kᵀ (p_m − p_k) (channel (k·20 + m)·3 + c, the diagonal exactly 0)
+ * and D^P_{k,n} = F_kᵀ (a_n − p_k) (channel 1200 + (k·9 + n)·3 + c), F_k = G_{k+1} M_k. Returns −1 when σ <
+ * EPS (flat left unwritten), else 0. */
+static int hand_asm(const double G[NH][3][3], const double pos[NH][3], const double M[20][3][3], double *flat) {
+    double x[NPTS][3];
+    for (int h = 0; h < NH; h++)
+        for (int c = 0; c < 3; c++) x[h][c] = pos[h][c] - pos[0][c];
+    double sigma = sqrt(x[1][0] * x[1][0] + x[1][1] * x[1][1] + x[1][2] * x[1][2]);
+    if (sigma < EPS) return -1;
+    for (int h = 0; h < NH; h++)
+        for (int c = 0; c < 3; c++) x[h][c] /= sigma;
+    anchors(x);
+    for (int k = 0; k < 20; k++) {
+        double F[3][3];
+        matmul3(G[k + 1], M[k], F);
+        const double *pk = x[k + 1];
+        for (int m = 0; m < 29; m++) {
+            double *out = m < 20 ? flat + (k * 20 + m) * 3 : flat + 1200 + (k * 9 + m - 20) * 3;
+            const double *xm = m < 20 ? x[m + 1] : x[NH + m - 20];
+            double d[3] = {xm[0] - pk[0], xm[1] - pk[1], xm[2] - pk[2]};
+            for (int c = 0; c < 3; c++)
+                out[c] = m == k ? 0.0 : F[0][c] * d[0] + F[1][c] * d[1] + F[2][c] * d[2];
+        }
+    }
+    return 0;
+}
+
+/* FK and the flat ASM of n frames of hand-local rotations L (n, 21, 3, 3) on one hand (rest offsets off
+ * (21, 3), rest TBS frames M (20, 3, 3)): positions pos (n, 21, 3), flat (n, 1740). Returns 0, or 1 + the
+ * first frame whose σ < EPS. */
+int64_t s2h_hand_features(int64_t n, const double *L, const double *off, const double *M, double *pos,
+                          double *flat) {
+    double G[NH][3][3];
+    for (int64_t i = 0; i < n; i++) {
+        double (*p)[3] = (double (*)[3])(pos + i * NH * 3);
+        hand_fk((const double (*)[3][3])(L + i * NH * 9), (const double (*)[3])off, G, p);
+        if (hand_asm((const double (*)[3][3])G, (const double (*)[3])p, (const double (*)[3][3])M,
+                     flat + i * 1740) != 0)
+            return i + 1;
+    }
+    return 0;
+}
+
+/* The P pair distances (÷ max(sigma, EPS)) of n poses of one hand (R, M, off, as s2h_solve_contacts) given as
+ * TBS Euler angles ang (n, 45): out (n, P) (contact.pair_distances of kinematics.pose_from_angles). */
+void s2h_posed_distances(int64_t n, const double *R, const double *M, const double *off, double sigma,
+                         const double *ang, int64_t n_pairs, const int64_t *tip, const int64_t *a,
+                         const int64_t *b, double *out) {
+    Hand hd = {R, M, off, sigma};
+    Pose ps;
+    double v[3], t, s = fmax(sigma, EPS);
+    for (int64_t i = 0; i < n; i++) {
+        pose(ang + i * NA, &hd, &ps);
+        for (int64_t k = 0; k < n_pairs; k++)
+            out[i * n_pairs + k] = segment_vector((const double (*)[3])ps.p, tip[k], a[k], b[k], v, &t) / s;
     }
 }
