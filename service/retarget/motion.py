@@ -30,9 +30,26 @@ class Motion:
 
     @classmethod
     def parse(cls, fps: float, rotations: Mapping[str, Sequence[Sequence[float]] | Array]) -> Motion:
-        """Validate and normalise a motion; raises :class:`RetargetInputError` naming the problem."""
+        """Validate and normalise a motion; raises :class:`RetargetInputError` naming the problem.
+
+        The tracks are checked and normalised as one ``(nodes, T, 4)`` block (a few numpy calls instead of
+        ≈ 8 per node); only a motion that fails is checked node by node, to name the track at fault.
+        """
         if not np.isfinite(fps) or fps <= 0:
             raise RetargetInputError(f"fps must be a finite number > 0, got {fps!r}")
+        try:
+            block = np.stack([np.asarray(q, dtype=np.float64) for q in rotations.values()])
+        except (TypeError, ValueError):  # no tracks, ragged or not numeric: named below
+            block = None
+        if block is not None and block.ndim == 3 and block.shape[1] > 0 and block.shape[2] == 4:
+            norms = np.sqrt(np.einsum("nti,nti->nt", block, block))  # not finite if any component is not
+            if np.all(np.isfinite(norms)) and np.all(norms >= 1e-6):
+                block /= norms[..., None]
+                return cls(fps=float(fps), rotations=dict(zip(rotations, block, strict=True)))
+        return cls._parse_by_node(fps, rotations)
+
+    @classmethod
+    def _parse_by_node(cls, fps: float, rotations: Mapping[str, Sequence[Sequence[float]] | Array]) -> Motion:
         parsed: dict[str, Array] = {}
         frames: int | None = None
         for name, values in rotations.items():

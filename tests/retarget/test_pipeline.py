@@ -102,11 +102,22 @@ def test_bad_requests_name_the_problem() -> None:
         (30.0, {"a": [[0, 0, float("inf"), 1]]}, "NaN or infinite"),
         (30.0, {"a": [[0, 0, 0, 0]]}, "zero-length"),
         (30.0, {"a": "xyzw"}, "numeric"),
+        (30.0, {"a": [[0, 0, 0, 1]], "b": [[0, 0, 0, 0]]}, r"rotations\['b'\] contains zero-length"),
     ],
 )
 def test_motion_validation(fps: float, rotations: dict, match: str) -> None:
     with pytest.raises(RetargetInputError, match=match):
         Motion.parse(fps, rotations)
+
+
+def test_motion_parse_normalises_every_track() -> None:
+    rng = np.random.default_rng(5)
+    tracks = {name: rng.normal(size=(7, 4)) * 3.0 for name in ("a", "b", "c")}
+    motion = Motion.parse(24, {**tracks, "b": tracks["b"].tolist()})
+    assert motion.fps == 24.0 and motion.frames == 7 and list(motion.rotations) == ["a", "b", "c"]
+    for name, q in tracks.items():
+        np.testing.assert_allclose(motion.rotations[name], q / np.linalg.norm(q, axis=1)[:, None], rtol=1e-15)
+    assert Motion.parse(30.0, {}).rotations == {}
 
 
 def test_default_hand_pairs() -> None:
