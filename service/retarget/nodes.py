@@ -124,35 +124,43 @@ def hand_local_rotations(tree: NodeTree, hand: HandNodes, node_rot: dict[int, Ar
 def node_rotations(tree: NodeTree, hand: HandNodes, L: Array) -> dict[int, Array]:
     """Node-local rotations that pose one hand with hand-local rotations ``L`` (inverse of the above).
 
-    ``L``: (T, 21, 3, 3) float64. Returns node index → (T, 4) float64 xyzw for the 15 rotated finger joints;
-    every other node (wrist and the nodes above it, metacarpals, tips) stays at rest.
+    ``L``: (T, 21, 3, 3) float64. Returns node index → (T, 4) float64 xyzw (C-contiguous) for the 15 rotated
+    finger joints; every other node (wrist and the nodes above it, metacarpals, tips) stays at rest. All 15
+    joints at once, joint-major: the deltas level by level along the fingers, then one product chain.
     """
     rest_world = tree.rest_world_rotations()
     frames = L.shape[0]
-    delta_by_joint = np.zeros_like(L)
-    delta_by_joint[:, 0] = np.eye(3)
-    for h in range(1, 21):
-        delta_by_joint[:, h] = delta_by_joint[:, HAND_PARENTS[h]] @ L[:, h]
+    by_joint = np.swapaxes(L, 0, 1)  # (21, T, 3, 3) view
+    delta = np.zeros((21, frames, 3, 3))  # each joint's world delta from rest; the wrist's is I
+    delta[0] = np.eye(3)
+    for level in range(4):  # the joints `level` steps from the wrist along the fingers (HAND_PARENTS)
+        joints = slice(1 + level, 21, 4)
+        delta[joints] = (delta[0:1] if level == 0 else delta[level:21:4]) @ by_joint[joints]
+    nodes, ancestors = _rotated_nodes(tree, hand)
+    parents = tree.parents[nodes]
+    local = (
+        np.swapaxes(rest_world[parents], -1, -2)[:, None]
+        @ np.swapaxes(delta[ancestors], -1, -2)
+        @ delta[ROTATED]
+        @ rest_world[nodes][:, None]
+    )  # (15, T, 3, 3)
+    quats = matrix_to_quat(local)  # (15, T, 4): each joint's quaternions contiguous
+    return {int(node): quats[i] for i, node in enumerate(nodes)}
+
+
+def _rotated_nodes(tree: NodeTree, hand: HandNodes) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The nodes of the 15 rotated joints, and for each the hand joint whose delta its node parent carries:
+    helper nodes inherit the nearest joint's, and nodes above the hand (the common parent of a flat hand)
+    stay at rest like the wrist (joint 0)."""
     joint_of_node = {int(n): h for h, n in enumerate(hand.joint_nodes) if n >= 0}
-    # joint-major, so that each joint's quaternions come out of one matrix_to_quat call contiguous
-    local = np.zeros((len(ROTATED), frames, 3, 3))
-    nodes = []
-    for i, h in enumerate(ROTATED):
-        node = int(hand.joint_nodes[h])
-        parent = int(tree.parents[node])
-        ancestor = parent
-        while (
-            ancestor >= 0 and ancestor not in joint_of_node
-        ):  # helper nodes inherit the nearest joint's delta
+    nodes = hand.joint_nodes[ROTATED].astype(np.int64)
+    ancestors = []
+    for node in nodes:
+        ancestor = int(tree.parents[node])
+        while ancestor >= 0 and ancestor not in joint_of_node:
             ancestor = int(tree.parents[ancestor])
-        # nodes above the hand (the common parent of a flat hand) stay at rest, like the wrist
-        parent_delta = delta_by_joint[:, joint_of_node[ancestor] if ancestor >= 0 else 0]
-        local[i] = (
-            rest_world[parent].T @ np.swapaxes(parent_delta, -1, -2) @ delta_by_joint[:, h] @ rest_world[node]
-        )
-        nodes.append(node)
-    quats = matrix_to_quat(local)  # one call for the 15 joints: (15, T, 4)
-    return {node: quats[i] for i, node in enumerate(nodes)}
+        ancestors.append(joint_of_node[ancestor] if ancestor >= 0 else 0)
+    return nodes, np.array(ancestors, dtype=np.int64)
 
 
 def node_translations(tree: NodeTree, hand: HandNodes, pos: Array) -> dict[int, Array]:
