@@ -13,6 +13,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -48,13 +49,15 @@ async def load_rig(store: Store, tenant: str, rig_id: str, field: str) -> RigRow
     return await run_in_threadpool(get_rig, store, tenant, rig_id, field)
 
 
-async def task_payload(
+def task_payload(
     store: Store, tenant: str, request: dict[str, Any], *, outputs: list[str], max_frames: int, sync: bool
 ) -> dict[str, Any]:
-    """Everything ``service.usecases.retarget`` needs: the two records, and the files only where needed."""
-    # one thread hop for every store read of the request (each hop costs a wake-up on a busy 2-core box);
-    # a long stored job's lists become arrays there too, off the event loop
-    source, target, motion = await run_in_threadpool(_read_sides, store, tenant, request, outputs)
+    """Everything ``service.usecases.retarget`` needs: the two records, and the files only where needed.
+
+    Blocking (store reads; a long stored job's lists become arrays): the retarget tasks pass it to the pool
+    as ``prepare``, so it runs in the slot thread right before the task is sent, off the event loop without
+    a thread hop of its own (each hop costs a wake-up on a busy 2-core box; docs/performance.md)."""
+    source, target, motion = _read_sides(store, tenant, request, outputs)
     return {
         # every request field as validated (mode, hands, frame_policy, anatomical_clamp, keep_contacts, ...):
         # a new RetargetRequest field reaches the worker without a change here; the worker applies the
@@ -161,7 +164,8 @@ class JobRunner:
 
     async def _run(self, job: JobRow) -> None:
         try:
-            payload = await task_payload(
+            payload = partial(
+                task_payload,
                 self.store,
                 job.tenant,
                 job.request,
@@ -173,7 +177,7 @@ class JobRunner:
             while True:
                 try:
                     out = await self.pool.run(
-                        "service.usecases:retarget", payload, timeout_s=self.settings.job_timeout_s
+                        "service.usecases:retarget", timeout_s=self.settings.job_timeout_s, prepare=payload
                     )
                     break
                 except Overloaded:

@@ -10,6 +10,9 @@ Design (one slot per worker)::
   service that loads the ASRN and warms it — and then serves one task at a time. A task is a dotted name
   ``"package.module:function"`` called as ``function(state, *args)`` where ``state`` is what the initializer
   returned.
+* A task may name a ``prepare`` callable: the slot thread calls it right before sending the task and appends
+  its result to the arguments (the retarget routes read the stored rigs there: blocking reads off the event
+  loop without a thread hop of their own; what it raises fails the task as is).
 * Bounded: at most ``size`` tasks run and ``queue_size`` wait; one more raises :class:`Overloaded` at once
   (503 + ``Retry-After``), never unbounded latency.
 * A worker that dies mid-task (killed, segfault, OOM) fails exactly that task with :class:`WorkerCrashed`
@@ -151,6 +154,7 @@ class _Task:
     args: tuple[Any, ...]
     timeout_s: float
     queued_at: float = 0.0
+    prepare: Callable[[], Any] | None = None
 
 
 @dataclass
@@ -260,9 +264,14 @@ class WorkerPool:
             raise Overloaded(retry_after=self.retry_after_s())
 
     def submit_nowait(
-        self, dotted: str, *args: Any, timeout_s: float | None = None
+        self,
+        dotted: str,
+        *args: Any,
+        timeout_s: float | None = None,
+        prepare: Callable[[], Any] | None = None,
     ) -> concurrent.futures.Future[Any]:
-        """Queue a task or raise :class:`Overloaded`; returns a concurrent future."""
+        """Queue a task or raise :class:`Overloaded`; returns a concurrent future. ``prepare()`` (called in
+        the slot thread just before the task is sent) gives one more, last argument."""
         if self._stopping.is_set():
             raise WorkerCrashed("the service is shutting down")
         with self._lock:
@@ -276,12 +285,22 @@ class WorkerPool:
                 self.on_overload()
             raise Overloaded(retry_after=self.retry_after_s())
         future: concurrent.futures.Future[Any] = concurrent.futures.Future()
-        self._queue.put(_Task(future, dotted, args, timeout_s or self.default_timeout_s, time.monotonic()))
+        timeout = timeout_s or self.default_timeout_s
+        self._queue.put(_Task(future, dotted, args, timeout, time.monotonic(), prepare))
         return future
 
-    async def run(self, dotted: str, *args: Any, timeout_s: float | None = None) -> Any:
-        """Run ``dotted(state, *args)`` in a worker and await its result (raises the task's error)."""
-        return await asyncio.wrap_future(self.submit_nowait(dotted, *args, timeout_s=timeout_s))
+    async def run(
+        self,
+        dotted: str,
+        *args: Any,
+        timeout_s: float | None = None,
+        prepare: Callable[[], Any] | None = None,
+    ) -> Any:
+        """Run ``dotted(state, *args[, prepare()])`` in a worker and await its result (raises the task's
+        error, or what ``prepare`` raised)."""
+        return await asyncio.wrap_future(
+            self.submit_nowait(dotted, *args, timeout_s=timeout_s, prepare=prepare)
+        )
 
     # -- slots ------------------------------------------------------------------------------------------
     def _spawn(self, k: int) -> _Worker | None:
@@ -382,7 +401,12 @@ class WorkerPool:
         assert worker is not None
         error: BaseException
         try:
-            worker.conn.send((task.dotted, task.args))
+            args = task.args if task.prepare is None else (*task.args, task.prepare())
+        except Exception as exc:  # the task's own failure (e.g. a rig not found): the worker is fine
+            task.future.set_exception(exc)
+            return
+        try:
+            worker.conn.send((task.dotted, args))
             ready = wait([worker.conn, worker.process.sentinel], timeout=task.timeout_s)
             if worker.conn in ready:
                 kind, payload = worker.conn.recv()

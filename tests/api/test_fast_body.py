@@ -257,7 +257,7 @@ class _Store:
         )
 
 
-async def test_task_payload_forwards_every_request_field() -> None:
+def test_task_payload_forwards_every_request_field() -> None:
     request = {
         "source_rig": "s",
         "target_rig": "t",
@@ -266,7 +266,7 @@ async def test_task_payload_forwards_every_request_field() -> None:
         "a_field_added_later": True,
         "keep_contacts": False,
     }
-    payload = await task_payload(_Store(), "x", request, outputs=["json"], max_frames=10, sync=True)  # type: ignore[arg-type]
+    payload = task_payload(_Store(), "x", request, outputs=["json"], max_frames=10, sync=True)  # type: ignore[arg-type]
     assert payload["a_field_added_later"] is True and payload["keep_contacts"] is False
     assert payload["mode"] == "asrn" and payload["source"]["key"] == ["s", "e"]
     rotations = payload["motion"]["rotations"]

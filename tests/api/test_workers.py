@@ -5,11 +5,12 @@ from __future__ import annotations
 import asyncio
 import os
 import signal
+import threading
 from collections.abc import Iterator
 
 import pytest
 
-from service.errors import Overloaded, TaskTimeout, WorkerCrashed
+from service.errors import NotFound, Overloaded, TaskTimeout, WorkerCrashed
 from service.workers import TaskError, WorkerPool
 
 pytestmark = pytest.mark.anyio
@@ -30,6 +31,25 @@ async def test_runs_tasks_in_another_process(pool: WorkerPool) -> None:
     result = await pool.run("api_support:echo", [1, 2])
     assert result["value"] == [1, 2] and result["tag"] == "t" and result["pid"] != os.getpid()
     assert pool.worker_info["tag"] == "t"
+
+
+async def test_prepare_gives_the_last_argument_in_the_slot_thread(pool: WorkerPool) -> None:
+    threads: list[str] = []
+
+    def prepare() -> list[int]:
+        threads.append(threading.current_thread().name)
+        return [3, 4]
+
+    assert (await pool.run("api_support:echo", prepare=prepare))["value"] == [3, 4]
+    assert threads == ["s2h-worker-slot-0"]
+
+    def missing() -> None:
+        raise NotFound("source_rig: no rig with id 'x'")
+
+    restarts = pool.restarts
+    with pytest.raises(NotFound, match="source_rig"):  # the task fails as prepare failed; the worker stays
+        await pool.run("api_support:echo", prepare=missing)
+    assert pool.restarts == restarts and (await pool.run("api_support:echo", 5))["value"] == 5
 
 
 async def test_overload_is_immediate_503(pool: WorkerPool) -> None:

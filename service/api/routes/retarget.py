@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from functools import partial
 from typing import Any
 
 from fastapi import APIRouter, Request, Response
@@ -69,11 +70,10 @@ async def retarget(
     representation = choose(request.headers.get("accept"))
     max_frames = settings.max_frames(body.request, sync=True)
     check_motion_size(body, settings, max_frames, sync=True)
-    pool.ensure_capacity()  # refuse before reading the rigs from the store
-    payload = await task_payload(
-        store, tenant, body.request, outputs=[representation], max_frames=max_frames, sync=True
-    )
-    out = await pool.run("service.usecases:retarget", payload, timeout_s=settings.request_timeout_s)
+    payload = partial(
+        task_payload, store, tenant, body.request, outputs=[representation], max_frames=max_frames, sync=True
+    )  # the stored rigs are read in the pool's slot thread, right before the task is sent
+    out = await pool.run("service.usecases:retarget", timeout_s=settings.request_timeout_s, prepare=payload)
     metrics.frames.labels(body.mode).inc(int(out["frames"]))
     if representation == "glb":
         headers = {"Content-Disposition": 'attachment; filename="retarget.glb"'}
