@@ -19,7 +19,6 @@ import io
 import pickle
 import pstats
 import time
-from pathlib import Path
 
 import orjson
 import suite
@@ -77,18 +76,12 @@ def main() -> None:
 
         state._cache = OrderedDict()
 
-        def side(rec: object, path: Path, key: str) -> dict[str, object]:
-            return {
-                "key": [key, "e1"],
-                "record": rec.to_json(),
-                "file": path.read_bytes(),
-                "filename": path.name,
-            }  # type: ignore[attr-defined]
-
+        records = (src_rec.to_json(), dst_rec.to_json())
         for outputs in (["json"], ["glb"]):
+            files = (None, suite.TARGET.read_bytes() if "glb" in outputs else None)
             request = {
-                "source": side(src_rec, suite.SOURCE, "src"),
-                "target": side(dst_rec, suite.TARGET, "dst"),
+                "source": {"key": ["src", "e1"], "filename": suite.SOURCE.name},
+                "target": {"key": ["dst", "e1"], "filename": suite.TARGET.name},
                 "motion": wire,
                 "mode": "asrn",
                 "hands": None,
@@ -96,11 +89,11 @@ def main() -> None:
                 "outputs": outputs,
                 "max_frames": 10**6,
             }
-            usecases.retarget(state, request)
+            usecases.retarget(state, request, *records, *files)
             prof = cProfile.Profile()
             t0 = time.perf_counter()
             prof.enable()
-            usecases.retarget(state, request)
+            usecases.retarget(state, request, *records, *files)
             prof.disable()
             show(
                 prof,

@@ -296,11 +296,11 @@ def _offline(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, r
                         raise
                     raise CliError(f"{what} rig {name}: {err}", err.code) from None
                 key = [what, hashlib.sha256(data).hexdigest()]
-                sides.append({"key": key, "record": record, "file": data, "filename": name})
+                sides.append(({"key": key, "filename": name}, record, data))
             report.step(f"retargeting ({args.mode})")
             request = {
-                "source": sides[0],
-                "target": sides[1],
+                "source": sides[0][0],
+                "target": sides[1][0],
                 "motion": motion,
                 "mode": args.mode,
                 "hands": hands,
@@ -312,7 +312,7 @@ def _offline(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, r
                 "sync": False,
             }
             request["max_frames"] = settings.max_frames(request, sync=False)
-            out = usecases.retarget(state, request)
+            out = usecases.retarget(state, request, sides[0][1], sides[1][1], sides[0][2], sides[1][2])
             report.step("writing")
             data = out[fmt]
             _write(Path(args.output), data)

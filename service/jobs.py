@@ -29,7 +29,7 @@ from service.errors import (
 from service.gcutil import gc_paused
 from service.settings import Settings
 from service.store import JobRow, RigRow, Store
-from service.workers import WorkerPool
+from service.workers import Shared, WorkerPool
 
 log = logging.getLogger("s2h.jobs")
 
@@ -49,46 +49,55 @@ async def load_rig(store: Store, tenant: str, rig_id: str, field: str) -> RigRow
     return await run_in_threadpool(get_rig, store, tenant, rig_id, field)
 
 
-def task_payload(
+def task_args(
     store: Store, tenant: str, request: dict[str, Any], *, outputs: list[str], max_frames: int, sync: bool
-) -> dict[str, Any]:
-    """Everything ``service.usecases.retarget`` needs: the two records, and the files only where needed.
+) -> tuple[Any, ...]:
+    """The arguments of ``service.usecases.retarget``: the request, the two records and the files where needed
+    (the records and files as :class:`~service.workers.Shared`: a worker that has them is not sent them
+    again, and a file it has is not even read from the store).
 
     Blocking (store reads; a long stored job's lists become arrays): the retarget tasks pass it to the pool
     as ``prepare``, so it runs in the slot thread right before the task is sent, off the event loop without
     a thread hop of its own (each hop costs a wake-up on a busy 2-core box; docs/performance.md)."""
-    source, target, motion = _read_sides(store, tenant, request, outputs)
-    return {
+    motion = request["motion"]
+    source, target = (get_rig(store, tenant, request[field], field) for field in ("source_rig", "target_rig"))
+    payload = {
         # every request field as validated (mode, hands, frame_policy, anatomical_clamp, keep_contacts, ...):
         # a new RetargetRequest field reaches the worker without a change here; the worker applies the
         # defaults of fields that a job stored by an older version lacks
         **{k: v for k, v in request.items() if k not in ("source_rig", "target_rig", "motion")},
-        "source": source,
-        "target": target,
-        "motion": motion,
+        "source": {"key": [source.id, source.etag], "filename": source.filename},
+        "target": {"key": [target.id, target.etag], "filename": target.filename},
+        "motion": _compact_motion(motion),
         "outputs": outputs,
         "max_frames": max_frames,
         "sync": sync,
     }
+    return (
+        payload,
+        _record(source),
+        _record(target),
+        _file(store, source) if "animation" in motion else None,
+        _file(store, target) if "glb" in outputs else None,
+    )
 
 
-def _read_sides(
-    store: Store, tenant: str, request: dict[str, Any], outputs: list[str]
-) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
-    """(source side, target side, compact motion); the files only where needed."""
-    motion = request["motion"]
-    rows = [get_rig(store, tenant, request[field], field) for field in ("source_rig", "target_rig")]
+#: what a rig record counts for in a worker's shared arguments (about its size as Python objects)
+_RECORD_BYTES = 2**18
 
-    def side(row: RigRow, need_file: bool) -> dict[str, Any]:
-        data = None
-        if need_file:
-            stored = store.get_rig_file(tenant, row.id)
-            if stored is None:
-                raise NotFound(f"no rig with id {row.id!r}")
-            data = stored[0]
-        return {"key": [row.id, row.etag], "record": row.record, "file": data, "filename": row.filename}
 
-    return side(rows[0], "animation" in motion), side(rows[1], "glb" in outputs), _compact_motion(motion)
+def _record(row: RigRow) -> Shared:
+    return Shared(("record", row.id, row.etag), _RECORD_BYTES, lambda: row.record)
+
+
+def _file(store: Store, row: RigRow) -> Shared:
+    def load() -> bytes:
+        stored = store.get_rig_file(row.tenant, row.id)
+        if stored is None:
+            raise NotFound(f"no rig with id {row.id!r}")
+        return stored[0]
+
+    return Shared(("file", row.id), row.size, load)  # an id names its bytes (a keyed hash of them)
 
 
 def _compact_motion(motion: dict[str, Any]) -> dict[str, Any]:
@@ -164,8 +173,8 @@ class JobRunner:
 
     async def _run(self, job: JobRow) -> None:
         try:
-            payload = partial(
-                task_payload,
+            arguments = partial(
+                task_args,
                 self.store,
                 job.tenant,
                 job.request,
@@ -177,7 +186,7 @@ class JobRunner:
             while True:
                 try:
                     out = await self.pool.run(
-                        "service.usecases:retarget", timeout_s=self.settings.job_timeout_s, prepare=payload
+                        "service.usecases:retarget", timeout_s=self.settings.job_timeout_s, prepare=arguments
                     )
                     break
                 except Overloaded:

@@ -195,20 +195,31 @@ def _motion(state: WorkerState, spec: dict[str, Any], source: dict[str, Any]) ->
     return Motion.parse(spec["fps"], spec["rotations"])
 
 
-def retarget(state: WorkerState, request: dict[str, Any]) -> dict[str, Any]:
-    """Run one retarget. ``request``::
+def retarget(
+    state: WorkerState,
+    request: dict[str, Any],
+    source_record: dict[str, Any],
+    target_record: dict[str, Any],
+    source_file: bytes | None = None,
+    target_file: bytes | None = None,
+) -> dict[str, Any]:
+    """Run one retarget (the arguments of :func:`service.jobs.task_args`). ``request``::
 
-        {"source": {"key": [id, etag], "record": {...}, "file": bytes | None, "filename": str | None},
-         "target": {... same ...}, "motion": {...wire motion...}, "mode": str, "hands": {...} | None,
+        {"source": {"key": [id, etag], "filename": str | None}, "target": {... same ...},
+         "motion": {...wire motion...}, "mode": str, "hands": {...} | None,
          "frame_policy": "native" | "resample", "outputs": ["json"] | ["glb"] | ["json", "glb"],
          "max_frames": int}
+
+    The records are ``RigRecord.to_json()``; the source's file comes with an ``{"animation": ...}`` motion,
+    the target's with GLB output.
 
     Returns ``{"frames": T, "json": bytes | None, "glb": bytes | None, "glb_warnings": [...],
     "glb_error": problem | None}``.
     """
     from service.retarget import retarget as run_retarget
 
-    source, target = request["source"], request["target"]
+    source = {**request["source"], "record": source_record, "file": source_file}
+    target = {**request["target"], "record": target_record, "file": target_file}
     motion = _motion(state, request["motion"], source)
     max_frames = int(request["max_frames"])
     if motion.frames > max_frames:  # known only now for {"animation": ...} motions

@@ -11,8 +11,12 @@ Design (one slot per worker)::
   ``"package.module:function"`` called as ``function(state, *args)`` where ``state`` is what the initializer
   returned.
 * A task may name a ``prepare`` callable: the slot thread calls it right before sending the task and appends
-  its result to the arguments (the retarget routes read the stored rigs there: blocking reads off the event
-  loop without a thread hop of their own; what it raises fails the task as is).
+  the tuple it returns to the arguments (the retarget tasks read the stored rigs there: blocking reads off
+  the event loop without a thread hop of their own; what it raises fails the task as is).
+* An argument wrapped in :class:`Shared` (a rig's record or file) is kept by the worker, by key, for later
+  tasks: the slot sends its value only while its worker does not hold it (slot and worker keep the same
+  LRU of keys, touched in the same order; a worker that lacks one anyway answers ``missing`` and gets the
+  values again).
 * Bounded: at most ``size`` tasks run and ``queue_size`` wait; one more raises :class:`Overloaded` at once
   (503 + ``Retry-After``), never unbounded latency.
 * A worker that dies mid-task (killed, segfault, OOM) fails exactly that task with :class:`WorkerCrashed`
@@ -38,7 +42,8 @@ import sys
 import threading
 import time
 import traceback
-from collections.abc import Callable
+from collections import OrderedDict
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from typing import Any
@@ -113,6 +118,75 @@ def _malloc_trim() -> Callable[[], object]:
     return trim
 
 
+#: the bytes of shared arguments a worker keeps (:class:`Shared`; least recently used out first)
+SHARED_BYTES = 32 * 2**20
+
+
+@dataclass(frozen=True)
+class Shared:
+    """A task argument its worker keeps, by ``key``, for later tasks; the task function gets its value.
+    ``load()`` gives the value (called in the slot thread, only when its worker does not hold it; what it
+    raises fails the task). ``size``: about its bytes, counted against :data:`SHARED_BYTES`."""
+
+    key: Hashable
+    size: int
+    load: Callable[[], Any]
+
+
+@dataclass(frozen=True)
+class _Sent:
+    """A :class:`Shared` argument as it crosses the pipe: with its value, or ``held`` (the worker has it)."""
+
+    key: Hashable
+    size: int
+    value: Any
+    held: bool
+
+
+class _SharedLRU:
+    """The shared arguments a worker holds, least recently used first, :data:`SHARED_BYTES` in all (the most
+    recent one always stays). The worker keeps the values; its slot keeps the same LRU without them, touched
+    in the same order, so that it knows what the worker holds."""
+
+    def __init__(self) -> None:
+        self._items: OrderedDict[Hashable, tuple[int, Any]] = OrderedDict()
+        self._bytes = 0
+
+    def __contains__(self, key: Hashable) -> bool:
+        return key in self._items
+
+    def touch(self, shared: _Sent, *, keep_value: bool) -> Any:
+        """Insert or refresh ``shared`` (its value when it is not ``held``); returns the value kept."""
+        old = self._items.pop(shared.key, None)
+        if old is not None:
+            self._bytes -= old[0]
+        value = None if not keep_value else old[1] if shared.held and old is not None else shared.value
+        self._items[shared.key] = (shared.size, value)
+        self._bytes += shared.size
+        while self._bytes > SHARED_BYTES and len(self._items) > 1:
+            self._bytes -= self._items.popitem(last=False)[1][0]
+        return value
+
+
+def _with_shared(args: tuple[Any, ...], held: _SharedLRU) -> tuple[Any, ...] | list[Hashable]:
+    """``args`` with every :class:`_Sent` replaced by its value (touched in ``held``), or the keys of those
+    sent ``held`` that the worker does not have."""
+    missing = [a.key for a in args if isinstance(a, _Sent) and a.held and a.key not in held]
+    if missing:
+        return missing
+    return tuple(held.touch(a, keep_value=True) if isinstance(a, _Sent) else a for a in args)
+
+
+def _wire(args: tuple[Any, ...], holds: Callable[[Hashable], bool]) -> tuple[Any, ...]:
+    """``args`` as sent: each :class:`Shared` without its value where ``holds(key)``, else loaded."""
+    return tuple(
+        (_Sent(a.key, a.size, None, True) if holds(a.key) else _Sent(a.key, a.size, a.load(), False))
+        if isinstance(a, Shared)
+        else a
+        for a in args
+    )
+
+
 def _worker_main(conn: Connection, initializer: str | None, init_args: tuple[Any, ...]) -> None:
     """Entry point of a worker process: init once, then serve ``(task, args)`` messages until EOF/None."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server handles Ctrl-C and stops us
@@ -124,6 +198,7 @@ def _worker_main(conn: Connection, initializer: str | None, init_args: tuple[Any
         conn.send(("init-failed", problem_of(exc)))
         return
     trim = _malloc_trim()
+    shared = _SharedLRU()
     while True:
         trim()
         try:
@@ -132,7 +207,11 @@ def _worker_main(conn: Connection, initializer: str | None, init_args: tuple[Any
             return
         if message is None:
             return
-        dotted, args = message
+        dotted, sent = message
+        args = _with_shared(sent, shared)
+        if isinstance(args, list):
+            conn.send(("missing", args))
+            continue
         try:
             result = _resolve(dotted)(state, *args)
         except BaseException as exc:
@@ -154,7 +233,7 @@ class _Task:
     args: tuple[Any, ...]
     timeout_s: float
     queued_at: float = 0.0
-    prepare: Callable[[], Any] | None = None
+    prepare: Callable[[], tuple[Any, ...]] | None = None
 
 
 @dataclass
@@ -162,6 +241,7 @@ class _Worker:
     process: Any  # multiprocessing.context.SpawnProcess
     conn: Connection
     info: dict[str, Any] = field(default_factory=dict)
+    shared: _SharedLRU = field(default_factory=_SharedLRU)  # the keys of the shared arguments it holds
 
 
 class WorkerPool:
@@ -268,10 +348,10 @@ class WorkerPool:
         dotted: str,
         *args: Any,
         timeout_s: float | None = None,
-        prepare: Callable[[], Any] | None = None,
+        prepare: Callable[[], tuple[Any, ...]] | None = None,
     ) -> concurrent.futures.Future[Any]:
         """Queue a task or raise :class:`Overloaded`; returns a concurrent future. ``prepare()`` (called in
-        the slot thread just before the task is sent) gives one more, last argument."""
+        the slot thread just before the task is sent) gives the last arguments."""
         if self._stopping.is_set():
             raise WorkerCrashed("the service is shutting down")
         with self._lock:
@@ -294,9 +374,9 @@ class WorkerPool:
         dotted: str,
         *args: Any,
         timeout_s: float | None = None,
-        prepare: Callable[[], Any] | None = None,
+        prepare: Callable[[], tuple[Any, ...]] | None = None,
     ) -> Any:
-        """Run ``dotted(state, *args[, prepare()])`` in a worker and await its result (raises the task's
+        """Run ``dotted(state, *args, *prepare())`` in a worker and await its result (raises the task's
         error, or what ``prepare`` raised)."""
         return await asyncio.wrap_future(
             self.submit_nowait(dotted, *args, timeout_s=timeout_s, prepare=prepare)
@@ -401,21 +481,30 @@ class WorkerPool:
         assert worker is not None
         error: BaseException
         try:
-            args = task.args if task.prepare is None else (*task.args, task.prepare())
+            args = task.args if task.prepare is None else (*task.args, *task.prepare())
+            wire = _wire(args, lambda key: key in worker.shared)
         except Exception as exc:  # the task's own failure (e.g. a rig not found): the worker is fine
             task.future.set_exception(exc)
             return
+        deadline = time.monotonic() + task.timeout_s
         try:
-            worker.conn.send((task.dotted, args))
-            ready = wait([worker.conn, worker.process.sentinel], timeout=task.timeout_s)
-            if worker.conn in ready:
-                kind, payload = worker.conn.recv()
+            reply = self._exchange(worker, (task.dotted, wire), deadline)
+            if reply is not None and reply[0] == "missing":  # it lacks what its slot thought it held
+                log.warning("worker %d lacked %d shared argument(s); sending them", k, len(reply[1]))
+                missing = set(reply[1])
+                wire = _wire(args, lambda key: key in worker.shared and key not in missing)
+                reply = self._exchange(worker, (task.dotted, wire), deadline)
+            if reply is not None:
+                for a in wire:  # as the worker touched them
+                    if isinstance(a, _Sent):
+                        worker.shared.touch(a, keep_value=False)
+                kind, payload = reply
                 if kind == "ok":
                     task.future.set_result(payload)
                 else:
                     task.future.set_exception(TaskError(payload))
                 return
-            if not ready:
+            if worker.process.is_alive():
                 log.warning("task %s ran past %.1f s; replacing worker %d", task.dotted, task.timeout_s, k)
                 error = TaskTimeout(f"the task ran longer than {task.timeout_s:g} s")
             else:
@@ -434,6 +523,18 @@ class WorkerPool:
         self._replace(k, worker)
         if not task.future.done():
             task.future.set_exception(error)
+
+    @staticmethod
+    def _exchange(
+        worker: _Worker, message: tuple[str, tuple[Any, ...]], deadline: float
+    ) -> tuple[str, Any] | None:
+        """Send ``message``; the worker's reply, or ``None`` if it died or ran past ``deadline`` first."""
+        worker.conn.send(message)
+        ready = wait([worker.conn, worker.process.sentinel], timeout=max(0.0, deadline - time.monotonic()))
+        if worker.conn not in ready:
+            return None
+        kind, payload = worker.conn.recv()
+        return kind, payload
 
     def _replace(self, k: int, worker: _Worker) -> None:
         self._ready[k].clear()

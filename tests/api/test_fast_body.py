@@ -4,7 +4,7 @@ A reference app declares the body the FastAPI way; the fast route parses it with
 use the service's error handlers, so for every body below the status and the problem+json must be equal
 (field paths, messages, counts), and for every valid body the validated request must be equal (arrays
 compared as lists). Then the real endpoints: a bad track still names its field on ``/v1/retarget`` and
-``/v1/jobs``, a clip at the sync limit works, and ``task_payload`` forwards every request field.
+``/v1/jobs``, a clip at the sync limit works, and ``task_args`` forward every request field.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from fastapi import FastAPI, Request
 from service.api.body import RetargetBody, parse_fast, retarget_body
 from service.api.schemas import RetargetRequest
 from service.errors import install_error_handlers
-from service.jobs import task_payload
+from service.jobs import task_args
 from service.store import RigRow
 
 pytestmark = pytest.mark.anyio
@@ -257,7 +257,7 @@ class _Store:
         )
 
 
-def test_task_payload_forwards_every_request_field() -> None:
+def test_task_args_forward_every_request_field() -> None:
     request = {
         "source_rig": "s",
         "target_rig": "t",
@@ -266,7 +266,16 @@ def test_task_payload_forwards_every_request_field() -> None:
         "a_field_added_later": True,
         "keep_contacts": False,
     }
-    payload = task_payload(_Store(), "x", request, outputs=["json"], max_frames=10, sync=True)  # type: ignore[arg-type]
+    payload, source, target, source_file, target_file = task_args(
+        _Store(),  # type: ignore[arg-type]
+        "x",
+        request,
+        outputs=["json"],
+        max_frames=10,
+        sync=True,
+    )
+    assert source.load() == {"r": 1} and target.key == ("record", "t", "e")
+    assert source_file is None and target_file is None  # no animation motion, no GLB output
     assert payload["a_field_added_later"] is True and payload["keep_contacts"] is False
     assert payload["mode"] == "asrn" and payload["source"]["key"] == ["s", "e"]
     rotations = payload["motion"]["rotations"]

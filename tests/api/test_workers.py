@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import os
 import signal
 import threading
@@ -10,8 +11,9 @@ from collections.abc import Iterator
 
 import pytest
 
+from service import workers
 from service.errors import NotFound, Overloaded, TaskTimeout, WorkerCrashed
-from service.workers import TaskError, WorkerPool
+from service.workers import Shared, TaskError, WorkerPool
 
 pytestmark = pytest.mark.anyio
 
@@ -36,9 +38,9 @@ async def test_runs_tasks_in_another_process(pool: WorkerPool) -> None:
 async def test_prepare_gives_the_last_argument_in_the_slot_thread(pool: WorkerPool) -> None:
     threads: list[str] = []
 
-    def prepare() -> list[int]:
+    def prepare() -> tuple[list[int]]:
         threads.append(threading.current_thread().name)
-        return [3, 4]
+        return ([3, 4],)
 
     assert (await pool.run("api_support:echo", prepare=prepare))["value"] == [3, 4]
     assert threads == ["s2h-worker-slot-0"]
@@ -50,6 +52,48 @@ async def test_prepare_gives_the_last_argument_in_the_slot_thread(pool: WorkerPo
     with pytest.raises(NotFound, match="source_rig"):  # the task fails as prepare failed; the worker stays
         await pool.run("api_support:echo", prepare=missing)
     assert pool.restarts == restarts and (await pool.run("api_support:echo", 5))["value"] == 5
+
+
+async def test_shared_arguments_are_sent_once_per_worker(pool: WorkerPool) -> None:
+    loads: list[str] = []
+
+    def shared(key: str) -> Shared:
+        def load() -> str:
+            loads.append(key)
+            return f"value of {key}"
+
+        return Shared(("test", key), 100, load)
+
+    for _ in range(3):
+        assert (await pool.run("api_support:echo", shared("a")))["value"] == "value of a"
+    assert loads == ["a"]  # the worker kept it
+    for pid in pool.pids():  # a new worker holds nothing
+        os.kill(pid, signal.SIGKILL)
+    with contextlib.suppress(WorkerCrashed):  # crashed, or run on the replacement already
+        await pool.run("api_support:echo", 0)
+    assert (await pool.run("api_support:echo", shared("a")))["value"] == "value of a"
+    assert loads == ["a", "a"]
+
+
+async def test_a_worker_lacking_a_shared_argument_gets_it_again(
+    pool: WorkerPool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The slot's LRU made larger than the worker's (which evicts what the slot still counts as held): the
+    worker answers missing and the value is sent again."""
+    monkeypatch.setattr(workers, "SHARED_BYTES", 10 * workers.SHARED_BYTES)
+    big = workers.SHARED_BYTES // 10 // 2 + 1  # two of them overflow the worker's LRU
+    loads: list[str] = []
+
+    def shared(key: str) -> Shared:
+        def load() -> str:
+            loads.append(key)
+            return key
+
+        return Shared(("big", key), big, load)
+
+    for key in ("a", "b", "c", "a"):
+        assert (await pool.run("api_support:echo", shared(key)))["value"] == key
+    assert loads == ["a", "b", "c", "a"]  # "a" again: evicted in the worker, still held by the slot
 
 
 async def test_overload_is_immediate_503(pool: WorkerPool) -> None:

@@ -13,7 +13,7 @@ from service.api.deps import MetricsDep, PoolDep, SettingsDep, StoreDep, TenantD
 from service.api.negotiation import GLB, choose
 from service.api.schemas import Problem, RetargetResponse
 from service.errors import InvalidInput, TooManyFrames
-from service.jobs import task_payload
+from service.jobs import task_args
 from service.settings import Settings, semantic_refinement_on
 
 router = APIRouter(tags=["retarget"])
@@ -70,10 +70,10 @@ async def retarget(
     representation = choose(request.headers.get("accept"))
     max_frames = settings.max_frames(body.request, sync=True)
     check_motion_size(body, settings, max_frames, sync=True)
-    payload = partial(
-        task_payload, store, tenant, body.request, outputs=[representation], max_frames=max_frames, sync=True
+    arguments = partial(
+        task_args, store, tenant, body.request, outputs=[representation], max_frames=max_frames, sync=True
     )  # the stored rigs are read in the pool's slot thread, right before the task is sent
-    out = await pool.run("service.usecases:retarget", timeout_s=settings.request_timeout_s, prepare=payload)
+    out = await pool.run("service.usecases:retarget", timeout_s=settings.request_timeout_s, prepare=arguments)
     metrics.frames.labels(body.mode).inc(int(out["frames"]))
     if representation == "glb":
         headers = {"Content-Disposition": 'attachment; filename="retarget.glb"'}
