@@ -488,23 +488,22 @@ class WorkerPool:
             return
         deadline = time.monotonic() + task.timeout_s
         try:
-            reply = self._exchange(worker, (task.dotted, wire), deadline)
-            if reply is not None and reply[0] == "missing":  # it lacks what its slot thought it held
-                log.warning("worker %d lacked %d shared argument(s); sending them", k, len(reply[1]))
-                missing = set(reply[1])
-                wire = _wire(args, lambda key: key in worker.shared and key not in missing)
-                reply = self._exchange(worker, (task.dotted, wire), deadline)
-            if reply is not None:
+            kind, payload = self._exchange(worker, (task.dotted, wire), deadline)
+            if kind == "missing":  # the worker lacks what its slot thought it held
+                log.warning("worker %d lacked %d shared argument(s); sending them", k, len(payload))
+                lacking = set(payload)
+                wire = _wire(args, lambda key: key in worker.shared and key not in lacking)
+                kind, payload = self._exchange(worker, (task.dotted, wire), deadline)
+            if kind in ("ok", "error"):
                 for a in wire:  # as the worker touched them
                     if isinstance(a, _Sent):
                         worker.shared.touch(a, keep_value=False)
-                kind, payload = reply
                 if kind == "ok":
                     task.future.set_result(payload)
                 else:
                     task.future.set_exception(TaskError(payload))
                 return
-            if worker.process.is_alive():
+            if kind == "timeout":
                 log.warning("task %s ran past %.1f s; replacing worker %d", task.dotted, task.timeout_s, k)
                 error = TaskTimeout(f"the task ran longer than {task.timeout_s:g} s")
             else:
@@ -525,14 +524,15 @@ class WorkerPool:
             task.future.set_exception(error)
 
     @staticmethod
-    def _exchange(
-        worker: _Worker, message: tuple[str, tuple[Any, ...]], deadline: float
-    ) -> tuple[str, Any] | None:
-        """Send ``message``; the worker's reply, or ``None`` if it died or ran past ``deadline`` first."""
+    def _exchange(worker: _Worker, message: tuple[str, tuple[Any, ...]], deadline: float) -> tuple[str, Any]:
+        """Send ``message``; the worker's reply (``ok``, ``error``, ``missing``), or ``timeout`` if it ran
+        past ``deadline``, or ``died``."""
         worker.conn.send(message)
         ready = wait([worker.conn, worker.process.sentinel], timeout=max(0.0, deadline - time.monotonic()))
+        if not ready:
+            return "timeout", None
         if worker.conn not in ready:
-            return None
+            return "died", None
         kind, payload = worker.conn.recv()
         return kind, payload
 
