@@ -12,6 +12,7 @@ import hashlib
 import hmac
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Literal, Protocol, cast
 
 import orjson
@@ -50,8 +51,14 @@ class RigRow:
     size: int
     filename: str | None
     media_type: str
-    record: dict[str, Any]  # RigRecord.to_json()
+    record_text: str | bytes  # RigRecord.to_json() as stored (JSON text): parsed on first use of `record`
     etag: str  # quoted strong entity tag; changes whenever the record changes
+
+    @cached_property
+    def record(self) -> dict[str, Any]:
+        """``RigRecord.to_json()`` (a retarget whose worker holds the record never parses it here)."""
+        record: dict[str, Any] = orjson.loads(self.record_text)
+        return record
 
     @classmethod
     def from_row(cls, row: tuple[Any, ...], ts: Callable[[Any], str] = str) -> RigRow:
@@ -67,7 +74,7 @@ class RigRow:
             size=int(size),
             filename=filename,
             media_type=media_type,
-            record=orjson.loads(record),
+            record_text=record,
             etag=etag,
         )
 

@@ -252,7 +252,7 @@ class _Store:
             size=1,
             filename=None,
             media_type="model/gltf-binary",
-            record={"r": 1},
+            record_text='{"r": 1}',
             etag="e",
         )
 
