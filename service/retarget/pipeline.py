@@ -13,10 +13,9 @@ Each pair (hand) goes through the chain — features, one network call over all 
 decode-side steps (mode ``asrn``), node-local output and scores. Clips of at least
 :data:`PARALLEL_MIN_FRAMES` frames run their (usually two) pairs' whole chains in :data:`PAIR_THREADS`
 threads (numpy's array loops and onnxruntime release the GIL, so a worker's second core is used); shorter
-ones decode their pairs (features and network call) in those threads, so that the two network calls
-overlap, then take the decode-side steps of both hands together, so that their contact refinement is one
-solve (:func:`service.geometry.refine.constrain_hands`), and finish the pairs in turn; docs/performance.md
-has the measurements.
+ones run their pairs' network inputs through one network call, then take the decode-side steps of both hands
+together, so that their contact refinement is one solve (:func:`service.geometry.refine.constrain_hands`),
+and finish the pairs in turn; docs/performance.md has the measurements.
 """
 
 from __future__ import annotations
@@ -203,6 +202,14 @@ class _NetworkCall:
         return mirror_tbs(q) if dst.model.side == "left" else q
 
 
+def _run_together(network: Network, calls: Sequence[_NetworkCall]) -> list[NDArray[np.float32]]:
+    """Each call's ``(1, 90, steps)`` output, from one network call over their inputs stacked on the batch
+    axis (the weights are read once for all of them: a 30-frame clip's two hands 7–8 ms instead of 9 for
+    two calls, in turn or in two threads; docs/performance.md)."""
+    out = network.run(np.concatenate([c.asm for c in calls]), np.concatenate([c.static for c in calls]))
+    return [out[i : i + 1] for i in range(len(calls))]
+
+
 @dataclass
 class _HandPair:
     """One hand pair between the pipeline's phases."""
@@ -277,7 +284,7 @@ def _scores(src: HandModel, feat_a: _Features, dst: HandModel, feat_b: _Features
 
 #: threads the hand pairs of one call run in (1 = one after the other) ...
 PAIR_THREADS = 2
-#: ... for clips of at least this many frames (shorter ones: only their decoding, for the network calls)
+#: ... for clips of at least this many frames (shorter ones: thread hand-off costs more than it saves)
 PARALLEL_MIN_FRAMES = 256
 _POOL: ThreadPoolExecutor | None = None
 _POOL_LOCK = threading.Lock()
@@ -409,10 +416,10 @@ def retarget(
         outputs = _map_pairs(chain, pairs)
     else:  # the decode-side steps of both hands together
         prepared = [features(sides) for sides in pairs]
-        if mode == "asrn" and PAIR_THREADS >= 2 and len(prepared) >= 2:  # the network calls at the same time
+        if mode == "asrn" and len(prepared) >= 2:  # both hands in one network call, as the bare row's
             assert model is not None
             calls = [network_call(hp) for hp in prepared]
-            ran = zip(calls, _map_pairs(lambda call: call.run(model), calls), strict=True)
+            ran = zip(calls, _run_together(model, calls), strict=True)
             decoded = [decode(hp, r) for hp, r in zip(prepared, ran, strict=True)]
         else:
             decoded = [decode(hp) for hp in prepared]

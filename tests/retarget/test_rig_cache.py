@@ -62,10 +62,9 @@ TWO_HANDS = RIG.parents[1] / "quaternius-superhero-male" / "Superhero_Male_FullB
 
 @pytest.mark.skipif(not TWO_HANDS.is_file(), reason="fixture rigs not present")
 def test_pairs_in_threads_equal_pairs_in_sequence(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Long clips run each hand pair's whole chain in a thread of its own; short ones run only their network
-    calls in the threads (the same poses exactly) and solve both hands' contact refinement in shared batches,
-    where the pairs either hand involves are watched in both (none may close beyond the source): the same
-    poses to 1e-4."""
+    """Long clips run each hand pair's whole chain in a thread of its own; short ones run the pairs in turn
+    and solve both hands' contact refinement in shared batches, where the pairs either hand involves are
+    watched in both (none may close beyond the source): the same poses to 1e-4."""
     import numpy as np
 
     import service.retarget.pipeline as pipeline
@@ -84,10 +83,6 @@ def test_pairs_in_threads_equal_pairs_in_sequence(monkeypatch: pytest.MonkeyPatc
     monkeypatch.setattr(pipeline, "PAIR_THREADS", 1)
     sequential = retarget(record, record, motion, model=model)
     monkeypatch.setattr(pipeline, "PAIR_THREADS", 2)
-    overlapped = retarget(record, record, motion, model=model)  # a short clip: only the network calls at once
-    assert overlapped.rotations.keys() == sequential.rotations.keys()
-    for name, value in sequential.rotations.items():
-        np.testing.assert_array_equal(overlapped.rotations[name], value)
     monkeypatch.setattr(pipeline, "PARALLEL_MIN_FRAMES", 1)
     threaded = retarget(record, record, motion, model=model)
     assert list(threaded.rotations) == list(sequential.rotations)
@@ -96,3 +91,32 @@ def test_pairs_in_threads_equal_pairs_in_sequence(monkeypatch: pytest.MonkeyPatc
     assert threaded.scores.keys() == sequential.scores.keys()
     for side, scores in sequential.scores.items():
         assert threaded.scores[side] == pytest.approx(scores, rel=0.0, abs=1e-4)
+
+
+@pytest.mark.skipif(not TWO_HANDS.is_file(), reason="fixture rigs not present")
+def test_both_hands_in_one_network_call_equal_each_hand_on_its_own() -> None:
+    """A short clip's two hands go through one network call (stacked on the batch axis): the raw network
+    output equals what each hand gets from a call of its own (float32 rounding)."""
+    import numpy as np
+
+    from service.inference import AsrnModel
+    from service.retarget import Motion, retarget
+    from service.settings import DEFAULT_MODEL
+
+    record = register_rig(TWO_HANDS.read_bytes(), TWO_HANDS.name)
+    frames = 9
+    half = np.linspace(0.0, 0.5, frames)
+    tracks = {}
+    for axis, hand in enumerate(record.hands.values()):  # a different motion per hand
+        q = np.zeros((frames, 4))
+        q[:, axis], q[:, 3] = np.sin(half * (axis + 1)), np.cos(half * (axis + 1))
+        tracks.update({n: q for n in hand.joint_names()[1:] if n is not None})
+    motion = Motion.parse(30.0, tracks)
+    model = AsrnModel(DEFAULT_MODEL)
+    raw = {"anatomical_clamp": False, "keep_contacts": False}
+    both = retarget(record, record, motion, model=model, **raw)
+    for side in ("left", "right"):
+        alone = retarget(record, record, motion, model=model, hands={side: side}, **raw)
+        assert alone.rotations and alone.rotations.keys() <= both.rotations.keys()
+        for name, value in alone.rotations.items():
+            np.testing.assert_allclose(both.rotations[name], value, rtol=0.0, atol=1e-5)
