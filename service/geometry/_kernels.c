@@ -67,7 +67,7 @@ static void euler(const double *e, double Q[3][3]) {
 }
 
 /* The 9 palm anchors (asm.palm_anchors) after the 21 joints of p. */
-static void anchors(double p[NPTS][3]) {
+static void anchors(double (*p)[3]) { /* p: NPTS rows */
     for (int f = 0; f < 5; f++) {
         const double *w = p[0], *root = p[1 + 4 * f];
         for (int c = 0; c < 3; c++) {
