@@ -23,8 +23,16 @@ from service.geometry.conventions import FloatArray, IntArray
 __all__ = ["hand_features", "library", "lm_solve", "pair_distances", "posed_distances"]
 
 _I64, _F64 = ctypes.c_int64, ctypes.c_double
-_INTS = np.ctypeslib.ndpointer(np.int64, flags="C_CONTIGUOUS")
-_FLOATS = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
+_INTS, _FLOATS = np.dtype(np.int64), np.dtype(np.float64)  # array arguments: C-contiguous, checked in _call
+_SIGNATURES: dict[str, tuple[list[Any], Any]] = {  # argument kinds and result type of each kernel
+    "s2h_pair_distances": ([_I64, _FLOATS, _FLOATS, _I64, _INTS, _INTS, _INTS, _FLOATS], None),
+    "s2h_solve_contacts": (
+        [_I64, _INTS, *[_FLOATS] * 9, _I64, *[_INTS] * 4, _FLOATS, _I64, _F64, _F64, _F64, _F64],
+        ctypes.c_int,
+    ),
+    "s2h_hand_features": ([_I64, *[_FLOATS] * 5], _I64),
+    "s2h_posed_distances": ([_I64, *[_FLOATS] * 3, _F64, _FLOATS, _I64, *[_INTS] * 3, _FLOATS], None),
+}
 
 
 @cache
@@ -35,17 +43,25 @@ def library() -> Any:
     if spec is None or spec.origin is None:
         raise ImportError("service.geometry._kernels is not built: reinstall the package (pip install -e .)")
     lib = ctypes.CDLL(spec.origin)
-    lib.s2h_pair_distances.argtypes = [_I64, _FLOATS, _FLOATS, _I64, _INTS, _INTS, _INTS, _FLOATS]
-    lib.s2h_pair_distances.restype = None
-    lib.s2h_solve_contacts.argtypes = [
-        _I64, _INTS, *[_FLOATS] * 9, _I64, *[_INTS] * 4, _FLOATS, _I64, _F64, _F64, _F64, _F64
-    ]  # fmt: skip
-    lib.s2h_solve_contacts.restype = ctypes.c_int
-    lib.s2h_hand_features.argtypes = [_I64, *[_FLOATS] * 5]
-    lib.s2h_hand_features.restype = _I64
-    lib.s2h_posed_distances.argtypes = [_I64, *[_FLOATS] * 3, _F64, _FLOATS, _I64, *[_INTS] * 3, _FLOATS]
-    lib.s2h_posed_distances.restype = None
+    for name, (kinds, result) in _SIGNATURES.items():
+        function = getattr(lib, name)
+        function.argtypes = [ctypes.c_void_p if isinstance(k, np.dtype) else k for k in kinds]
+        function.restype = result
     return lib
+
+
+def _call(name: str, *args: Any) -> Any:
+    """The kernel ``name`` on ``args``, each array checked against its kind (dtype, C order) and passed as its
+    address: ≈ 2 µs an array instead of ≈ 5 for numpy's ``ndpointer`` (≈ 100 arrays a 30-frame request)."""
+    kinds, _ = _SIGNATURES[name]
+    passed = []
+    for kind, arg in zip(kinds, args, strict=True):
+        if isinstance(kind, np.dtype):
+            if not (isinstance(arg, np.ndarray) and arg.dtype == kind and arg.flags.c_contiguous):
+                raise TypeError(f"{name}: expected a C-contiguous {kind} array, got {type(arg).__name__}")
+            arg = arg.ctypes.data
+        passed.append(arg)
+    return getattr(library(), name)(*passed)
 
 
 def _floats(x: Any) -> FloatArray:
@@ -57,7 +73,7 @@ def hand_features(L: FloatArray, offsets: FloatArray, M: FloatArray) -> tuple[Fl
     ``(pos (N, 21, 3), flat (N, 1740), status)``, status 0 or 1 + the first frame whose σ < ε."""
     n = len(L)
     pos, flat = np.zeros((n, 21, 3)), np.zeros((n, 1740))
-    status = int(library().s2h_hand_features(n, _floats(L), _floats(offsets), _floats(M), pos, flat))
+    status = int(_call("s2h_hand_features", n, _floats(L), _floats(offsets), _floats(M), pos, flat))
     return pos, flat, status
 
 
@@ -69,9 +85,10 @@ def posed_distances(
     ``offsets (21, 3)``) posed with the TBS Euler angles ``ang (N, 45)``."""
     n = len(ang)
     out = np.zeros((n, len(tip)))
-    library().s2h_posed_distances(
-        n, _floats(R), _floats(M), _floats(offsets), float(sigma), _floats(ang), len(tip), tip, a, b, out
-    )
+    _call(
+        "s2h_posed_distances",
+        n, _floats(R), _floats(M), _floats(offsets), float(sigma), _floats(ang), len(tip), tip, a, b, out,
+    )  # fmt: skip
     return out
 
 
@@ -80,14 +97,11 @@ def pair_distances(pos: FloatArray, sigma: FloatArray, tip: IntArray, a: IntArra
     ``pos (N, 21, 3)`` and then its 9 palm anchors), ÷ ``max(sigma (N,), ε)``."""
     n = len(pos)
     out = np.zeros((n, len(tip)))
-    library().s2h_pair_distances(
-        n, np.ascontiguousarray(pos, dtype=np.float64), np.ascontiguousarray(sigma, dtype=np.float64),
-        len(tip), tip, a, b, out,
-    )  # fmt: skip
+    _call("s2h_pair_distances", n, _floats(pos), _floats(sigma), len(tip), tip, a, b, out)
     return out
 
 
 def lm_solve(*args: Any) -> int:
-    """``s2h_solve_contacts`` (see ``_contacts.c``) with the arguments in its order; returns its status."""
-    status: int = library().s2h_solve_contacts(*args)
+    """``s2h_solve_contacts`` (see ``_kernels.c``) with the arguments in its order; returns its status."""
+    status: int = _call("s2h_solve_contacts", *args)
     return status

@@ -129,3 +129,16 @@ def test_posed_pair_distances_are_those_of_the_pose(seed: int) -> None:
     ang = rng.uniform(-0.6, 1.2, (4, 5, 3, 3))
     _, _, p = pose_from_angles(model, ang)
     np.testing.assert_allclose(posed_pair_distances(model, ang), pair_distances(p, model.sigma), atol=1e-12)
+
+
+def test_the_kernels_refuse_arrays_of_another_layout() -> None:
+    """An array argument of the wrong dtype or not C-contiguous never reaches the C kernel (it would read
+    its memory wrongly): TypeError before the call."""
+    from service.geometry import native
+
+    pos, sigma = np.zeros((2, 21, 3)), np.ones(2)
+    tip = np.array([20, 16, 12, 8], dtype=np.int64)
+    assert native.pair_distances(pos, sigma, tip, tip, tip).shape == (2, 4)
+    for bad in (tip.astype(np.int32), tip[::2], tip.astype(np.float64)):
+        with pytest.raises(TypeError, match="C-contiguous int64"):
+            native.pair_distances(pos, sigma, bad, bad, bad)
