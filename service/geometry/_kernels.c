@@ -3,6 +3,7 @@
  *
  * - the features of posed hands: FK (§3) and the flat ASM (§4.2 in the §5.1 layout), the arithmetic of
  *   skeleton.forward_kinematics and asm.asm_features (the numpy reference, which training uses);
+ * - rotation matrices to quaternions (quat.matrix_to_quat);
  * - contact distances, and the contact refinement's Levenberg–Marquardt solve (service/geometry/refine.py has
  *   the method): the same arithmetic as the batched numpy formulation (service/geometry/contact_objective.py:
  *   the pull and push residuals, their Jacobian rows through the joints' world axes;
@@ -420,5 +421,35 @@ void s2h_posed_distances(int64_t n, const double *R, const double *M, const doub
         pose(ang + i * NA, &hd, &ps);
         for (int64_t k = 0; k < n_pairs; k++)
             out[i * n_pairs + k] = segment_vector((const double (*)[3])ps.p, tip[k], a[k], b[k], v, &t) / s;
+    }
+}
+
+/* Quaternions (x, y, z, w) of n rotation matrices m (n, 3, 3) into q (n, 4): the largest of 4w², 4x², 4y², 4z²
+ * (the first on ties) picks the branch, then the result is normalised (the formula quat.matrix_to_quat
+ * documents). */
+void s2h_matrix_to_quat(int64_t n, const double *m, double *q) {
+    for (int64_t i = 0; i < n; i++) {
+        const double *a = m + 9 * i;
+        double m00 = a[0], m01 = a[1], m02 = a[2], m10 = a[3], m11 = a[4], m12 = a[5];
+        double m20 = a[6], m21 = a[7], m22 = a[8];
+        double sq[4] = {1.0 + m00 + m11 + m22, 1.0 + m00 - m11 - m22, 1.0 - m00 + m11 - m22,
+                        1.0 - m00 - m11 + m22};
+        double r[4];
+        int best = 0;
+        for (int k = 0; k < 4; k++) {
+            r[k] = sqrt(sq[k] < 0.0 ? 0.0 : sq[k]);
+            if (r[k] > r[best]) best = k;
+        }
+        double c[4];
+        switch (best) {
+            case 0: c[0] = m21 - m12; c[1] = m02 - m20; c[2] = m10 - m01; c[3] = sq[0]; break;
+            case 1: c[0] = sq[1]; c[1] = m10 + m01; c[2] = m02 + m20; c[3] = m21 - m12; break;
+            case 2: c[0] = m10 + m01; c[1] = sq[2]; c[2] = m12 + m21; c[3] = m02 - m20; break;
+            default: c[0] = m02 + m20; c[1] = m21 + m12; c[2] = sq[3]; c[3] = m10 - m01; break;
+        }
+        double denom = fmax(2.0 * r[best], EPS), *out = q + 4 * i;
+        for (int k = 0; k < 4; k++) c[k] /= denom;
+        double norm = sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2] + c[3] * c[3]);
+        for (int k = 0; k < 4; k++) out[k] = c[k] / norm;
     }
 }

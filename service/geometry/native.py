@@ -20,7 +20,7 @@ import numpy as np
 
 from service.geometry.conventions import FloatArray, IntArray
 
-__all__ = ["hand_features", "library", "lm_solve", "pair_distances", "posed_distances"]
+__all__ = ["hand_features", "library", "lm_solve", "matrix_to_quat", "pair_distances", "posed_distances"]
 
 _I64, _F64 = ctypes.c_int64, ctypes.c_double
 _INTS, _FLOATS = np.dtype(np.int64), np.dtype(np.float64)  # array arguments: C-contiguous, checked in _call
@@ -32,6 +32,7 @@ _SIGNATURES: dict[str, tuple[list[Any], Any]] = {  # argument kinds and result t
     ),
     "s2h_hand_features": ([_I64, *[_FLOATS] * 5], _I64),
     "s2h_posed_distances": ([_I64, *[_FLOATS] * 3, _F64, _FLOATS, _I64, *[_INTS] * 3, _FLOATS], None),
+    "s2h_matrix_to_quat": ([_I64, _FLOATS, _FLOATS], None),
 }
 
 
@@ -99,6 +100,13 @@ def pair_distances(pos: FloatArray, sigma: FloatArray, tip: IntArray, a: IntArra
     out = np.zeros((n, len(tip)))
     _call("s2h_pair_distances", n, _floats(pos), _floats(sigma), len(tip), tip, a, b, out)
     return out
+
+
+def matrix_to_quat(m: FloatArray) -> FloatArray:
+    """``(N, 4)`` xyzw quaternions of the rotation matrices ``m (N, 3, 3)``."""
+    q = np.zeros((len(m), 4))
+    _call("s2h_matrix_to_quat", len(m), _floats(m), q)
+    return q
 
 
 def lm_solve(*args: Any) -> int:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from service.geometry import native
 from service.geometry.conventions import TOL, FloatArray, check_shape
 
 __all__ = [
@@ -155,7 +156,13 @@ def quat_to_matrix(q: ArrayLike) -> FloatArray:
 
 
 def matrix_to_quat(m: ArrayLike) -> FloatArray:
-    """Quaternions of rotation matrices (numerically robust branch selection, no per-element loop).
+    """Quaternions of rotation matrices (numerically robust branch selection), in the compiled kernel.
+
+    With ``4w² = 1 + m00 + m11 + m22``, ``4x² = 1 + m00 − m11 − m22``, ``4y² = 1 − m00 + m11 − m22``,
+    ``4z² = 1 − m00 − m11 + m22`` (each floored at 0), the largest (the first on ties), ``4c²``, picks the
+    branch: ``4c²`` for that component and the off-diagonal sums and differences for the others, divided by
+    ``4|c|`` (at least ε), then normalised. (≈ 10 × numpy's array form of the same branches, which
+    ``tests/geometry/test_quat.py`` keeps and checks bit for bit against this.)
 
     Args:
         m: ``(..., 3, 3)`` rotation matrices.
@@ -164,36 +171,7 @@ def matrix_to_quat(m: ArrayLike) -> FloatArray:
         ``(..., 4) float64`` xyzw, unit; the sign is unspecified (use :func:`quat_canonical`).
     """
     a = check_shape(m, "... 3 3", "m")
-    m00, m01, m02 = a[..., 0, 0], a[..., 0, 1], a[..., 0, 2]
-    m10, m11, m12 = a[..., 1, 0], a[..., 1, 1], a[..., 1, 2]
-    m20, m21, m22 = a[..., 2, 0], a[..., 2, 1], a[..., 2, 2]
-    # 4w², 4x², 4y², 4z² (each ≥ 0 up to rounding)
-    sq = np.stack(
-        [
-            1.0 + m00 + m11 + m22,
-            1.0 + m00 - m11 - m22,
-            1.0 - m00 + m11 - m22,
-            1.0 - m00 - m11 + m22,
-        ],
-        axis=-1,
-    )
-    r = np.sqrt(np.maximum(sq, 0.0))  # (..., 4) = 2|w|, 2|x|, 2|y|, 2|z|
-    # candidate xyzw quaternions scaled by 4·(component), one per branch: (..., 4 branches, 4)
-    cand = np.stack(
-        [
-            np.stack([m21 - m12, m02 - m20, m10 - m01, sq[..., 0]], axis=-1),
-            np.stack([sq[..., 1], m10 + m01, m02 + m20, m21 - m12], axis=-1),
-            np.stack([m10 + m01, sq[..., 2], m12 + m21, m02 - m20], axis=-1),
-            np.stack([m02 + m20, m21 + m12, sq[..., 3], m10 - m01], axis=-1),
-        ],
-        axis=-2,
-    )
-    best = np.argmax(r, axis=-1)  # (...)
-    chosen = np.take_along_axis(cand, best[..., None, None], axis=-2)[..., 0, :]  # (..., 4)
-    denom = 2.0 * np.take_along_axis(r, best[..., None], axis=-1)  # (..., 1)
-    q = chosen / np.maximum(denom, TOL.normalize_eps)
-    out: FloatArray = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    return out
+    return native.matrix_to_quat(a.reshape(-1, 3, 3)).reshape((*a.shape[:-2], 4))
 
 
 def quat_canonical(q: ArrayLike) -> FloatArray:

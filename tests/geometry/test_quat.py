@@ -49,6 +49,44 @@ def test_matrix_quat_round_trip(seed: int) -> None:
     np.testing.assert_allclose(np.linalg.det(m), 1.0, atol=1e-13)
 
 
+def matrix_to_quat_reference(a: np.ndarray) -> np.ndarray:
+    """The array form of the branches :func:`~service.geometry.quat.matrix_to_quat` documents (its
+    implementation before the kernel)."""
+    m00, m01, m02 = a[..., 0, 0], a[..., 0, 1], a[..., 0, 2]
+    m10, m11, m12 = a[..., 1, 0], a[..., 1, 1], a[..., 1, 2]
+    m20, m21, m22 = a[..., 2, 0], a[..., 2, 1], a[..., 2, 2]
+    sq = np.stack(
+        [1.0 + m00 + m11 + m22, 1.0 + m00 - m11 - m22, 1.0 - m00 + m11 - m22, 1.0 - m00 - m11 + m22], axis=-1
+    )
+    r = np.sqrt(np.maximum(sq, 0.0))
+    cand = np.stack(
+        [
+            np.stack([m21 - m12, m02 - m20, m10 - m01, sq[..., 0]], axis=-1),
+            np.stack([sq[..., 1], m10 + m01, m02 + m20, m21 - m12], axis=-1),
+            np.stack([m10 + m01, sq[..., 2], m12 + m21, m02 - m20], axis=-1),
+            np.stack([m02 + m20, m21 + m12, sq[..., 3], m10 - m01], axis=-1),
+        ],
+        axis=-2,
+    )
+    best = np.argmax(r, axis=-1)
+    chosen = np.take_along_axis(cand, best[..., None, None], axis=-2)[..., 0, :]
+    q = chosen / np.maximum(2.0 * np.take_along_axis(r, best[..., None], axis=-1), 1e-12)
+    out: np.ndarray = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return out
+
+
+@given(seeds)
+def test_matrix_to_quat_kernel_equals_the_array_form(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    r = random_rotation(rng, (4, 25))
+    r[0, 0] = np.eye(3)
+    r[0, 1] = [[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]  # half turn about (1, 1, 0): a tie
+    r[0, 2] = np.diag([-1.0, -1.0, 1.0])
+    q = Q.matrix_to_quat(r)
+    assert q.shape == (4, 25, 4)
+    np.testing.assert_array_equal(q, matrix_to_quat_reference(r))
+
+
 @given(seeds)
 def test_mul_matches_matrix_product_and_apply(seed: int) -> None:
     rng = np.random.default_rng(seed)
