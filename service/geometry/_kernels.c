@@ -3,7 +3,8 @@
  *
  * - the features of posed hands: FK (§3) and the flat ASM (§4.2 in the §5.1 layout), the arithmetic of
  *   skeleton.forward_kinematics and asm.asm_features (the numpy reference, which training uses);
- * - rotation matrices to quaternions (quat.matrix_to_quat);
+ * - rotation matrices to quaternions and back (quat.matrix_to_quat, quat.quat_to_matrix), and a hand's
+ *   hand-local rotations from a rig's node-local ones (retarget.nodes.hand_local_rotations);
  * - contact distances, and the contact refinement's Levenberg–Marquardt solve (service/geometry/refine.py has
  *   the method): the same arithmetic as the batched numpy formulation (service/geometry/contact_objective.py:
  *   the pull and push residuals, their Jacobian rows through the joints' world axes;
@@ -14,6 +15,7 @@
  * ctypes, it runs without the GIL. */
 #include <math.h>
 #include <stdint.h>
+#include <stdlib.h>
 #include <string.h>
 
 #define NQ 15          /* rotated joints (5 fingers × MCP, PIP, DIP) */
@@ -452,4 +454,66 @@ void s2h_matrix_to_quat(int64_t n, const double *m, double *q) {
         double norm = sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2] + c[3] * c[3]);
         for (int k = 0; k < 4; k++) out[k] = c[k] / norm;
     }
+}
+
+/* The rotation matrix of a quaternion (x, y, z, w), normalised (quat.quat_to_matrix). */
+static void quat_matrix(const double *q, double m[3][3]) {
+    double x = q[0], y = q[1], z = q[2], w = q[3];
+    double s = 2.0 / fmax(x * x + y * y + z * z + w * w, EPS);
+    double xx = x * x * s, yy = y * y * s, zz = z * z * s, xy = x * y * s, xz = x * z * s, yz = y * z * s;
+    double wx = w * x * s, wy = w * y * s, wz = w * z * s;
+    m[0][0] = 1.0 - (yy + zz); m[0][1] = xy - wz; m[0][2] = xz + wy;
+    m[1][0] = xy + wz; m[1][1] = 1.0 - (xx + zz); m[1][2] = yz - wx;
+    m[2][0] = xz - wy; m[2][1] = yz + wx; m[2][2] = 1.0 - (xx + yy);
+}
+
+/* Rotation matrices (n, 3, 3) of n quaternions (n, 4). */
+void s2h_quat_to_matrix(int64_t n, const double *q, double *m) {
+    for (int64_t i = 0; i < n; i++) quat_matrix(q + 4 * i, (double (*)[3])(m + 9 * i));
+}
+
+/* Hand-local rotations from node-local ones (nodes.hand_local_rotations), frame by frame along a chain of
+ * nodes, parents first: world_n = world_parent · local_n (parent[n] = -1: a root), local_n the node's posed
+ * quaternion posed[(posed_index[n], t)] ((k, T, 4); index -1: its rest rotation rest_local[n]), delta_n =
+ * world_n · rest_world[n]ᵀ; then for each of the n_out joints, out[t, j] = delta_a[j]ᵀ · delta_b[j]
+ * ((T, n_out, 3, 3)). Returns -1 if the work arrays cannot be allocated, else 0. */
+int s2h_hand_local(int64_t frames, int64_t n_chain, const int64_t *parent, const int64_t *posed_index,
+                   const double *posed, const double *rest_local, const double *rest_world, int64_t n_out,
+                   const int64_t *a, const int64_t *b, double *out) {
+    double (*world)[3][3] = malloc((size_t)n_chain * sizeof *world);
+    double (*delta)[3][3] = malloc((size_t)n_chain * sizeof *delta);
+    if (world == NULL || delta == NULL) {
+        free(world);
+        free(delta);
+        return -1;
+    }
+    const double (*rest)[3][3] = (const double (*)[3][3])rest_local;
+    const double (*W)[3][3] = (const double (*)[3][3])rest_world;
+    for (int64_t t = 0; t < frames; t++) {
+        for (int64_t n = 0; n < n_chain; n++) {
+            double posed_local[3][3], wt[3][3];
+            const double (*local)[3] = rest[n];
+            if (posed_index[n] >= 0) {
+                quat_matrix(posed + 4 * (posed_index[n] * frames + t), posed_local);
+                local = (const double (*)[3])posed_local;
+            }
+            if (parent[n] < 0)
+                memcpy(world[n], local, sizeof world[n]);
+            else
+                matmul3((const double (*)[3])world[parent[n]], local, world[n]);
+            for (int r = 0; r < 3; r++)
+                for (int c = 0; c < 3; c++) wt[r][c] = W[n][c][r];
+            matmul3((const double (*)[3])world[n], (const double (*)[3])wt, delta[n]);
+        }
+        for (int64_t j = 0; j < n_out; j++) {
+            double at[3][3];
+            for (int r = 0; r < 3; r++)
+                for (int c = 0; c < 3; c++) at[r][c] = delta[a[j]][c][r];
+            matmul3((const double (*)[3])at, (const double (*)[3])delta[b[j]],
+                    (double (*)[3])(out + 9 * (t * n_out + j)));
+        }
+    }
+    free(world);
+    free(delta);
+    return 0;
 }

@@ -20,7 +20,16 @@ import numpy as np
 
 from service.geometry.conventions import FloatArray, IntArray
 
-__all__ = ["hand_features", "library", "lm_solve", "matrix_to_quat", "pair_distances", "posed_distances"]
+__all__ = [
+    "hand_features",
+    "hand_local",
+    "library",
+    "lm_solve",
+    "matrix_to_quat",
+    "pair_distances",
+    "posed_distances",
+    "quat_to_matrix",
+]
 
 _I64, _F64 = ctypes.c_int64, ctypes.c_double
 _INTS, _FLOATS = np.dtype(np.int64), np.dtype(np.float64)  # array arguments: C-contiguous, checked in _call
@@ -33,6 +42,8 @@ _SIGNATURES: dict[str, tuple[list[Any], Any]] = {  # argument kinds and result t
     "s2h_hand_features": ([_I64, *[_FLOATS] * 5], _I64),
     "s2h_posed_distances": ([_I64, *[_FLOATS] * 3, _F64, _FLOATS, _I64, *[_INTS] * 3, _FLOATS], None),
     "s2h_matrix_to_quat": ([_I64, _FLOATS, _FLOATS], None),
+    "s2h_quat_to_matrix": ([_I64, _FLOATS, _FLOATS], None),
+    "s2h_hand_local": ([_I64, _I64, _INTS, _INTS, *[_FLOATS] * 3, _I64, _INTS, _INTS, _FLOATS], ctypes.c_int),
 }
 
 
@@ -67,6 +78,10 @@ def _call(name: str, *args: Any) -> Any:
 
 def _floats(x: Any) -> FloatArray:
     return np.ascontiguousarray(x, dtype=np.float64)
+
+
+def _ints(x: Any) -> IntArray:
+    return np.ascontiguousarray(x, dtype=np.int64)
 
 
 def hand_features(L: FloatArray, offsets: FloatArray, M: FloatArray) -> tuple[FloatArray, FloatArray, int]:
@@ -107,6 +122,32 @@ def matrix_to_quat(m: FloatArray) -> FloatArray:
     q = np.zeros((len(m), 4))
     _call("s2h_matrix_to_quat", len(m), _floats(m), q)
     return q
+
+
+def quat_to_matrix(q: FloatArray) -> FloatArray:
+    """``(N, 3, 3)`` rotation matrices of the quaternions ``q (N, 4)`` (xyzw, normalised)."""
+    m = np.zeros((len(q), 3, 3))
+    _call("s2h_quat_to_matrix", len(q), _floats(q), m)
+    return m
+
+
+def hand_local(
+    frames: int, parent: IntArray, posed_index: IntArray, posed: FloatArray, rest_local: FloatArray,
+    rest_world: FloatArray, a: IntArray, b: IntArray,
+) -> FloatArray:  # fmt: skip
+    """``(frames, J, 3, 3)`` ``delta_aᵀ delta_b`` of the J joints ``a``, ``b (J,)`` (positions in a chain of
+    nodes, parents first: ``parent (C,)``, −1 for a root); node n's local rotation is the quaternion
+    ``posed[posed_index[n]] ((k, frames, 4))``, or ``rest_local[n] (C, 3, 3)`` where the index is −1;
+    ``delta = world · rest_world[n]ᵀ`` (``rest_world (C, 3, 3)``)."""
+    out = np.zeros((frames, len(a), 3, 3))
+    status = _call(
+        "s2h_hand_local",
+        frames, len(parent), _ints(parent), _ints(posed_index), _floats(posed), _floats(rest_local),
+        _floats(rest_world), len(a), _ints(a), _ints(b), out,
+    )  # fmt: skip
+    if status != 0:
+        raise MemoryError("the hand-local kernel could not allocate its chain")
+    return out
 
 
 def lm_solve(*args: Any) -> int:

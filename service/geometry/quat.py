@@ -124,7 +124,11 @@ def quat_apply(q: ArrayLike, v: ArrayLike) -> FloatArray:
 
 
 def quat_to_matrix(q: ArrayLike) -> FloatArray:
-    """Rotation matrices of quaternions (normalises its input).
+    """Rotation matrices of quaternions (normalises its input), in the compiled kernel.
+
+    With ``s = 2 / max(|q|², ε)``: ``[[1 − s(y² + z²), s(xy − wz), s(xz + wy)], [s(xy + wz), 1 − s(x² + z²),
+    s(yz − wx)], [s(xz − wy), s(yz + wx), 1 − s(x² + y²)]]`` (≈ 10 × numpy's array form, which
+    ``tests/geometry/test_quat.py`` keeps and checks bit for bit against this).
 
     Args:
         q: ``(..., 4)`` xyzw, any non-zero norm.
@@ -133,26 +137,7 @@ def quat_to_matrix(q: ArrayLike) -> FloatArray:
         ``(..., 3, 3) float64``, acting on column vectors.
     """
     a = check_shape(q, "... 4", "q")
-    x, y, z, w = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    s = 2.0 / np.maximum(np.sum(a * a, axis=-1), TOL.normalize_eps)
-    xx, yy, zz = x * x * s, y * y * s, z * z * s
-    xy, xz, yz = x * y * s, x * z * s, y * z * s
-    wx, wy, wz = w * x * s, w * y * s, w * z * s
-    m = np.stack(
-        [
-            1.0 - (yy + zz),
-            xy - wz,
-            xz + wy,
-            xy + wz,
-            1.0 - (xx + zz),
-            yz - wx,
-            xz - wy,
-            yz + wx,
-            1.0 - (xx + yy),
-        ],
-        axis=-1,
-    )
-    return m.reshape((*a.shape[:-1], 3, 3))
+    return native.quat_to_matrix(a.reshape(-1, 4)).reshape((*a.shape[:-1], 3, 3))
 
 
 def matrix_to_quat(m: ArrayLike) -> FloatArray:

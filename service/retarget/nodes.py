@@ -20,6 +20,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
+from service.geometry import native
 from service.geometry.hand import HAND_PARENTS, ROTATED
 from service.geometry.quat import matrix_to_quat, quat_to_matrix
 
@@ -97,27 +98,27 @@ def hand_local_rotations(tree: NodeTree, hand: HandNodes, node_rot: dict[int, Ar
 
     ``node_rot``: node index → (T, 4) float64 xyzw node-local rotations (missing nodes stay at rest); the
     motion of the wrist and of the nodes above it cancels out. Returns ``L``: (T, 21, 3, 3) float64; the
-    wrist and the tips are the identity.
+    wrist and the tips are the identity. Frame by frame in the compiled kernel (:func:`service.geometry.
+    native.hand_local`: along the chain of the hand's nodes and their ancestors, ``G_n = G_p q_n`` and
+    ``A_n = G_n W_nᵀ``, then ``L_h`` as above).
     """
-    rest_world = tree.rest_world_rotations()
-    world: dict[int, Array] = {}
-    delta: dict[int, Array] = {}
     chain = _chain_nodes(tree, hand)
+    position = {n: i for i, n in enumerate(chain)}
     animated = [n for n in chain if n in node_rot]
-    # one conversion for every animated node of the chain: (k, T, 3, 3)
-    posed = quat_to_matrix(np.stack([node_rot[n] for n in animated])) if animated else None
-    rest_local = quat_to_matrix(tree.rest_rotation[chain])  # (len(chain), 3, 3)
     slot = {n: i for i, n in enumerate(animated)}
-    for i, n in enumerate(chain):
-        p = int(tree.parents[n])
-        local = posed[slot[n]] if posed is not None and n in slot else rest_local[i]
-        world[n] = local if p < 0 else world[p] @ local  # (T, 3, 3) or (3, 3)
-        delta[n] = world[n] @ rest_world[n].T
+    posed = np.stack([node_rot[n] for n in animated]) if animated else np.zeros((0, frames, 4))
     L = np.zeros((frames, 21, 3, 3))
     L[:] = np.eye(3)
-    for h in ROTATED:
-        node, parent_node = int(hand.joint_nodes[h]), int(hand.joint_nodes[HAND_PARENTS[h]])
-        L[:, h] = np.swapaxes(delta[parent_node], -1, -2) @ delta[node]
+    L[:, ROTATED] = native.hand_local(
+        frames,
+        np.array([position.get(int(tree.parents[n]), -1) for n in chain]),
+        np.array([slot.get(n, -1) for n in chain]),
+        posed,
+        quat_to_matrix(tree.rest_rotation[chain]),
+        tree.rest_world_rotations()[chain],
+        np.array([position[int(hand.joint_nodes[HAND_PARENTS[h]])] for h in ROTATED]),
+        np.array([position[int(hand.joint_nodes[h])] for h in ROTATED]),
+    )
     return L
 
 

@@ -49,6 +49,41 @@ def test_matrix_quat_round_trip(seed: int) -> None:
     np.testing.assert_allclose(np.linalg.det(m), 1.0, atol=1e-13)
 
 
+def quat_to_matrix_reference(q: np.ndarray) -> np.ndarray:
+    """The array form of :func:`~service.geometry.quat.quat_to_matrix` (its implementation before the
+    kernel)."""
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    s = 2.0 / np.maximum(np.sum(q * q, axis=-1), 1e-12)
+    xx, yy, zz = x * x * s, y * y * s, z * z * s
+    xy, xz, yz = x * y * s, x * z * s, y * z * s
+    wx, wy, wz = w * x * s, w * y * s, w * z * s
+    m = np.stack(
+        [
+            1.0 - (yy + zz),
+            xy - wz,
+            xz + wy,
+            xy + wz,
+            1.0 - (xx + zz),
+            yz - wx,
+            xz - wy,
+            yz + wx,
+            1.0 - (xx + yy),
+        ],
+        axis=-1,
+    )
+    return m.reshape((*q.shape[:-1], 3, 3))
+
+
+@given(seeds)
+def test_quat_to_matrix_kernel_equals_the_array_form(seed: int) -> None:
+    q = np.random.default_rng(seed).normal(size=(3, 20, 4)) * 2.0
+    q[0, 0] = 0.0  # a zero quaternion: the identity, as the floor on |q|² gives
+    m = Q.quat_to_matrix(q)
+    assert m.shape == (3, 20, 3, 3)
+    np.testing.assert_array_equal(m, quat_to_matrix_reference(q))
+    np.testing.assert_array_equal(m[0, 0], np.eye(3))
+
+
 def matrix_to_quat_reference(a: np.ndarray) -> np.ndarray:
     """The array form of the branches :func:`~service.geometry.quat.matrix_to_quat` documents (its
     implementation before the kernel)."""

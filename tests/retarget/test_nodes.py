@@ -76,3 +76,21 @@ def test_flat_hand_translations_pose_the_joints() -> None:
         world = node_fk(rig.tree, moved, node_rotations(rig.tree, hand.nodes, L[t : t + 1]), 1)[0]
         joints = world[hand.nodes.joint_nodes] - world[hand.nodes.joint_nodes[0]]
         np.testing.assert_allclose(joints, pos[t], atol=1e-9 * hand.model.sigma)
+
+
+@pytest.mark.parametrize("flat", [False, True])
+def test_the_motion_of_the_wrist_and_above_cancels(flat: bool) -> None:
+    rng = np.random.default_rng(5)
+    rig, _ = hand_rig(rng, "left", metacarpals=not flat, flat=flat)
+    hand = rig.hands["left"]
+    frames = 4
+    fingers = {int(n): rng.normal(size=(frames, 4)) for n in hand.nodes.joint_nodes[1:] if n >= 0}
+    above = {
+        n: rng.normal(size=(frames, 4))
+        for n in (rig.tree.names.index("root"), int(hand.nodes.joint_nodes[0]))
+    }
+    L = hand_local_rotations(rig.tree, hand.nodes, fingers, frames)
+    assert not np.allclose(L[:, ROTATED], np.eye(3))
+    np.testing.assert_allclose(
+        hand_local_rotations(rig.tree, hand.nodes, {**fingers, **above}, frames), L, atol=1e-12
+    )
