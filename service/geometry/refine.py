@@ -353,14 +353,17 @@ def constrain_hands(
     qs = [check_shape(h.Q, "T 5 3 3 3", "Q") for h in hands]
     if not clamp and contacts is None and semantics is None:
         return qs
-    src_angles = [limit_angles(np.asarray(h.source_tbs, dtype=np.float64)) for h in hands]
-    bounds = [
-        limit_bounds(PLAUSIBLE_LIMITS, allow_angles=a)
+    # the frame-by-frame steps on every hand's frames at once (a short clip's two hands: half the calls)
+    split = np.cumsum([len(q) for q in qs])[:-1]
+    src = limit_angles(_joined([np.asarray(h.source_tbs, dtype=np.float64) for h in hands]))
+    low, high = (
+        limit_bounds(PLAUSIBLE_LIMITS, allow_angles=src)
         if clamp
-        else (np.full(q.shape[:-1], -np.inf), np.full(q.shape[:-1], np.inf))
-        for a, q in zip(src_angles, qs, strict=True)
-    ]
-    angles = [np.clip(limit_angles(q), *b) for q, b in zip(qs, bounds, strict=True)]
+        else (np.full(src.shape, -np.inf), np.full(src.shape, np.inf))
+    )
+    src_angles = np.split(src, split)
+    bounds = list(zip(np.split(low, split), np.split(high, split), strict=True))
+    angles = np.split(np.clip(limit_angles(_joined(qs)), low, high), split)
     if semantics is not None or contacts is not None:
 
         def smoothed(
@@ -381,7 +384,13 @@ def constrain_hands(
             ]
             keys = [key_frames(a, fps, contacts.key_fps, contacts.same_pose) for a in src_angles]
             angles = smoothed(refine_hands(problems, contacts, keys), contacts)
-    return [euler_to_tbs(a[..., 0], a[..., 1], a[..., 2]) for a in angles]
+    final = _joined(angles)
+    return np.split(euler_to_tbs(final[..., 0], final[..., 1], final[..., 2]), split)
+
+
+def _joined(arrays: Sequence[FloatArray]) -> FloatArray:
+    """The arrays concatenated on their first axis (one array as it is)."""
+    return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
 
 
 def _optimise_hands(
