@@ -90,6 +90,12 @@ class WorkerState:
         # count limits, so that changing S2H_MAX_RIG_* never makes a registered rig unreadable
         return self._cached(("scene", key[0]), lambda: read_rig(data, filename, _STORED_LIMITS))
 
+    def glb_template(self, key: tuple[str, str], data: bytes, scene: Any) -> Any:
+        """The rig re-emitted for GLB output (``rigs.writer.glb_template``), cached by id like the scene."""
+        from service.rigs.writer import glb_template
+
+        return self._cached(("glb", key[0]), lambda: glb_template(data, scene.format, scene))
+
 
 def init_worker(model_path: str, intra_op_threads: int) -> WorkerState:
     return WorkerState(model_path, intra_op_threads)
@@ -281,7 +287,8 @@ def _write_glb(state: WorkerState, target: dict[str, Any], result: Any) -> tuple
 
     if target.get("file") is None:  # pragma: no cover - the API always sends it for GLB output
         raise InvalidInput("the target rig's file is needed for GLB output")
-    scene = state.scene(tuple(target["key"]), target["file"], target.get("filename"))
+    key = tuple(target["key"])
+    scene = state.scene(key, target["file"], target.get("filename"))
     glb, warnings = write_animated_glb(
         target["file"],
         scene.format,
@@ -289,5 +296,6 @@ def _write_glb(state: WorkerState, target: dict[str, Any], result: Any) -> tuple
         {scene.node_index(name): q for name, q in result.rotations.items()},
         {scene.node_index(name): p for name, p in result.translations.items()} or None,
         fps=float(result.fps),
+        template=state.glb_template(key, target["file"], scene),
     )
     return glb, [*result.warnings, *warnings]

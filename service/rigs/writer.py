@@ -23,6 +23,7 @@ import json
 import re
 import struct
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -54,6 +55,13 @@ class _Bin:
         self.data = bytearray()
         self.views: list[dict[str, Any]] = []
         self.accessors: list[dict[str, Any]] = []
+
+    def copy(self) -> _Bin:
+        """A buffer with the same contents that grows on its own (views and accessors are never changed once
+        added, so the lists are copied, not their entries)."""
+        out = _Bin()
+        out.data, out.views, out.accessors = bytearray(self.data), list(self.views), list(self.accessors)
+        return out
 
     def view(self, raw: bytes, target: int | None = None, stride: int | None = None) -> int:
         self.data += b"\x00" * (-len(self.data) % 4)
@@ -181,23 +189,20 @@ def _animation_json(
 # ---------------------------------------------------------------------------------------------- re-emit
 
 
-def write_animated_glb(
-    original: bytes,
-    fmt: str,
-    scene: Scene,
-    rotations: Mapping[int, ArrayLike],
-    translations: Mapping[int, ArrayLike] | None = None,
-    fps: float = 30.0,
-    name: str = "s2h",
-    limits: ReadLimits = DEFAULT_LIMITS,
-) -> tuple[bytes, list[str]]:
-    """The uploaded rig as a self-contained GLB with one animation.
+@dataclass(frozen=True)
+class GlbTemplate:
+    """An uploaded rig re-emitted for GLB output, without an animation (:func:`glb_template`): what
+    :func:`write_animated_glb` adds one to. The same for every clip on that rig, so a worker keeps it; it is
+    never changed by writing (each write copies the top-level document and the buffer)."""
 
-    ``rotations``: scene node → (T, 4) node-local xyzw quaternions; ``translations``: node → (T, 3) in file
-    units. Times are ``k / fps`` seconds. ``fmt`` is the scene's format (``"fbx"`` re-runs the converter on
-    ``original``). Returns the GLB bytes and the list of repairs made. Raises :class:`ValueError` for bad
-    animation arrays and :class:`RigError` for an unreadable ``original``.
-    """
+    gltf: dict[str, Any]
+    bin: _Bin
+    warnings: tuple[str, ...]  # the repairs made re-emitting the rig
+
+
+def glb_template(original: bytes, fmt: str, scene: Scene, limits: ReadLimits = DEFAULT_LIMITS) -> GlbTemplate:
+    """Re-emit ``original`` (the file ``scene`` was read from; ``fmt`` its format, ``"fbx"`` re-runs the
+    converter). Raises :class:`RigError` for an unreadable ``original``."""
     warnings: list[str] = []
     if fmt == "fbx":
         from service.rigs.fbx_reader import convert_fbx
@@ -212,6 +217,32 @@ def write_animated_glb(
         raise
     except (KeyError, TypeError, IndexError, AttributeError, ValueError, OverflowError) as exc:
         raise malformed(exc, "the rig's glTF structure") from None
+    return GlbTemplate(gltf, b, tuple(warnings))
+
+
+def write_animated_glb(
+    original: bytes,
+    fmt: str,
+    scene: Scene,
+    rotations: Mapping[int, ArrayLike],
+    translations: Mapping[int, ArrayLike] | None = None,
+    fps: float = 30.0,
+    name: str = "s2h",
+    limits: ReadLimits = DEFAULT_LIMITS,
+    template: GlbTemplate | None = None,
+) -> tuple[bytes, list[str]]:
+    """The uploaded rig as a self-contained GLB with one animation.
+
+    ``rotations``: scene node → (T, 4) node-local xyzw quaternions; ``translations``: node → (T, 3) in file
+    units. Times are ``k / fps`` seconds. ``fmt`` is the scene's format (``"fbx"`` re-runs the converter on
+    ``original``). ``template``: :func:`glb_template` of the same arguments, if kept from an earlier call
+    (re-emitting the rig is most of a short clip's GLB: ≈ 24 ms of a 30-frame one on the suite's target).
+    Returns the GLB bytes and the list of repairs made. Raises :class:`ValueError` for bad animation arrays
+    and :class:`RigError` for an unreadable ``original``.
+    """
+    t = glb_template(original, fmt, scene, limits) if template is None else template
+    warnings = list(t.warnings)
+    gltf, b = dict(t.gltf), t.bin.copy()  # _finish and the animation change only the top level and the buffer
     anim = _animation_json(b, rotations, translations or {}, fps, len(scene.names), name, warnings)
     if anim is not None:
         gltf["animations"] = [anim]

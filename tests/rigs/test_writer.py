@@ -14,7 +14,7 @@ from gltf_validator import errors_of, validate_many
 
 from service.rigs.readers import read_rig
 from service.rigs.scene import Scene
-from service.rigs.writer import write_animated_glb, write_rig_glb
+from service.rigs.writer import glb_template, write_animated_glb, write_rig_glb
 
 RIGS = Path(__file__).resolve().parents[2].parent / "shared" / "fixtures" / "rigs"
 FIXTURE_FILES = sorted(p for p in RIGS.glob("*/*") if p.suffix in (".glb", ".gltf", ".fbx"))
@@ -66,6 +66,22 @@ def written() -> dict[str, Any]:
     for k, v in out.items():
         v["report"] = reports[k]
     return out
+
+
+@pytest.mark.parametrize("path", FIXTURE_FILES, ids=[p.name for p in FIXTURE_FILES])
+def test_a_kept_template_writes_what_a_fresh_one_does(path: Any) -> None:
+    """Workers keep each rig's re-emitted template: a clip written on it is byte for byte the one written
+    from scratch, and writing leaves it as it was (the second clip on it is right too)."""
+    data = path.read_bytes()
+    scene = read_rig(data, path.name)
+    template = glb_template(data, scene.format, scene)
+    for i in range(2):
+        rots = smooth_rotations(scene, i)
+        fresh = write_animated_glb(data, scene.format, scene, rots, {}, FPS, name="clip")
+        assert (
+            write_animated_glb(data, scene.format, scene, rots, {}, FPS, name="clip", template=template)
+            == fresh
+        )
 
 
 @pytest.mark.parametrize("name", [p.name for p in FIXTURE_FILES])
