@@ -3,6 +3,7 @@
  *
  * - the features of posed hands: FK (§3) and the flat ASM (§4.2 in the §5.1 layout), the arithmetic of
  *   skeleton.forward_kinematics and asm.asm_features (the numpy reference, which training uses);
+ * - the cosines of two flat ASMs' vector pairs summed over the frames (the scores' S_finger and S_palm);
  * - rotation matrices to quaternions and back (quat.matrix_to_quat, quat.quat_to_matrix), and a hand's
  *   hand-local rotations from a rig's node-local ones (retarget.nodes.hand_local_rotations);
  * - contact distances, and the contact refinement's Levenberg–Marquardt solve (service/geometry/refine.py has
@@ -516,4 +517,26 @@ int s2h_hand_local(int64_t frames, int64_t n_chain, const int64_t *parent, const
     free(world);
     free(delta);
     return 0;
+}
+
+/* The cosine of every vector pair of two flat ASMs a, b (n, 1740) — x/max(|x|, EPS) · y/max(|y|, EPS), a
+ * zero vector giving 0 (metrics.cosine_similarity) — summed over the frames: the 400 D^F pairs into
+ * pairs (400), the 180 D^P pairs into *palm. */
+void s2h_cosine_sums(int64_t n, const double *a, const double *b, double *pairs, double *palm) {
+    double eps2 = EPS * EPS, p = 0.0;
+    for (int k = 0; k < 400; k++) pairs[k] = 0.0;
+    for (int64_t i = 0; i < n; i++) {
+        const double *x = a + 1740 * i, *y = b + 1740 * i;
+        for (int k = 0; k < 580; k++, x += 3, y += 3) {
+            double dot = x[0] * y[0] + x[1] * y[1] + x[2] * y[2];
+            double nx = fmax(x[0] * x[0] + x[1] * x[1] + x[2] * x[2], eps2);
+            double ny = fmax(y[0] * y[0] + y[1] * y[1] + y[2] * y[2], eps2);
+            double c = dot / sqrt(nx * ny);
+            if (k < 400)
+                pairs[k] += c;
+            else
+                p += c;
+        }
+    }
+    *palm = p;
 }

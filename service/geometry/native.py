@@ -21,6 +21,7 @@ import numpy as np
 from service.geometry.conventions import FloatArray, IntArray
 
 __all__ = [
+    "cosine_sums",
     "hand_features",
     "hand_local",
     "library",
@@ -43,6 +44,7 @@ _SIGNATURES: dict[str, tuple[list[Any], Any]] = {  # argument kinds and result t
     "s2h_posed_distances": ([_I64, *[_FLOATS] * 3, _F64, _FLOATS, _I64, *[_INTS] * 3, _FLOATS], None),
     "s2h_matrix_to_quat": ([_I64, _FLOATS, _FLOATS], None),
     "s2h_quat_to_matrix": ([_I64, _FLOATS, _FLOATS], None),
+    "s2h_cosine_sums": ([_I64, _FLOATS, _FLOATS, _FLOATS, _FLOATS], None),
     "s2h_hand_local": ([_I64, _I64, _INTS, _INTS, *[_FLOATS] * 3, _I64, _INTS, _INTS, _FLOATS], ctypes.c_int),
 }
 
@@ -148,6 +150,14 @@ def hand_local(
     if status != 0:
         raise MemoryError("the hand-local kernel could not allocate its chain")
     return out
+
+
+def cosine_sums(a: FloatArray, b: FloatArray) -> tuple[FloatArray, float]:
+    """The cosines of the vector pairs of two flat ASMs ``(N, 1740)``, summed over the frames:
+    ``(the 400 D^F pairs (400,), the 180 D^P pairs' total)``."""
+    pairs, palm = np.zeros(400), np.zeros(1)
+    _call("s2h_cosine_sums", len(a), _floats(a), _floats(b), pairs, palm)
+    return pairs, float(palm[0])
 
 
 def lm_solve(*args: Any) -> int:

@@ -30,11 +30,11 @@ from typing import TYPE_CHECKING, Literal, Protocol, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+from service.geometry import native
 from service.geometry.asm import hand_features
 from service.geometry.baselines import copy_retarget
 from service.geometry.canonical import CANONICAL_MIRROR, canonical_frame
 from service.geometry.contact import contact_scores_of, pair_distances
-from service.geometry.conventions import TOL
 from service.geometry.hand import FINGERS, HandModel
 from service.geometry.mirror import mirror_asm_flat, mirror_tbs
 from service.geometry.quat import sixd_to_matrix
@@ -240,22 +240,9 @@ def _cosine_sums(a: Array, b: Array) -> tuple[Array, float]:
     """The cosines of every ASM vector pair of two flat ASMs ``(T, 1740)``, summed over the frames: the 400
     D^F entries as ``(20, 20)`` and the 180 D^P entries as one sum. The formula of
     :func:`service.geometry.metrics.cosine_similarity` (``x/max(|x|, ε) · y/max(|y|, ε)``, a zero vector
-    giving 0), in blocks of :data:`_BLOCK` frames that stay in cache, each vector's three products summed
-    from the contiguous buffers (≈ 2.5 × the einsum reductions over the whole clip; equal to ~1e-16)."""
-    eps2 = TOL.normalize_eps**2
-    by_pair, palm = np.zeros(400), 0.0
-    for start in range(0, a.shape[0], _BLOCK):
-        x, y = a[start : start + _BLOCK], b[start : start + _BLOCK]
-        prod = x * y
-        dot = prod[:, 0::3] + prod[:, 1::3] + prod[:, 2::3]  # (B, 580)
-        np.multiply(x, x, out=prod)
-        nx2 = np.maximum(prod[:, 0::3] + prod[:, 1::3] + prod[:, 2::3], eps2)
-        np.multiply(y, y, out=prod)
-        ny2 = np.maximum(prod[:, 0::3] + prod[:, 1::3] + prod[:, 2::3], eps2)
-        # max(|x|, ε)·max(|y|, ε) = sqrt(max(|x|², ε²)·max(|y|², ε²)): one square root instead of two
-        cos = dot / np.sqrt(nx2 * ny2)
-        by_pair += cos[:, :400].sum(axis=0)
-        palm += float(cos[:, 400:].sum())
+    giving 0), frame by frame in the compiled kernel (:func:`service.geometry.native.cosine_sums`; equal to
+    the metrics to 1e-12, tested)."""
+    by_pair, palm = native.cosine_sums(a, b)
     return by_pair.reshape(20, 20), palm
 
 
