@@ -85,36 +85,45 @@ static void anchors(double (*p)[3]) { /* p: NPTS rows */
     }
 }
 
-/* Angles → Q, FK (L_h = R_h M_k Q_k M_kᵀ, G_h = G_par L_h, p_h = p_par + G_par o_h; the wrist I at o_0), and
- * the palm anchors (asm.palm_anchors). */
+static void transpose3(const double a[3][3], double out[3][3]) {
+    for (int r = 0; r < 3; r++)
+        for (int c = 0; c < 3; c++) out[r][c] = a[c][r];
+}
+
+/* FK of one frame of hand-local rotations (skeleton.forward_kinematics on the hand's parents: the first joint
+ * of each finger on the wrist, the others on the joint before): G_h = G_par L_h, p_h = p_par + G_par o_h, the
+ * root G_0 = L_0 at o_0. */
+static void hand_fk(const double L[NH][3][3], const double off[NH][3], double G[NH][3][3], double p[NH][3]) {
+    memcpy(G[0], L[0], sizeof G[0]);
+    for (int c = 0; c < 3; c++) p[0][c] = off[0][c];
+    for (int h = 1; h < NH; h++) {
+        int par = (h - 1) % 4 == 0 ? 0 : h - 1;
+        for (int r = 0; r < 3; r++)
+            p[h][r] = p[par][r] + (G[par][r][0] * off[h][0] + G[par][r][1] * off[h][1] + G[par][r][2] * off[h][2]);
+        matmul3(G[par], L[h], G[h]);
+    }
+}
+
+/* Angles → Q, the hand-local rotations L_h = R_h M_k Q_k M_kᵀ (the identity for the wrist and the tips), FK
+ * (hand_fk) and the palm anchors (asm.palm_anchors). */
 static void pose(const double *ang, const Hand *hd, Pose *ps) {
     const double (*R)[3][3] = (const double (*)[3][3])hd->R;
     const double (*M)[3][3] = (const double (*)[3][3])hd->M;
-    const double (*off)[3] = (const double (*)[3])hd->off;
-    memset(ps->G[0], 0, sizeof ps->G[0]);
-    ps->G[0][0][0] = ps->G[0][1][1] = ps->G[0][2][2] = 1.0;
-    for (int c = 0; c < 3; c++) ps->p[0][c] = off[0][c];
+    double L[NH][3][3];
+    memset(L, 0, sizeof L);
+    for (int h = 0; h < NH; h++) L[h][0][0] = L[h][1][1] = L[h][2][2] = 1.0;
     for (int f = 0; f < 5; f++) {
-        for (int j = 0; j < 4; j++) {
-            int h = 1 + 4 * f + j, par = j == 0 ? 0 : h - 1;
-            const double (*gp)[3] = ps->G[par];
-            for (int r = 0; r < 3; r++)
-                ps->p[h][r] = ps->p[par][r] + (gp[r][0] * off[h][0] + gp[r][1] * off[h][1] + gp[r][2] * off[h][2]);
-            if (j == 3) {
-                memcpy(ps->G[h], ps->G[par], sizeof ps->G[h]);
-                continue;
-            }
-            int q = 3 * f + j, k = h - 1;
-            double rm[3][3], rmq[3][3], L[3][3], mt[3][3];
+        for (int j = 0; j < 3; j++) {
+            int h = 1 + 4 * f + j, q = 3 * f + j, k = h - 1;
+            double rm[3][3], rmq[3][3], mt[3][3];
             euler(ang + 3 * q, ps->Q[q]);
             matmul3(R[h], M[k], rm);
-            matmul3(rm, ps->Q[q], rmq);
-            for (int r = 0; r < 3; r++)
-                for (int c = 0; c < 3; c++) mt[r][c] = M[k][c][r];
-            matmul3(rmq, mt, L);
-            matmul3(gp, L, ps->G[h]);
+            matmul3((const double (*)[3])rm, (const double (*)[3])ps->Q[q], rmq);
+            transpose3(M[k], mt);
+            matmul3((const double (*)[3])rmq, (const double (*)[3])mt, L[h]);
         }
     }
+    hand_fk((const double (*)[3][3])L, (const double (*)[3])hd->off, ps->G, ps->p);
     anchors(ps->p);
 }
 
@@ -134,6 +143,13 @@ static double segment_vector(const double p[NPTS][3], int64_t i_tip, int64_t i_a
     for (int c = 0; c < 3; c++) v[c] = tip[c] - (a[c] + s * ab[c]);
     *t = s;
     return sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+}
+
+/* The P pair distances of one posed hand (its joints, then its anchors, in p) ÷ s, into out (P,). */
+static void distances(const double p[NPTS][3], double s, int64_t n_pairs, const int64_t *tip, const int64_t *a,
+                      const int64_t *b, double *out) {
+    double v[3], t;
+    for (int64_t k = 0; k < n_pairs; k++) out[k] = segment_vector(p, tip[k], a[k], b[k], v, &t) / s;
 }
 
 
@@ -344,27 +360,11 @@ int s2h_solve_contacts(int64_t n, const int64_t *hand, const double *R, const do
 /* The distances (÷ sigma[i], floored at EPS) of the P pairs of n posed hands: pos (n, 21, 3), out (n, P). */
 void s2h_pair_distances(int64_t n, const double *pos, const double *sigma, int64_t n_pairs, const int64_t *tip,
                         const int64_t *a, const int64_t *b, double *out) {
-    double p[NPTS][3], v[3], t;
+    double p[NPTS][3];
     for (int64_t i = 0; i < n; i++) {
         memcpy(p, pos + i * NH * 3, NH * 3 * sizeof(double));
         anchors(p);
-        double s = fmax(sigma[i], EPS);
-        for (int64_t k = 0; k < n_pairs; k++)
-            out[i * n_pairs + k] = segment_vector((const double (*)[3])p, tip[k], a[k], b[k], v, &t) / s;
-    }
-}
-
-/* FK of one frame of hand-local rotations (skeleton.forward_kinematics on the hand's parents: the first joint
- * of each finger on the wrist, the others on the joint before): G_h = G_par L_h, p_h = p_par + G_par o_h, the
- * root G_0 = L_0 at o_0. */
-static void hand_fk(const double L[NH][3][3], const double off[NH][3], double G[NH][3][3], double p[NH][3]) {
-    memcpy(G[0], L[0], sizeof G[0]);
-    for (int c = 0; c < 3; c++) p[0][c] = off[0][c];
-    for (int h = 1; h < NH; h++) {
-        int par = (h - 1) % 4 == 0 ? 0 : h - 1;
-        for (int r = 0; r < 3; r++)
-            p[h][r] = p[par][r] + (G[par][r][0] * off[h][0] + G[par][r][1] * off[h][1] + G[par][r][2] * off[h][2]);
-        matmul3(G[par], L[h], G[h]);
+        distances((const double (*)[3])p, fmax(sigma[i], EPS), n_pairs, tip, a, b, out + i * n_pairs);
     }
 }
 
@@ -419,11 +419,9 @@ void s2h_posed_distances(int64_t n, const double *R, const double *M, const doub
                          const int64_t *b, double *out) {
     Hand hd = {R, M, off, sigma};
     Pose ps;
-    double v[3], t, s = fmax(sigma, EPS);
     for (int64_t i = 0; i < n; i++) {
         pose(ang + i * NA, &hd, &ps);
-        for (int64_t k = 0; k < n_pairs; k++)
-            out[i * n_pairs + k] = segment_vector((const double (*)[3])ps.p, tip[k], a[k], b[k], v, &t) / s;
+        distances((const double (*)[3])ps.p, fmax(sigma, EPS), n_pairs, tip, a, b, out + i * n_pairs);
     }
 }
 
@@ -502,14 +500,12 @@ int s2h_hand_local(int64_t frames, int64_t n_chain, const int64_t *parent, const
                 memcpy(world[n], local, sizeof world[n]);
             else
                 matmul3((const double (*)[3])world[parent[n]], local, world[n]);
-            for (int r = 0; r < 3; r++)
-                for (int c = 0; c < 3; c++) wt[r][c] = W[n][c][r];
+            transpose3(W[n], wt);
             matmul3((const double (*)[3])world[n], (const double (*)[3])wt, delta[n]);
         }
         for (int64_t j = 0; j < n_out; j++) {
             double at[3][3];
-            for (int r = 0; r < 3; r++)
-                for (int c = 0; c < 3; c++) at[r][c] = delta[a[j]][c][r];
+            transpose3((const double (*)[3])delta[a[j]], at);
             matmul3((const double (*)[3])at, (const double (*)[3])delta[b[j]],
                     (double (*)[3])(out + 9 * (t * n_out + j)));
         }
