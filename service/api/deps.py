@@ -1,7 +1,8 @@
 """Dependencies: typed aliases over ``app.state`` (settings, store, pool, metrics) and the tenant (auth).
 
 All are ``async``: none blocks, and FastAPI runs a plain ``def`` dependency in its thread pool, a thread hop
-each (five per request, ≈ 1.5 ms of a small request on the 2-core box; docs/performance.md).
+each (five per request: the route was entered 3.2 instead of 2.1 ms after the client sent; see
+docs/performance.md).
 """
 
 from __future__ import annotations

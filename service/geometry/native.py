@@ -1,12 +1,14 @@
 """The package's compiled kernels: ``_kernels.c`` (plain C99, built with the package by ``setup.py``, loaded
 with :mod:`ctypes`, so it runs without the GIL). Their work per frame is small (FK of 21 joints and 1,740 ASM
-numbers; the contact refinement's 45 angles, FK of 15 joints, a few pair distances and their Jacobian rows),
-so numpy spends it in array-call overhead; the kernels run the same arithmetic frame by frame
-(docs/performance.md has the figures).
+numbers; the contact refinement's 45 angles, FK of 15 joints, a few pair distances and their Jacobian rows;
+a rig's chain of 30-odd nodes), so numpy spends it in array-call overhead; the kernels run the same
+arithmetic frame by frame (docs/performance.md has the figures).
 
-Callers: :func:`service.geometry.asm.hand_features`, :func:`service.geometry.contact.pair_distances`,
-:func:`service.geometry.contact.posed_pair_distances` and
-:func:`service.geometry.contact_solver.solve_contacts`, which document the arrays.
+Callers, which document the arrays: :func:`service.geometry.asm.hand_features`,
+:func:`service.geometry.contact.pair_distances`, :func:`service.geometry.contact.posed_pair_distances`,
+:func:`service.geometry.contact_solver.solve_contacts`, :func:`service.geometry.quat.quat_to_matrix` and
+:func:`~service.geometry.quat.matrix_to_quat`, :func:`service.retarget.nodes.hand_local_rotations` and the
+pipeline's scores (``service.retarget.pipeline._cosine_sums``).
 """
 
 from __future__ import annotations

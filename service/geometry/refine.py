@@ -22,9 +22,9 @@ Frames without near pairs are returned unchanged; the frames that have one cost 
 Gauss–Newton steps (each an FK pass and the involved pair distances), solved frame by frame in the compiled
 kernel (:mod:`service.geometry.contact_solver`; docs/performance.md has the figures). Several hands (a
 clip's two) can be refined together (:func:`refine_hands`): their frames share the batches, each posed on its
-own hand. On motion
-faster than ``key_fps``, :func:`constrain_hands` solves key frames first and starts the others from the
-keys' interpolated corrections (a warm start that keeps more contacts than the network's pose does).
+own hand. On motion faster than ``key_fps``, :func:`constrain_hands` solves key frames first and starts the
+others from the keys' interpolated corrections (a warm start that keeps more contacts than the network's pose
+does).
 
 :func:`constrain_tbs` runs the decode-side steps in order: the limit clamp, the optional semantic pass
 (:mod:`service.geometry.semantic`) and this one; :func:`constrain_hands` does so for several hands.
