@@ -55,7 +55,7 @@ typecheck: $(STAMP) ## mypy (strict for service/geometry and the Python client)
 pytest: $(STAMP) node-deps ## the test suite alone
 	$(BIN)/pytest
 
-system-deps: ## Debian tools the service needs: a C compiler (the contact solver), assimp (FBX → glTF); node/npm for the glTF validator, PostgreSQL for tests/scaling (tests)
+system-deps: ## Debian tools the service needs: a C compiler (the kernels, service/geometry/_kernels.c), assimp (FBX → glTF); node/npm for the glTF validator, PostgreSQL for tests/scaling (tests)
 	@command -v cc >/dev/null || { apt-get update -q && apt-get install -y -q gcc libc6-dev; }
 	@command -v assimp >/dev/null || { apt-get update -q && apt-get install -y -q assimp-utils; }
 	@command -v npm >/dev/null || { apt-get update -q && apt-get install -y -q nodejs npm; }

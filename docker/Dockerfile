@@ -1,6 +1,6 @@
 # s2h service image: docker build -f docker/Dockerfile -t s2h .   (build context = the repository root)
-# Stage 1 builds a virtual environment from the pinned lock (with the contact solver's C extension); stage 2
-# is the slim runtime: non-root, the shipped ASRN model baked in, assimp for FBX uploads, a HEALTHCHECK on
+# Stage 1 builds a virtual environment from the pinned lock (with the package's C kernels); stage 2 is the
+# slim runtime: non-root, the shipped ASRN model baked in, assimp for FBX uploads, a HEALTHCHECK on
 # /healthz.
 
 FROM python:3.11-slim-bookworm AS build
