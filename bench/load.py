@@ -139,8 +139,11 @@ async def run(base: str, clients: int, duration_s: float, *, seed: int = 0) -> R
     async with httpx.AsyncClient(base_url=base, headers=headers, timeout=60, limits=limits) as http:
         source = await _register(http, RIGS / "godot-xr-hand" / "hand_r.gltf")
         target = await _register(http, RIGS / "webxr-generic-hand" / "right.glb")
-        bodies: list[dict[str, Any]] = []
+        # the clients send pre-encoded bodies and compare the answer's bytes first: the less CPU the clients
+        # spend on JSON (they share the machine with the server), the further the load goes past capacity
+        bodies: list[bytes] = []
         references: list[dict[str, Any]] = []
+        reference_bytes: list[bytes] = []
         for k in range(CLIPS):
             mode = MODES[k % len(MODES)]
             body = {
@@ -153,8 +156,15 @@ async def run(base: str, clients: int, duration_s: float, *, seed: int = 0) -> R
             if r.status_code != 200:
                 report.failures.append(f"reference {k} ({mode}): {r.status_code} {r.text[:200]}")
                 return report
-            bodies.append(body)
+            bodies.append(json.dumps(body).encode())
             references.append(r.json())
+            reference_bytes.append(r.content)
+
+        def post_clip(k: int) -> Any:
+            return http.post("/v1/retarget", content=bodies[k], headers={"content-type": "application/json"})
+
+        def same_clip(r: httpx.Response, k: int) -> bool:
+            return r.content == reference_bytes[k] or _same(r.json(), references[k])
 
         ok_lat: list[float] = []
         retarget_lat: list[float] = []
@@ -172,7 +182,7 @@ async def run(base: str, clients: int, duration_s: float, *, seed: int = 0) -> R
                         r = await http.get(f"/v1/rigs/{target['id']}")
                         kind = "read"
                     else:
-                        r = await http.post("/v1/retarget", json=bodies[k])
+                        r = await post_clip(k)
                         kind = "retarget"
                 except httpx.HTTPError as exc:
                     report.dropped += 1
@@ -187,7 +197,7 @@ async def run(base: str, clients: int, duration_s: float, *, seed: int = 0) -> R
                 if r.status_code == 200:
                     report.ok += 1
                     ok_lat.append(elapsed)
-                    if kind == "retarget" and not _same(r.json(), references[k]):
+                    if kind == "retarget" and not same_clip(r, k):
                         report.corrupted += 1
                     elif kind == "read" and r.json()["id"] != target["id"]:
                         report.corrupted += 1
@@ -213,8 +223,8 @@ async def run(base: str, clients: int, duration_s: float, *, seed: int = 0) -> R
         await asyncio.sleep(0.5)
         for k in range(2 * CLIPS):
             report.recovery_requests += 1
-            r = await http.post("/v1/retarget", json=bodies[k % CLIPS])
-            if r.status_code == 200 and _same(r.json(), references[k % CLIPS]):
+            r = await post_clip(k % CLIPS)
+            if r.status_code == 200 and same_clip(r, k % CLIPS):
                 report.recovery_ok += 1
         if (await http.get("/readyz")).status_code != 200:
             report.failures.append("/readyz is not 200 after the load")

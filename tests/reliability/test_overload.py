@@ -1,6 +1,9 @@
 """Overload on loopback (short version of ``make load``): 50 concurrent clients for 5 s against one real
-server with one worker and a queue of 4 — 503 + Retry-After beyond capacity, bounded latency, every result
-equal to its reference, nothing dropped, normal service right after."""
+server with one worker and a queue of 2 — 503 + Retry-After beyond capacity, bounded latency, every result
+equal to its reference, nothing dropped, normal service right after.
+
+The queue is 2, not larger: the clients share the 2 cores with the server, and once a 24-frame request took
+≈ 28 ms in the server a queue of 4 was sometimes never filled (0 of 387 answers were 503 in one CI run)."""
 
 from __future__ import annotations
 
@@ -32,7 +35,7 @@ def test_overload_short(tmp_path: Path, tiny_model: Path) -> None:
         tmp_path / "data",
         tiny_model,
         tmp_path / "server.log",
-        env={"S2H_QUEUE_SIZE": "4", "S2H_REQUEST_TIMEOUT_S": str(TIMEOUT_S)},
+        env={"S2H_QUEUE_SIZE": "2", "S2H_REQUEST_TIMEOUT_S": str(TIMEOUT_S)},
     )
     try:
         server.wait_ready()
