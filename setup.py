@@ -9,7 +9,7 @@ setup(
         Extension(
             "service.geometry._kernels",
             ["service/geometry/_kernels.c"],
-            extra_compile_args=["-O3", "-std=c99"],
+            extra_compile_args=["-O3", "-std=c99", "-fno-math-errno"],
             libraries=["m"],
         )
     ]

@@ -57,6 +57,10 @@ typedef struct {
     double prior, damping, converged, relative;
 } Problem;
 
+/* fmax and fmin, NaN arguments included (the other one is returned), without libm's function call. */
+static inline double max2(double a, double b) { return (a > b || b != b) ? a : b; }
+static inline double min2(double a, double b) { return (a < b || b != b) ? a : b; }
+
 static void matmul3(const double a[3][3], const double b[3][3], double out[3][3]) {
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++) out[i][j] = a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j];
@@ -138,7 +142,7 @@ static double segment_vector(const double p[NPTS][3], int64_t i_tip, int64_t i_a
         ta += (tip[c] - a[c]) * ab[c];
         aa += ab[c] * ab[c];
     }
-    double s = ta / fmax(aa, EPS * EPS);
+    double s = ta / max2(aa, EPS * EPS);
     s = s < 0.0 ? 0.0 : (s > 1.0 ? 1.0 : s);
     for (int c = 0; c < 3; c++) v[c] = tip[c] - (a[c] + s * ab[c]);
     *t = s;
@@ -157,7 +161,7 @@ static void distances(const double p[NPTS][3], double s, int64_t n_pairs, const 
 static void residual(double d, double d_src, double near, double w[2], double r[2]) {
     double fade = (near - d_src) / (0.5 * near);
     fade = fade < 0.0 ? 0.0 : (fade > 1.0 ? 1.0 : fade);
-    double push_to = fmin(d_src, near);
+    double push_to = min2(d_src, near);
     w[0] = sqrt(fade) * CLOSE / (d_src + CLOSE);
     w[1] = d < push_to ? sqrt(1.0 - fade) : 0.0;
     r[0] = w[0] * (d - d_src);
@@ -204,7 +208,7 @@ static void joint_axes(const Pose *ps, const double *ang, const Hand *hd, double
 /* ∂|v|/σ / ∂θ of pair i (contact.pair_gradients, contact_objective.distance_rows) into row (45). */
 static void distance_row(const Pose *ps, const Eval *ev, const Problem *pb, int i, double sigma,
                          const double axes[NQ][3][3], double *row) {
-    double u[3], scale = 1.0 / fmax(ev->norm[i], EPS) / sigma, t = ev->t[i];
+    double u[3], scale = 1.0 / max2(ev->norm[i], EPS) / sigma, t = ev->t[i];
     for (int c = 0; c < 3; c++) u[c] = ev->v[i][c] * scale;
     double weight[3] = {1.0, t - 1.0, -t};
     if (pb->a[i] >= NH) weight[1] = weight[2] = 0.0;  /* anchors are fixed */
@@ -335,7 +339,7 @@ static void solve_frame(double *ang, const double *ang0, const double *d_src, co
         ps = cand_ps;
         ev = cand_ev;
         lam /= 3.0;
-        if (!(gain > fmax(pb->converged, pb->relative * before))) break;
+        if (!(gain > max2(pb->converged, pb->relative * before))) break;
     }
 }
 
@@ -364,7 +368,7 @@ void s2h_pair_distances(int64_t n, const double *pos, const double *sigma, int64
     for (int64_t i = 0; i < n; i++) {
         memcpy(p, pos + i * NH * 3, NH * 3 * sizeof(double));
         anchors(p);
-        distances((const double (*)[3])p, fmax(sigma[i], EPS), n_pairs, tip, a, b, out + i * n_pairs);
+        distances((const double (*)[3])p, max2(sigma[i], EPS), n_pairs, tip, a, b, out + i * n_pairs);
     }
 }
 
@@ -421,7 +425,7 @@ void s2h_posed_distances(int64_t n, const double *R, const double *M, const doub
     Pose ps;
     for (int64_t i = 0; i < n; i++) {
         pose(ang + i * NA, &hd, &ps);
-        distances((const double (*)[3])ps.p, fmax(sigma, EPS), n_pairs, tip, a, b, out + i * n_pairs);
+        distances((const double (*)[3])ps.p, max2(sigma, EPS), n_pairs, tip, a, b, out + i * n_pairs);
     }
 }
 
@@ -448,7 +452,7 @@ void s2h_matrix_to_quat(int64_t n, const double *m, double *q) {
             case 2: c[0] = m10 + m01; c[1] = sq[2]; c[2] = m12 + m21; c[3] = m02 - m20; break;
             default: c[0] = m02 + m20; c[1] = m21 + m12; c[2] = sq[3]; c[3] = m10 - m01; break;
         }
-        double denom = fmax(2.0 * r[best], EPS), *out = q + 4 * i;
+        double denom = max2(2.0 * r[best], EPS), *out = q + 4 * i;
         for (int k = 0; k < 4; k++) c[k] /= denom;
         double norm = sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2] + c[3] * c[3]);
         for (int k = 0; k < 4; k++) out[k] = c[k] / norm;
@@ -458,7 +462,7 @@ void s2h_matrix_to_quat(int64_t n, const double *m, double *q) {
 /* The rotation matrix of a quaternion (x, y, z, w), normalised (quat.quat_to_matrix). */
 static void quat_matrix(const double *q, double m[3][3]) {
     double x = q[0], y = q[1], z = q[2], w = q[3];
-    double s = 2.0 / fmax(x * x + y * y + z * z + w * w, EPS);
+    double s = 2.0 / max2(x * x + y * y + z * z + w * w, EPS);
     double xx = x * x * s, yy = y * y * s, zz = z * z * s, xy = x * y * s, xz = x * z * s, yz = y * z * s;
     double wx = w * x * s, wy = w * y * s, wz = w * z * s;
     m[0][0] = 1.0 - (yy + zz); m[0][1] = xy - wz; m[0][2] = xz + wy;
@@ -525,8 +529,8 @@ void s2h_cosine_sums(int64_t n, const double *a, const double *b, double *pairs,
         const double *x = a + 1740 * i, *y = b + 1740 * i;
         for (int k = 0; k < 580; k++, x += 3, y += 3) {
             double dot = x[0] * y[0] + x[1] * y[1] + x[2] * y[2];
-            double nx = fmax(x[0] * x[0] + x[1] * x[1] + x[2] * x[2], eps2);
-            double ny = fmax(y[0] * y[0] + y[1] * y[1] + y[2] * y[2], eps2);
+            double nx = max2(x[0] * x[0] + x[1] * x[1] + x[2] * x[2], eps2);
+            double ny = max2(y[0] * y[0] + y[1] * y[1] + y[2] * y[2], eps2);
             double c = dot / sqrt(nx * ny);
             if (k < 400)
                 pairs[k] += c;
