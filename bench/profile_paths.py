@@ -74,7 +74,7 @@ def main() -> None:
         state.model, state.model_error = model, None
         from collections import OrderedDict
 
-        state._cache = OrderedDict()
+        state._cache, state._cache_bytes = OrderedDict(), 0
 
         records = (src_rec.to_json(), dst_rec.to_json())
         for outputs in (["json"], ["glb"]):

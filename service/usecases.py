@@ -7,6 +7,7 @@ a record is deserialised once per worker, not once per request. Everything here 
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 from collections import OrderedDict
@@ -17,12 +18,16 @@ import numpy as np
 import orjson
 
 from service.errors import InvalidInput, ModelUnavailable, NotFound, TooManyFrames
+from service.heap import return_freed_memory
 from service.rigs.limits import ReadLimits
 from service.settings import semantic_refinement_on
 
 log = logging.getLogger("s2h.usecases")
 
-_CACHE_SIZE = 16
+CACHE_BYTES = 48 * 2**20
+"""What a worker's parsed rigs (records, scenes, GLB templates) may hold in all, by :func:`held_bytes`: a few
+large avatars (a VRM's GLB template keeps its textures) or many small rigs, the most recent one always."""
+_ENTRY_BYTES = 2**14  # each entry's Python objects, besides its arrays and buffers
 _UNBOUNDED = 2**62
 _STORED_LIMITS = ReadLimits(
     max_file_bytes=_UNBOUNDED,
@@ -40,7 +45,8 @@ _STORED_LIMITS = ReadLimits(
 
 
 class WorkerState:
-    """What one worker process holds: the ASRN session (loaded once) and a small rig-record cache."""
+    """What one worker process holds: the ASRN session (loaded once) and the parsed rigs of recent tasks (an
+    LRU of at most :data:`CACHE_BYTES`)."""
 
     def __init__(self, model_path: str, intra_op_threads: int) -> None:
         from service.geometry import native
@@ -55,7 +61,8 @@ class WorkerState:
         except ModelContractError as exc:
             self.model_error = str(exc)
             log.warning("ASRN model not loaded: %s", exc)
-        self._cache: OrderedDict[tuple[str, ...], Any] = OrderedDict()
+        self._cache: OrderedDict[tuple[str, ...], tuple[Any, int]] = OrderedDict()
+        self._cache_bytes = 0
 
     def info(self) -> dict[str, Any]:
         return {
@@ -66,14 +73,16 @@ class WorkerState:
         }
 
     def _cached(self, key: tuple[str, ...], build: Any) -> Any:
-        value = self._cache.get(key)
-        if value is None:
-            value = build()
-            self._cache[key] = value
-            while len(self._cache) > _CACHE_SIZE:
-                self._cache.popitem(last=False)
-        else:
+        entry = self._cache.get(key)
+        if entry is not None:
             self._cache.move_to_end(key)
+            return entry[0]
+        value = build()
+        size = held_bytes(value) + _ENTRY_BYTES
+        self._cache[key] = value, size
+        self._cache_bytes += size
+        while self._cache_bytes > CACHE_BYTES and len(self._cache) > 1:
+            self._cache_bytes -= self._cache.popitem(last=False)[1][1]
         return value
 
     def rig(self, key: tuple[str, str], record_json: dict[str, Any]) -> Any:
@@ -97,7 +106,32 @@ class WorkerState:
         return self._cached(("glb", key[0]), lambda: glb_template(data, scene.format, scene))
 
 
+def held_bytes(value: Any, _seen: set[int] | None = None) -> int:
+    """The bytes of the arrays and buffers ``value`` holds (through dataclasses, objects, lists, tuples and
+    dicts, each object counted once): what a cached rig costs, the rest of its Python objects aside."""
+    seen = set() if _seen is None else _seen
+    if id(value) in seen:
+        return 0
+    seen.add(id(value))
+    if isinstance(value, np.ndarray):
+        return int(value.nbytes)
+    if isinstance(value, bytes | bytearray | memoryview | str):
+        return len(value)
+    if isinstance(value, dict):
+        children: Any = value.values()
+    elif isinstance(value, list | tuple | set | frozenset):
+        children = value
+    elif dataclasses.is_dataclass(value) and not isinstance(value, type):
+        children = [getattr(value, f.name) for f in dataclasses.fields(value)]
+    elif hasattr(value, "__dict__") and not isinstance(value, type):
+        children = vars(value).values()
+    else:
+        return 0
+    return sum(held_bytes(v, seen) for v in children)
+
+
 def init_worker(model_path: str, intra_op_threads: int) -> WorkerState:
+    return_freed_memory()
     return WorkerState(model_path, intra_op_threads)
 
 

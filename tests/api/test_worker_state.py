@@ -1,0 +1,105 @@
+"""What a worker keeps between tasks (``usecases.WorkerState``): parsed rigs in an LRU bounded by bytes, and
+glibc made to give large freed blocks back (``service.heap``)."""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from service import usecases
+from service.rigs.readers import read_rig
+from service.usecases import WorkerState, held_bytes
+
+REPO = Path(__file__).resolve().parents[2]
+RIGS = REPO.parent / "shared" / "fixtures" / "rigs"
+SMALL = RIGS / "webxr-generic-hand" / "right.glb"
+LARGE = RIGS / "quaternius-superhero-male" / "Superhero_Male_FullBody.glb"
+
+
+@pytest.fixture(scope="module")
+def state(tiny_model: Path) -> WorkerState:
+    return WorkerState(str(tiny_model), 1)
+
+
+@dataclass
+class _Holder:
+    arrays: list[np.ndarray]
+    blob: bytes
+    more: dict[str, object]
+
+
+class _Plain:
+    def __init__(self, buffer: bytearray) -> None:
+        self.buffer = buffer
+        self.again = buffer  # the same object twice: counted once
+
+
+def test_held_bytes_counts_arrays_and_buffers_once() -> None:
+    a = np.zeros((10, 4))
+    value = _Holder([a, a[:5]], b"x" * 100, {"plain": _Plain(bytearray(50)), "n": 3, "name": "abc"})
+    assert held_bytes(value) == 320 + 160 + 100 + 50 + 3
+    cyclic: list[object] = [np.zeros(8, np.uint8)]
+    cyclic.append(cyclic)
+    assert held_bytes(cyclic) == 8
+
+
+def test_the_scene_cache_is_bounded_by_bytes(state: WorkerState, monkeypatch: pytest.MonkeyPatch) -> None:
+    large, small = LARGE.read_bytes(), SMALL.read_bytes()
+    large_bytes = held_bytes(read_rig(large, LARGE.name)) + usecases._ENTRY_BYTES
+    small_bytes = held_bytes(read_rig(small, SMALL.name)) + usecases._ENTRY_BYTES
+    assert large_bytes > 4 * small_bytes
+    monkeypatch.setattr(usecases, "CACHE_BYTES", large_bytes + small_bytes)
+    monkeypatch.setattr(state, "_cache", type(state._cache)())
+    monkeypatch.setattr(state, "_cache_bytes", 0)
+
+    first = state.scene(("large", "e1"), large, LARGE.name)
+    assert state.scene(("large", "e1"), large, LARGE.name) is first  # kept
+    state.scene(("small-a", "e1"), small, SMALL.name)
+    assert state.scene(("large", "e1"), large, LARGE.name) is first  # both fit
+    state.scene(("small-b", "e1"), small, SMALL.name)  # over the bound: the least recent (small-a) goes
+    assert state._cache_bytes <= usecases.CACHE_BYTES
+    assert [k[1] for k in state._cache] == ["large", "small-b"]
+    assert state.scene(("large", "e1"), large, LARGE.name) is first
+
+    monkeypatch.setattr(usecases, "CACHE_BYTES", small_bytes)  # smaller than one large scene
+    again = state.scene(("large-2", "e1"), large, LARGE.name)
+    assert [k[1] for k in state._cache] == ["large-2"]  # the most recent always stays
+    assert state._cache_bytes == large_bytes
+    assert state.scene(("large-2", "e1"), large, LARGE.name) is again
+
+
+_HEAP_SCRIPT = """
+import sys
+from pathlib import Path
+from service.heap import return_freed_memory
+if sys.argv[1] == "fixed":
+    assert return_freed_memory()
+def rss():
+    return int(Path("/proc/self/statm").read_text().split()[1]) * 4096 // 2**20
+del bytearray(16 * 2**20)[:]  # one large block freed: glibc's own threshold would rise to 16 MiB
+before = rss()
+blocks = [bytearray(2 * 2**20) for _ in range(32)]  # 64 MiB, touched by their zeroing
+pin = bytearray(200_000)  # a live block above them in the heap, as a server has
+during = rss()
+del blocks
+print(during - before, rss() - before)
+"""
+
+
+def test_glibc_gives_large_freed_blocks_back() -> None:
+    """After one large block has been freed, 64 MiB of 2 MiB blocks freed again leave the RSS where it was
+    (without :func:`return_freed_memory` glibc serves them from the heap, which keeps them: 64 MiB here)."""
+    if not hasattr(ctypes.CDLL(ctypes.util.find_library("c")), "mallopt"):
+        pytest.skip("not glibc")
+    out = subprocess.run(
+        [sys.executable, "-c", _HEAP_SCRIPT, "fixed"], capture_output=True, text=True, check=True, cwd=REPO
+    ).stdout
+    during, after = map(int, out.split())
+    assert during >= 60 and after <= 4, out
