@@ -4,9 +4,9 @@ handles uploads (the server and each worker).
 glibc serves a block of 128 KiB or more with its own ``mmap``, unmapped when freed, but it raises that
 threshold to the size of each such block freed (up to 32 MiB): after a few 20 MiB uploads, every later one is
 served from the heap, which keeps the high-water mark. Measured with the default service (one worker),
-twelve 20.7 MiB GLB uploads: the server process 82 → 272 MiB RSS, and 82 → 126 MiB with the threshold fixed
-(``bench/memory.py``). Fixing the threshold turns the adjustment off. Elsewhere than glibc this does
-nothing.
+twelve 20.7 MiB GLB uploads: the server process 82 → 251–272 MiB RSS, and 82 → 127 MiB with the threshold
+fixed (``make bench-memory``, docs/performance.md). Fixing the threshold turns the adjustment off. Elsewhere
+than glibc this does nothing.
 """
 
 from __future__ import annotations
