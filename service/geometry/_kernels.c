@@ -4,6 +4,8 @@
  * - the features of posed hands: FK (§3) and the flat ASM (§4.2 in the §5.1 layout), the arithmetic of
  *   skeleton.forward_kinematics and asm.asm_features (the numpy reference, which training uses);
  * - the cosines of two flat ASMs' vector pairs summed over the frames (the scores' S_finger and S_palm);
+ * - TBS Euler angles from rotations and back, the former in the solution nearer the anatomical limits
+ *   (metrics.limit_angles, metrics.euler_to_tbs);
  * - rotation matrices to quaternions and back (quat.matrix_to_quat, quat.quat_to_matrix), and a hand's
  *   hand-local rotations from a rig's node-local ones (retarget.nodes.hand_local_rotations);
  * - contact distances, and the contact refinement's Levenberg–Marquardt solve (service/geometry/refine.py has
@@ -539,4 +541,39 @@ void s2h_cosine_sums(int64_t n, const double *a, const double *b, double *pairs,
         }
     }
     *palm = p;
+}
+
+#define PI 3.14159265358979323846
+
+/* np.maximum(x, 0): NaN stays NaN. */
+static double positive_part(double x) { return (x > 0.0 || x != x) ? x : 0.0; }
+
+static double sign(double x) { return x != x ? x : (double)((x > 0.0) - (x < 0.0)); }
+
+/* How far the angles ang (3) lie outside [lo, hi] (3), summed (metrics.limit_angles' excess). */
+static double excess(const double *ang, const double *lo, const double *hi) {
+    double e = 0.0;
+    for (int c = 0; c < 3; c++) e += positive_part(ang[c] - hi[c]) + positive_part(lo[c] - ang[c]);
+    return e;
+}
+
+/* The TBS Euler angles (twist, bend, splay) of n joint rotations Q (n, 3, 3), row i being joint i mod 15 of the
+ * limits low, high (15, 3): twist = atan2(−Q12, Q22), bend = asin(Q02 clipped to [−1, 1]), splay =
+ * atan2(−Q01, Q00), or the other solution of the same rotation (twist ∓ π, ±π − bend, splay ∓ π) where it
+ * lies nearer the limits (metrics.limit_angles); into out (n, 3). */
+void s2h_limit_angles(int64_t n, const double *Q, const double *low, const double *high, double *out) {
+    for (int64_t i = 0; i < n; i++) {
+        const double *q = Q + 9 * i, *lo = low + 3 * (i % NQ), *hi = high + 3 * (i % NQ);
+        double b = q[2] < -1.0 ? -1.0 : (q[2] > 1.0 ? 1.0 : q[2]);
+        double ang[3] = {atan2(-q[5], q[8]), asin(b), atan2(-q[1], q[0])};
+        double alt[3] = {ang[0] - PI * sign(ang[0]), PI * (ang[1] < 0.0 ? -1.0 : 1.0) - ang[1],
+                         ang[2] - PI * sign(ang[2])};
+        const double *best = excess(alt, lo, hi) < excess(ang, lo, hi) ? alt : ang;
+        memcpy(out + 3 * i, best, 3 * sizeof(double));
+    }
+}
+
+/* Rx(twist) Ry(bend) Rz(splay) of n angle triples ang (n, 3) into out (n, 3, 3) (metrics.euler_to_tbs). */
+void s2h_euler_to_tbs(int64_t n, const double *ang, double *out) {
+    for (int64_t i = 0; i < n; i++) euler(ang + 3 * i, (double (*)[3])(out + 9 * i));
 }

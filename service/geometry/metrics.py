@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from service.geometry import native
 from service.geometry.conventions import TOL, BoolArray, FloatArray, ShapeError, check_shape
 
 __all__ = [
@@ -201,16 +202,8 @@ def euler_to_tbs(twist: ArrayLike, bend: ArrayLike, splay: ArrayLike) -> FloatAr
         ``(..., 3, 3) float64`` TBS rotations.
     """
     tw, bd, sp = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in (twist, bend, splay)))
-    c0, s0, c1, s1, c2, s2 = np.cos(tw), np.sin(tw), np.cos(bd), np.sin(bd), np.cos(sp), np.sin(sp)
-    out = np.zeros((*tw.shape, 3, 3))
-    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = c1 * c2, -c1 * s2, s1
-    out[..., 1, 0] = c0 * s2 + s0 * s1 * c2
-    out[..., 1, 1] = c0 * c2 - s0 * s1 * s2
-    out[..., 1, 2] = -s0 * c1
-    out[..., 2, 0] = s0 * s2 - c0 * s1 * c2
-    out[..., 2, 1] = s0 * c2 + c0 * s1 * s2
-    out[..., 2, 2] = c0 * c1
-    return out
+    out: FloatArray = native.euler_to_tbs(np.stack([tw, bd, sp], axis=-1).reshape(-1, 3))
+    return out.reshape(*tw.shape, 3, 3)
 
 
 def limit_angles(Q: ArrayLike, limits: AnatomicalLimits = PLAUSIBLE_LIMITS) -> FloatArray:
@@ -229,19 +222,8 @@ def limit_angles(Q: ArrayLike, limits: AnatomicalLimits = PLAUSIBLE_LIMITS) -> F
     """
     q = check_shape(Q, "... 5 3 3 3", "Q")
     low, high = limits.bounds()  # (5, 3, 3) each, last axis twist/bend/splay
-    ang = np.stack(tbs_euler(q), axis=-1)  # (..., 5, 3, 3), bend in [−π/2, π/2]
-    alt = np.stack(
-        [
-            ang[..., 0] - np.pi * np.sign(ang[..., 0]),
-            np.pi * np.where(ang[..., 1] < 0, -1.0, 1.0) - ang[..., 1],
-            ang[..., 2] - np.pi * np.sign(ang[..., 2]),
-        ],
-        axis=-1,
-    )
-    excess = np.sum(np.maximum(ang - high, 0) + np.maximum(low - ang, 0), axis=-1)
-    alt_excess = np.sum(np.maximum(alt - high, 0) + np.maximum(low - alt, 0), axis=-1)
-    out: FloatArray = np.where((alt_excess < excess)[..., None], alt, ang)
-    return out
+    out: FloatArray = native.limit_angles(q.reshape(-1, 3, 3), low.reshape(15, 3), high.reshape(15, 3))
+    return out.reshape(*q.shape[:-2], 3)
 
 
 def limit_bounds(

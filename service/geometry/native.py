@@ -47,6 +47,8 @@ _SIGNATURES: dict[str, tuple[list[Any], Any]] = {  # argument kinds and result t
     "s2h_matrix_to_quat": ([_I64, _FLOATS, _FLOATS], None),
     "s2h_quat_to_matrix": ([_I64, _FLOATS, _FLOATS], None),
     "s2h_cosine_sums": ([_I64, _FLOATS, _FLOATS, _FLOATS, _FLOATS], None),
+    "s2h_limit_angles": ([_I64, *[_FLOATS] * 4], None),
+    "s2h_euler_to_tbs": ([_I64, _FLOATS, _FLOATS], None),
     "s2h_hand_local": ([_I64, _I64, _INTS, _INTS, *[_FLOATS] * 3, _I64, _INTS, _INTS, _FLOATS], ctypes.c_int),
 }
 
@@ -133,6 +135,21 @@ def quat_to_matrix(q: FloatArray) -> FloatArray:
     m = np.zeros((len(q), 3, 3))
     _call("s2h_quat_to_matrix", len(q), _floats(q), m)
     return m
+
+
+def limit_angles(Q: FloatArray, low: FloatArray, high: FloatArray) -> FloatArray:
+    """``(N, 3)`` TBS Euler angles of the joint rotations ``Q (N, 3, 3)``, row i in whichever Euler solution
+    lies nearer the limits ``low``, ``high (15, 3)`` of joint i mod 15."""
+    out = np.zeros((len(Q), 3))
+    _call("s2h_limit_angles", len(Q), _floats(Q), _floats(low), _floats(high), out)
+    return out
+
+
+def euler_to_tbs(ang: FloatArray) -> FloatArray:
+    """``(N, 3, 3)`` ``Rx(twist) Ry(bend) Rz(splay)`` of the angles ``ang (N, 3)``."""
+    out = np.zeros((len(ang), 3, 3))
+    _call("s2h_euler_to_tbs", len(ang), _floats(ang), out)
+    return out
 
 
 def hand_local(

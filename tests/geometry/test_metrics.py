@@ -15,6 +15,7 @@ from service.geometry.metrics import (
     clamp_to_limits,
     cosine_similarity,
     euler_to_tbs,
+    limit_angles,
     limit_excess,
     limit_violations,
     mse_positions,
@@ -24,7 +25,7 @@ from service.geometry.metrics import (
     violation_rate,
 )
 
-from .hands import euler_xyz, random_model, random_pose, seeds
+from .hands import euler_xyz, random_model, random_pose, random_rotation, seeds
 
 
 @given(seeds)
@@ -122,6 +123,41 @@ def test_euler_to_tbs_inverts_tbs_euler() -> None:
     q = euler_to_tbs(ang[:, 0], ang[:, 1], ang[:, 2])
     np.testing.assert_allclose(q, euler_xyz(ang[:, 0], ang[:, 1], ang[:, 2]), atol=1e-12)
     np.testing.assert_allclose(np.stack(tbs_euler(q), axis=-1), ang, atol=1e-9)
+
+
+def _limit_angles_numpy(Q: np.ndarray, limits: AnatomicalLimits) -> np.ndarray:
+    """The array form ``limit_angles`` had before the kernel: the reference."""
+    low, high = limits.bounds()
+    ang = np.stack(tbs_euler(Q), axis=-1)
+    alt = np.stack(
+        [
+            ang[..., 0] - np.pi * np.sign(ang[..., 0]),
+            np.pi * np.where(ang[..., 1] < 0, -1.0, 1.0) - ang[..., 1],
+            ang[..., 2] - np.pi * np.sign(ang[..., 2]),
+        ],
+        axis=-1,
+    )
+    excess = np.sum(np.maximum(ang - high, 0) + np.maximum(low - ang, 0), axis=-1)
+    alt_excess = np.sum(np.maximum(alt - high, 0) + np.maximum(low - alt, 0), axis=-1)
+    return np.where((alt_excess < excess)[..., None], alt, ang)
+
+
+def test_limit_angles_equals_the_array_form() -> None:
+    """Random rotations (half of them past 90° of flexion, where the other Euler solution wins), exact
+    zeros and a gimbal-locked bend: the kernel picks the same solution as the array form, to 1 ulp."""
+    rng = np.random.default_rng(8)
+    Q = random_rotation(rng, (40, 5, 3))
+    fists = euler_xyz(*(rng.uniform(lo, hi, (40, 5, 3)) for lo, hi in ((-0.3, 0.3), (1.2, 2.4), (-0.3, 0.3))))
+    zeros = np.zeros((1, 5, 3))
+    locked = euler_xyz(zeros + 0.1, zeros + np.pi / 2, zeros + 0.2)  # bend at the gimbal lock
+    Q = np.concatenate([Q, fists, euler_xyz(zeros, zeros, zeros), locked])
+    for limits in (PLAUSIBLE_LIMITS, CODE_LIMITS):
+        got, ref = limit_angles(Q, limits), _limit_angles_numpy(Q, limits)
+        assert got.shape == (len(Q), 5, 3, 3)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-15)
+    chose_alt = np.abs(limit_angles(fists)[..., 1]) > np.pi / 2
+    assert 0.2 < chose_alt.mean() < 1.0  # both solutions occur
+    np.testing.assert_allclose(euler_to_tbs(*np.moveaxis(limit_angles(Q), -1, 0)), Q, atol=1e-9)
 
 
 def test_clamp_to_limits_removes_every_violation_and_keeps_plausible_poses() -> None:
