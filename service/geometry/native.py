@@ -7,7 +7,8 @@ arithmetic frame by frame (docs/performance.md has the figures).
 Callers, which document the arrays: :func:`service.geometry.asm.hand_features`,
 :func:`service.geometry.contact.pair_distances`, :func:`service.geometry.contact.posed_pair_distances`,
 :func:`service.geometry.contact_solver.solve_contacts`, :func:`service.geometry.quat.quat_to_matrix` and
-:func:`~service.geometry.quat.matrix_to_quat`, :func:`service.retarget.nodes.hand_local_rotations` and the
+:func:`~service.geometry.quat.matrix_to_quat`, :func:`service.geometry.metrics.limit_angles` and
+:func:`~service.geometry.metrics.euler_to_tbs`, :func:`service.retarget.nodes.hand_local_rotations` and the
 pipeline's scores (``service.retarget.pipeline._cosine_sums``).
 """
 
