@@ -246,8 +246,7 @@ async def test_task_timeout_is_504_and_the_worker_comes_back(tmp_path: Path, tin
 
 async def _wait_busy(app: FastAPI) -> int:
     for _ in range(600):
-        if app.state.pool.busy:
-            await asyncio.sleep(0.3)  # well inside the task, which takes seconds
+        if app.state.pool.busy:  # killed at once (the requests take ≈ 2 s sync and ≈ 4 s as a job)
             (pid,) = app.state.pool.pids()
             return int(pid)
         await asyncio.sleep(0.02)
@@ -260,7 +259,7 @@ async def test_worker_killed_mid_request_fails_cleanly_then_jobs_retry(
     app = create_app(api_settings(tmp_path, tiny_model, sync_max_frames=10_000, max_upload_mb=32))
     async with app.router.lifespan_context(app), client_for(app) as client:
         source = await _register(client, GODOT_L)
-        body = {"source_rig": source, "target_rig": source, "motion": godot_clip(5000), "mode": "tbs_copy"}
+        body = {"source_rig": source, "target_rig": source, "motion": godot_clip(10_000), "mode": "tbs_copy"}
         request = asyncio.ensure_future(client.post("/v1/retarget", json=body))
         os.kill(await _wait_busy(app), signal.SIGKILL)
         response = await request
