@@ -28,7 +28,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "serve":
         import uvicorn
 
-        from service.heap import return_freed_memory
         from service.main import create_app
 
         settings = Settings()
@@ -39,7 +38,6 @@ def main(argv: list[str] | None = None) -> int:
                 f"s2h: refusing to serve on {host} without S2H_API_KEYS (open mode binds loopback only)\n"
             )
             return 2
-        return_freed_memory()
         uvicorn.run(create_app(settings), host=host, port=port, log_level="info")
     elif args.command == "openapi":
         from service.main import create_app

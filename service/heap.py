@@ -1,30 +1,49 @@
-"""``return_freed_memory()``: make glibc give large freed blocks back to the system, in every process that
-handles uploads (the server and each worker).
+"""``heap_trimmer()``: hand freed heap memory back to the system after the work that grew a process, in the
+server (after a request) and in each worker (after a task).
 
-glibc serves a block of 128 KiB or more with its own ``mmap``, unmapped when freed, but it raises that
-threshold to the size of each such block freed (up to 32 MiB): after a few 20 MiB uploads, every later one is
-served from the heap, which keeps the high-water mark. Measured with the default service (one worker),
-twelve 20.7 MiB GLB uploads: the server process 82 → 251–272 MiB RSS, and 82 → 127 MiB with the threshold
-fixed (``make bench-memory``, docs/performance.md). Fixing the threshold turns the adjustment off. Elsewhere
-than glibc this does nothing.
+glibc serves a block of 128 KiB or more with its own ``mmap`` but raises that threshold to the size of each
+such block freed (up to 32 MiB), so after a few large uploads or long clips the next ones come from the heap,
+whose high-water mark stays resident. ``malloc_trim(0)`` gives its free pages back. Trimmed after every small
+request, though, the pages are faulted in again by the next one (2–4 ms of a 30-frame request on the 2-core
+box), and fixing the threshold instead (``mallopt``) made every large array an ``mmap`` of fresh pages
+(a 3000-frame request ≈ 10 % slower): so the trim runs only once the process has grown by
+:data:`TRIM_GROWTH_MB` since the last one (docs/performance.md, *Memory*).
 """
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import os
+from collections.abc import Callable
 
-MMAP_THRESHOLD_BYTES = 256 * 1024
-_M_MMAP_THRESHOLD = -3  # mallopt's parameter number (malloc.h)
+#: the RSS growth (since the last trim) after which a process trims its heap
+TRIM_GROWTH_MB = 32.0
 
 
-def return_freed_memory() -> bool:
-    """Fix glibc's mmap threshold at :data:`MMAP_THRESHOLD_BYTES`; whether it was set (False off glibc)."""
-    name = ctypes.util.find_library("c")
+def current_rss_mb() -> float:
+    """This process's resident set size in MiB (Linux; 0 elsewhere)."""
     try:
-        libc = ctypes.CDLL(name)
-        mallopt = libc.mallopt
+        with open(f"/proc/{os.getpid()}/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return 0.0
+
+
+def heap_trimmer(growth_mb: float = TRIM_GROWTH_MB) -> Callable[[], None]:
+    """A function that calls glibc's ``malloc_trim(0)`` when this process has grown by more than
+    ``growth_mb`` MiB since the last trim (or since this call); it does nothing off glibc."""
+    try:
+        malloc_trim = ctypes.CDLL(ctypes.util.find_library("c")).malloc_trim
     except (OSError, AttributeError, TypeError):
-        return False
-    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
-    return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES))
+        return lambda: None
+    malloc_trim.argtypes, malloc_trim.restype = [ctypes.c_size_t], ctypes.c_int
+    floor = current_rss_mb()
+
+    def trim() -> None:
+        nonlocal floor
+        if current_rss_mb() - floor > growth_mb:
+            malloc_trim(0)
+            floor = current_rss_mb()
+
+    return trim

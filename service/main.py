@@ -21,7 +21,7 @@ from service import __version__
 from service.api.body import document_request_bodies
 from service.api.deps import get_tenant, key_digest
 from service.api.metrics import Metrics
-from service.api.middleware import BodyLimitMiddleware, MetricsMiddleware
+from service.api.middleware import BodyLimitMiddleware, HeapTrimMiddleware, MetricsMiddleware
 from service.api.routes import health, jobs, preview, retarget, rigs
 from service.errors import install_error_handlers
 from service.jobs_pg import job_runner_for
@@ -126,5 +126,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             expose_headers=["ETag", "Location", "Retry-After"],
         )
     app.add_middleware(MetricsMiddleware, metrics=metrics)
+    app.add_middleware(HeapTrimMiddleware)
     document_request_bodies(app)
     return app

@@ -18,7 +18,6 @@ import numpy as np
 import orjson
 
 from service.errors import InvalidInput, ModelUnavailable, NotFound, TooManyFrames
-from service.heap import return_freed_memory
 from service.rigs.limits import ReadLimits
 from service.settings import semantic_refinement_on
 
@@ -131,7 +130,6 @@ def held_bytes(value: Any, _seen: set[int] | None = None) -> int:
 
 
 def init_worker(model_path: str, intra_op_threads: int) -> WorkerState:
-    return_freed_memory()
     return WorkerState(model_path, intra_op_threads)
 
 

@@ -35,7 +35,6 @@ import importlib
 import logging
 import math
 import multiprocessing
-import os
 import queue
 import signal
 import sys
@@ -49,6 +48,7 @@ from multiprocessing.connection import Connection, wait
 from typing import Any
 
 from service.errors import Overloaded, S2HError, TaskTimeout, WorkerCrashed
+from service.heap import heap_trimmer
 
 log = logging.getLogger("s2h.workers")
 
@@ -89,33 +89,6 @@ def problem_of(exc: BaseException) -> dict[str, Any]:
         "status": 500,
         "detail": "the worker failed to handle this request; the incident has been logged",
     }
-
-
-#: a worker hands freed heap pages back after a task only once its RSS has grown this much since the last time
-TRIM_GROWTH_MB = 32.0
-
-
-def _malloc_trim() -> Callable[[], object]:
-    """glibc's ``malloc_trim(0)`` after a task that left the worker :data:`TRIM_GROWTH_MB` larger than after
-    the last trim: long clips' buffers go back to the OS (keeps RSS modest), while a run of small tasks keeps
-    its pages (trimmed after every task, each small request faulted them in again: 2–4 ms of a 30-frame
-    request on the 2-core box, docs/performance.md)."""
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL("libc.so.6")
-        libc.malloc_trim  # noqa: B018 - glibc only
-    except (OSError, AttributeError):  # not glibc
-        return lambda: None
-    floor = current_rss_mb()
-
-    def trim() -> None:
-        nonlocal floor
-        if current_rss_mb() - floor > TRIM_GROWTH_MB:
-            libc.malloc_trim(0)
-            floor = current_rss_mb()
-
-    return trim
 
 
 #: the bytes of shared arguments a worker keeps (:class:`Shared`; least recently used out first)
@@ -197,7 +170,7 @@ def _worker_main(conn: Connection, initializer: str | None, init_args: tuple[Any
     except BaseException as exc:
         conn.send(("init-failed", problem_of(exc)))
         return
-    trim = _malloc_trim()
+    trim = heap_trimmer()
     shared = _SharedLRU()
     while True:
         trim()
@@ -545,12 +518,3 @@ class WorkerPool:
         self.restarts += 1
         if self.on_restart is not None:
             self.on_restart()
-
-
-def current_rss_mb() -> float:
-    """This process's resident set size in MiB (Linux), for the metrics and the memory test."""
-    try:
-        with open(f"/proc/{os.getpid()}/statm") as f:
-            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
-    except (OSError, ValueError, IndexError):
-        return 0.0

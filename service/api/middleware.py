@@ -1,4 +1,5 @@
-"""Pure ASGI middleware: request-body size limit (checked while streaming) and request metrics."""
+"""Pure ASGI middleware: request-body size limit (checked while streaming), request metrics, and the heap
+handed back after requests that grew the server."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.api.metrics import Metrics
 from service.errors import BodyTooLarge, problem_response
+from service.heap import heap_trimmer
 
 
 class BodyLimitMiddleware:
@@ -68,6 +70,22 @@ class BodyLimitMiddleware:
         body = exc.problem()
         response = problem_response(body, {"Connection": "close"}, scope.get("path"))
         await response(scope, receive, send)
+
+
+class HeapTrimMiddleware:
+    """After each HTTP request, ``malloc_trim`` once the server has grown by ``heap.TRIM_GROWTH_MB`` since the
+    last time (:mod:`service.heap`): a large upload's buffers do not stay resident."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+        self.trim = heap_trimmer()
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        try:
+            await self.app(scope, receive, send)
+        finally:
+            if scope["type"] == "http":
+                self.trim()
 
 
 class MetricsMiddleware:

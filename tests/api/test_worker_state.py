@@ -1,5 +1,5 @@
-"""What a worker keeps between tasks (``usecases.WorkerState``): parsed rigs in an LRU bounded by bytes, and
-glibc made to give large freed blocks back (``service.heap``)."""
+"""What a worker keeps between tasks (``usecases.WorkerState``): parsed rigs in an LRU bounded by bytes; and
+the heap handed back once a process has grown (``service.heap``, the server's and the workers')."""
 
 from __future__ import annotations
 
@@ -78,28 +78,32 @@ def test_the_scene_cache_is_bounded_by_bytes(state: WorkerState, monkeypatch: py
 _HEAP_SCRIPT = """
 import sys
 from pathlib import Path
-from service.heap import return_freed_memory
-if sys.argv[1] == "fixed":
-    assert return_freed_memory()
+from service.heap import heap_trimmer
 def rss():
     return int(Path("/proc/self/statm").read_text().split()[1]) * 4096 // 2**20
-del bytearray(16 * 2**20)[:]  # one large block freed: glibc's own threshold would rise to 16 MiB
+del bytearray(16 * 2**20)[:]  # one large block freed: glibc's threshold rises to 16 MiB
+lazy, trim = heap_trimmer(100.0), heap_trimmer()
 before = rss()
-blocks = [bytearray(2 * 2**20) for _ in range(32)]  # 64 MiB, touched by their zeroing
-pin = bytearray(200_000)  # a live block above them in the heap, as a server has
+blocks = [bytearray(2 * 2**20) for _ in range(32)]  # 64 MiB from the heap, touched by their zeroing
+pin = bytearray(200_000)  # a live block above them, as a server has
 during = rss()
 del blocks
-print(during - before, rss() - before)
+freed = rss()
+lazy()  # grown by less than its 100 MiB: no trim
+lazy_after = rss()
+trim()
+print(during - before, freed - before, lazy_after - before, rss() - before)
 """
 
 
-def test_glibc_gives_large_freed_blocks_back() -> None:
-    """After one large block has been freed, 64 MiB of 2 MiB blocks freed again leave the RSS where it was
-    (without :func:`return_freed_memory` glibc serves them from the heap, which keeps them: 64 MiB here)."""
-    if not hasattr(ctypes.CDLL(ctypes.util.find_library("c")), "mallopt"):
+def test_the_heap_is_trimmed_once_the_process_has_grown() -> None:
+    """After one large block has been freed, glibc serves 2 MiB blocks from the heap and keeps them once freed
+    (64 MiB here); a trimmer gives them back once the growth passes its threshold, and not before."""
+    if not hasattr(ctypes.CDLL(ctypes.util.find_library("c")), "malloc_trim"):
         pytest.skip("not glibc")
     out = subprocess.run(
-        [sys.executable, "-c", _HEAP_SCRIPT, "fixed"], capture_output=True, text=True, check=True, cwd=REPO
+        [sys.executable, "-c", _HEAP_SCRIPT], capture_output=True, text=True, check=True, cwd=REPO
     ).stdout
-    during, after = map(int, out.split())
-    assert during >= 60 and after <= 4, out
+    during, freed, lazy, trimmed = map(int, out.split())
+    assert during >= 60 and freed >= 60 and lazy >= 60, out
+    assert trimmed <= 4, out
