@@ -22,6 +22,10 @@ the Rocketbox male, both full-body rigs with two hands), it times, as the median
 6. ``register``: ``POST /v1/rigs`` of the largest fixture rig (cold: the rig is deleted before each upload,
    so parse + hand mapping + annotation run every time) and the cached re-upload (same bytes → 200).
 
+The 30-frame target (row 4 within 3 × row 1) is also timed in pairs: :data:`PAIRED_ROUNDS` rounds, each one
+request (defaults, then raw) and one bare call back to back, the per-round ratios' quartiles reported. Rows 1
+and 4 are timed minutes apart, and on a shared VM the machine's speed moves in between.
+
 Motion: generated, not captured — every finger joint of both source hands follows smooth sinusoids in
 twist-bend-splay space (bends up to ~70°, splay ±8°, per-finger phases, 30 fps), converted to the source
 rig's node-local rotations by the pipeline's own inverse map (:func:`service.retarget.nodes.node_rotations`).
@@ -324,6 +328,7 @@ class Results:
     seconds: dict[str, dict[int, float]] = field(default_factory=dict)
     register: dict[str, float] = field(default_factory=dict)
     memory: dict[str, float] = field(default_factory=dict)
+    paired: dict[str, tuple[float, ...]] = field(default_factory=dict)  # row: paired_ratio's figures
     notes: list[str] = field(default_factory=list)
 
     def put(self, row: str, frames: int, seconds: float) -> None:
@@ -332,6 +337,40 @@ class Results:
             f"  {row:<12} T={frames:<5} {seconds * 1e3:9.2f} ms  {frames / seconds:10.0f} frames/s",
             flush=True,
         )
+
+
+PAIRED_ROUNDS = 60
+
+
+def paired_ratio(
+    request: Callable[[], Any], bare: Callable[[], Any], rounds: int
+) -> tuple[float, float, float, float, float]:
+    """The request's time over the bare network call's, each round timing one of each back to back (so both
+    see the machine as it is at that moment; rows 1 and 4 are minutes apart): the per-round ratios' quartiles,
+    then the median request and bare times (s)."""
+    request(), bare()
+    ratios, requests, bares = [], [], []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        request()
+        t1 = time.perf_counter()
+        bare()
+        requests.append(t1 - t0)
+        bares.append(time.perf_counter() - t1)
+        ratios.append(requests[-1] / bares[-1])
+    q = statistics.quantiles(ratios, n=4)
+    return q[0], q[1], q[2], statistics.median(requests), statistics.median(bares)
+
+
+def small_body(source_id: str, target_id: str, motion: Motion) -> dict[str, Any]:
+    """The ``POST /v1/retarget`` body of ``motion`` with the defaults."""
+    rotations = {k: v.tolist() for k, v in motion.rotations.items()}
+    return {
+        "source_rig": source_id,
+        "target_rig": target_id,
+        "mode": "asrn",
+        "motion": {"fps": FPS, "rotations": rotations},
+    }
 
 
 def alt_threads(shipped: int) -> int:
@@ -451,6 +490,21 @@ def run(frames: list[int], repeats: int, small_requests: int, http: bool) -> Res
                 "http-glb", T, median_time(lambda b=body: service.retarget(b, "model/gltf-binary"), repeats)
             )
         res.memory["rss_after_suite_mib"], _ = service.rss()
+        t0 = frames[0]
+        asm_t, static = asm_tensors(source, target, motions[t0])
+        for key, extra in (("http-json", {}), ("http-json-raw", RAW)):
+            body = orjson.dumps({**small_body(src_id, dst_id, motions[t0]), **extra})
+            res.paired[key] = paired_ratio(
+                lambda b=body: service.retarget(b, "application/json"),
+                lambda: model.run(asm_t, static),
+                PAIRED_ROUNDS,
+            )
+            low, mid, high, req_s, bare_s = res.paired[key]
+            print(
+                f"  paired       {key} T={t0} {req_s * 1e3:.2f} ms / bare {bare_s * 1e3:.2f} ms: "
+                f"{mid:.2f} (quartiles {low:.2f}–{high:.2f})",
+                flush=True,
+            )
 
         largest = max(
             (p for p in FIXTURES.rglob("*") if p.suffix in (".glb", ".gltf")), key=lambda p: p.stat().st_size
@@ -477,17 +531,7 @@ def run(frames: list[int], repeats: int, small_requests: int, http: bool) -> Res
             f"cached {res.register['cached_s'] * 1e3:.1f} ms"
         )
 
-        small = orjson.dumps(
-            {
-                "source_rig": src_id,
-                "target_rig": dst_id,
-                "mode": "asrn",
-                "motion": {
-                    "fps": FPS,
-                    "rotations": {k: v.tolist() for k, v in motions[frames[0]].rotations.items()},
-                },
-            }
-        )
+        small = orjson.dumps(small_body(src_id, dst_id, motions[frames[0]]))
         for _ in range(20):
             service.retarget(small, "application/json")
         res.memory["rss_before_small_mib"], _ = service.rss()
@@ -567,7 +611,16 @@ def targets(res: Results) -> str:
             r = fps[key][T] / fps["torch-eager"][T]
             check(f"{what} / PyTorch eager per window, T = {T}", r, "≥ 10", r >= 10)
             r = s[key][t0] / s["ort"][t0]
-            check(f"{what} time / bare time, T = {t0}", r, "≤ 3", r <= 3)
+            check(f"{what} time / bare time, T = {t0} (rows 4 / 1)", r, "≤ 3", r <= 3)
+            if key in res.paired:
+                low, r, high, req_s, bare_s = res.paired[key]
+                check(
+                    f"{what} time / bare time, T = {t0}, timed in pairs ({req_s * 1e3:.1f} / "
+                    f"{bare_s * 1e3:.1f} ms; quartiles {low:.2f}–{high:.2f})",
+                    r,
+                    "≤ 3",
+                    r <= 3,
+                )
     m = res.memory
     if m:
         check(
