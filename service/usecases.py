@@ -105,28 +105,29 @@ class WorkerState:
         return self._cached(("glb", key[0]), lambda: glb_template(data, scene.format, scene))
 
 
-def held_bytes(value: Any, _seen: set[int] | None = None) -> int:
+def held_bytes(value: Any) -> int:
     """The bytes of the arrays and buffers ``value`` holds (through dataclasses, objects, lists, tuples and
-    dicts, each object counted once): what a cached rig costs, the rest of its Python objects aside."""
-    seen = set() if _seen is None else _seen
-    if id(value) in seen:
-        return 0
-    seen.add(id(value))
-    if isinstance(value, np.ndarray):
-        return int(value.nbytes)
-    if isinstance(value, bytes | bytearray | memoryview | str):
-        return len(value)
-    if isinstance(value, dict):
-        children: Any = value.values()
-    elif isinstance(value, list | tuple | set | frozenset):
-        children = value
-    elif dataclasses.is_dataclass(value) and not isinstance(value, type):
-        children = [getattr(value, f.name) for f in dataclasses.fields(value)]
-    elif hasattr(value, "__dict__") and not isinstance(value, type):
-        children = vars(value).values()
-    else:
-        return 0
-    return sum(held_bytes(v, seen) for v in children)
+    dicts, each object counted once, depth-first without recursion: a rig's glTF document may nest deeply):
+    what a cached rig costs, the rest of its Python objects aside."""
+    total, seen, stack = 0, set(), [value]
+    while stack:
+        item = stack.pop()
+        if id(item) in seen:
+            continue
+        seen.add(id(item))
+        if isinstance(item, np.ndarray):
+            total += int(item.nbytes)
+        elif isinstance(item, bytes | bytearray | memoryview | str):
+            total += len(item)
+        elif isinstance(item, dict):
+            stack.extend(item.values())
+        elif isinstance(item, list | tuple | set | frozenset):
+            stack.extend(item)
+        elif dataclasses.is_dataclass(item) and not isinstance(item, type):
+            stack.extend(getattr(item, f.name) for f in dataclasses.fields(item))
+        elif hasattr(item, "__dict__") and not isinstance(item, type):
+            stack.extend(vars(item).values())
+    return total
 
 
 def init_worker(model_path: str, intra_op_threads: int) -> WorkerState:

@@ -48,6 +48,10 @@ def test_held_bytes_counts_arrays_and_buffers_once() -> None:
     cyclic: list[object] = [np.zeros(8, np.uint8)]
     cyclic.append(cyclic)
     assert held_bytes(cyclic) == 8
+    deep: dict[str, object] = {"leaf": b"abcd"}
+    for _ in range(5000):  # deeper than Python's recursion limit
+        deep = {"child": deep}
+    assert held_bytes(deep) == 4
 
 
 def test_the_scene_cache_is_bounded_by_bytes(state: WorkerState, monkeypatch: pytest.MonkeyPatch) -> None:
