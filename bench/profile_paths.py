@@ -70,11 +70,7 @@ def main() -> None:
     if args.what in ("usecase", "all"):
         from service import usecases
 
-        state = usecases.WorkerState.__new__(usecases.WorkerState)
-        state.model, state.model_error = model, None
-        from collections import OrderedDict
-
-        state._cache, state._cache_bytes = OrderedDict(), 0
+        state = usecases.WorkerState(str(suite.MODEL), 1)  # what a worker holds: its own session and caches
 
         records = (src_rec.to_json(), dst_rec.to_json())
         for outputs in (["json"], ["glb"]):

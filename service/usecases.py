@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
-from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +17,7 @@ import numpy as np
 import orjson
 
 from service.errors import InvalidInput, ModelUnavailable, NotFound, TooManyFrames
+from service.lru import BytesLRU
 from service.rigs.limits import ReadLimits
 from service.settings import semantic_refinement_on
 
@@ -60,8 +60,7 @@ class WorkerState:
         except ModelContractError as exc:
             self.model_error = str(exc)
             log.warning("ASRN model not loaded: %s", exc)
-        self._cache: OrderedDict[tuple[str, ...], tuple[Any, int]] = OrderedDict()
-        self._cache_bytes = 0
+        self._cache: BytesLRU[Any] = BytesLRU(lambda: CACHE_BYTES)
 
     def info(self) -> dict[str, Any]:
         return {
@@ -72,16 +71,10 @@ class WorkerState:
         }
 
     def _cached(self, key: tuple[str, ...], build: Any) -> Any:
-        entry = self._cache.get(key)
-        if entry is not None:
-            self._cache.move_to_end(key)
-            return entry[0]
-        value = build()
-        size = held_bytes(value) + _ENTRY_BYTES
-        self._cache[key] = value, size
-        self._cache_bytes += size
-        while self._cache_bytes > CACHE_BYTES and len(self._cache) > 1:
-            self._cache_bytes -= self._cache.popitem(last=False)[1][1]
+        value = self._cache.get(key)
+        if value is None:
+            value = build()
+            self._cache.put(key, value, held_bytes(value) + _ENTRY_BYTES)
         return value
 
     def rig(self, key: tuple[str, str], record_json: dict[str, Any]) -> Any:

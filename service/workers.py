@@ -41,7 +41,6 @@ import sys
 import threading
 import time
 import traceback
-from collections import OrderedDict
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
@@ -49,6 +48,7 @@ from typing import Any
 
 from service.errors import Overloaded, S2HError, TaskTimeout, WorkerCrashed
 from service.heap import heap_trimmer
+from service.lru import BytesLRU
 
 log = logging.getLogger("s2h.workers")
 
@@ -116,38 +116,26 @@ class _Sent:
     held: bool
 
 
-class _SharedLRU:
-    """The shared arguments a worker holds, least recently used first, :data:`SHARED_BYTES` in all (the most
-    recent one always stays). The worker keeps the values; its slot keeps the same LRU without them, touched
-    in the same order, so that it knows what the worker holds."""
-
-    def __init__(self) -> None:
-        self._items: OrderedDict[Hashable, tuple[int, Any]] = OrderedDict()
-        self._bytes = 0
-
-    def __contains__(self, key: Hashable) -> bool:
-        return key in self._items
-
-    def touch(self, shared: _Sent, *, keep_value: bool) -> Any:
-        """Insert or refresh ``shared`` (its value when it is not ``held``); returns the value kept."""
-        old = self._items.pop(shared.key, None)
-        if old is not None:
-            self._bytes -= old[0]
-        value = None if not keep_value else old[1] if shared.held and old is not None else shared.value
-        self._items[shared.key] = (shared.size, value)
-        self._bytes += shared.size
-        while self._bytes > SHARED_BYTES and len(self._items) > 1:
-            self._bytes -= self._items.popitem(last=False)[1][0]
-        return value
-
-
-def _with_shared(args: tuple[Any, ...], held: _SharedLRU) -> tuple[Any, ...] | list[Hashable]:
-    """``args`` with every :class:`_Sent` replaced by its value (touched in ``held``), or the keys of those
-    sent ``held`` that the worker does not have."""
+def _with_shared(args: tuple[Any, ...], held: BytesLRU[Any]) -> tuple[Any, ...] | list[Hashable]:
+    """``args`` with every :class:`_Sent` replaced by its value (kept in ``held``, most recent last), or the
+    keys of those sent ``held`` that the worker does not have."""
     missing = [a.key for a in args if isinstance(a, _Sent) and a.held and a.key not in held]
     if missing:
         return missing
-    return tuple(held.touch(a, keep_value=True) if isinstance(a, _Sent) else a for a in args)
+    out = []
+    for a in args:
+        if isinstance(a, _Sent):
+            value = held.get(a.key) if a.held else a.value
+            held.put(a.key, value, a.size)
+            a = value
+        out.append(a)
+    return tuple(out)
+
+
+def _held_arguments() -> BytesLRU[Any]:
+    """The shared arguments a worker holds (:data:`SHARED_BYTES` in all); its slot keeps the same LRU of keys
+    without the values, touched in the same order, so that it knows what the worker holds."""
+    return BytesLRU(lambda: SHARED_BYTES)
 
 
 def _wire(args: tuple[Any, ...], holds: Callable[[Hashable], bool]) -> tuple[Any, ...]:
@@ -171,7 +159,7 @@ def _worker_main(conn: Connection, initializer: str | None, init_args: tuple[Any
         conn.send(("init-failed", problem_of(exc)))
         return
     trim = heap_trimmer()
-    shared = _SharedLRU()
+    shared = _held_arguments()
     while True:
         trim()
         try:
@@ -214,7 +202,7 @@ class _Worker:
     process: Any  # multiprocessing.context.SpawnProcess
     conn: Connection
     info: dict[str, Any] = field(default_factory=dict)
-    shared: _SharedLRU = field(default_factory=_SharedLRU)  # the keys of the shared arguments it holds
+    shared: BytesLRU[None] = field(default_factory=_held_arguments)  # the keys of what it holds
 
 
 class WorkerPool:
@@ -470,7 +458,7 @@ class WorkerPool:
             if kind in ("ok", "error"):
                 for a in wire:  # as the worker touched them
                     if isinstance(a, _Sent):
-                        worker.shared.touch(a, keep_value=False)
+                        worker.shared.put(a.key, None, a.size)
                 if kind == "ok":
                     task.future.set_result(payload)
                 else:

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from service import usecases
+from service.lru import BytesLRU
 from service.rigs.readers import read_rig
 from service.usecases import WorkerState, held_bytes
 
@@ -60,22 +61,21 @@ def test_the_scene_cache_is_bounded_by_bytes(state: WorkerState, monkeypatch: py
     small_bytes = held_bytes(read_rig(small, SMALL.name)) + usecases._ENTRY_BYTES
     assert large_bytes > 4 * small_bytes
     monkeypatch.setattr(usecases, "CACHE_BYTES", large_bytes + small_bytes)
-    monkeypatch.setattr(state, "_cache", type(state._cache)())
-    monkeypatch.setattr(state, "_cache_bytes", 0)
+    monkeypatch.setattr(state, "_cache", BytesLRU(lambda: usecases.CACHE_BYTES))  # empty
 
     first = state.scene(("large", "e1"), large, LARGE.name)
     assert state.scene(("large", "e1"), large, LARGE.name) is first  # kept
     state.scene(("small-a", "e1"), small, SMALL.name)
     assert state.scene(("large", "e1"), large, LARGE.name) is first  # both fit
     state.scene(("small-b", "e1"), small, SMALL.name)  # over the bound: the least recent (small-a) goes
-    assert state._cache_bytes <= usecases.CACHE_BYTES
+    assert state._cache.bytes <= usecases.CACHE_BYTES
     assert [k[1] for k in state._cache] == ["large", "small-b"]
     assert state.scene(("large", "e1"), large, LARGE.name) is first
 
     monkeypatch.setattr(usecases, "CACHE_BYTES", small_bytes)  # smaller than one large scene
     again = state.scene(("large-2", "e1"), large, LARGE.name)
     assert [k[1] for k in state._cache] == ["large-2"]  # the most recent always stays
-    assert state._cache_bytes == large_bytes
+    assert state._cache.bytes == large_bytes
     assert state.scene(("large-2", "e1"), large, LARGE.name) is again
 
 
