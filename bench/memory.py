@@ -25,7 +25,7 @@ import orjson
 import suite
 
 from service import usecases, workers
-from service.retarget import rig_from_record
+from service.retarget import Motion, rig_from_record
 from service.rigs.register import register_rig
 
 _GLB_MAGIC, _JSON_CHUNK, _BIN_CHUNK = 0x46546C67, 0x4E4F534A, 0x004E4942
@@ -74,10 +74,7 @@ def main() -> None:
     )
     base = suite.SOURCE.read_bytes()
     source = rig_from_record(register_rig(base, suite.SOURCE.name))
-    motion = {
-        "fps": suite.FPS,
-        "rotations": {k: v.tolist() for k, v in suite.generated_motion(source, 30).items()},
-    }
+    motion = Motion.parse(suite.FPS, suite.generated_motion(source, 30))
     service = suite.Service()
     peak = 0.0
     try:
@@ -100,9 +97,8 @@ def main() -> None:
         report(f"{args.rigs} rigs of {size / 2**20:.1f} MiB registered")
         for r in range(args.rounds):
             for k, target_id in enumerate(targets):
-                body = {"source_rig": source_id, "target_rig": target_id, "mode": "asrn", "motion": motion}
-                accept = "model/gltf-binary" if k % 2 == 0 else "application/json"
-                service.retarget(orjson.dumps(body), accept)
+                body = orjson.dumps(suite.retarget_body(source_id, target_id, motion))
+                service.retarget(body, "model/gltf-binary" if k % 2 == 0 else "application/json")
                 peak = max(peak, service.rss()[0])
             report(f"round {r + 1} (a retarget onto each rig, GLB and JSON in turn)")
         print(f"peak {peak:.0f} MiB (sampled after each request); target ≤ 400 MB")

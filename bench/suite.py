@@ -362,7 +362,7 @@ def paired_ratio(
     return q[0], q[1], q[2], statistics.median(requests), statistics.median(bares)
 
 
-def small_body(source_id: str, target_id: str, motion: Motion) -> dict[str, Any]:
+def retarget_body(source_id: str, target_id: str, motion: Motion) -> dict[str, Any]:
     """The ``POST /v1/retarget`` body of ``motion`` with the defaults."""
     rotations = {k: v.tolist() for k, v in motion.rotations.items()}
     return {
@@ -466,17 +466,7 @@ def run(frames: list[int], repeats: int, small_requests: int, http: bool) -> Res
         _, src_id = service.register(SOURCE)
         _, dst_id = service.register(TARGET)
         for T in frames:
-            body = orjson.dumps(
-                {
-                    "source_rig": src_id,
-                    "target_rig": dst_id,
-                    "mode": "asrn",
-                    "motion": {
-                        "fps": FPS,
-                        "rotations": {k: v.tolist() for k, v in motions[T].rotations.items()},
-                    },
-                }
-            )
+            body = orjson.dumps(retarget_body(src_id, dst_id, motions[T]))
             res.put(
                 "http-json", T, median_time(lambda b=body: service.retarget(b, "application/json"), repeats)
             )
@@ -493,7 +483,7 @@ def run(frames: list[int], repeats: int, small_requests: int, http: bool) -> Res
         t0 = frames[0]
         asm_t, static = asm_tensors(source, target, motions[t0])
         for key, extra in (("http-json", {}), ("http-json-raw", RAW)):
-            body = orjson.dumps({**small_body(src_id, dst_id, motions[t0]), **extra})
+            body = orjson.dumps({**retarget_body(src_id, dst_id, motions[t0]), **extra})
             res.paired[key] = paired_ratio(
                 lambda b=body: service.retarget(b, "application/json"),
                 lambda: model.run(asm_t, static),
@@ -531,7 +521,7 @@ def run(frames: list[int], repeats: int, small_requests: int, http: bool) -> Res
             f"cached {res.register['cached_s'] * 1e3:.1f} ms"
         )
 
-        small = orjson.dumps(small_body(src_id, dst_id, motions[frames[0]]))
+        small = orjson.dumps(retarget_body(src_id, dst_id, motions[frames[0]]))
         for _ in range(20):
             service.retarget(small, "application/json")
         res.memory["rss_before_small_mib"], _ = service.rss()
