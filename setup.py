@@ -1,6 +1,8 @@
 """The package's one compiled part (everything else is in pyproject.toml): the kernels of
-service/geometry/_kernels.c (hand features, contact distances, the contact refinement's solver), plain C
-loaded with ctypes (service/geometry/native.py)."""
+service/geometry/_kernels.c (hand features, the scores' cosines, quaternion and Euler conversions, the
+hand-local chain, contact distances and the contact refinement's solver), plain C loaded with ctypes
+(service/geometry/native.py). ISO C99 keeps floating-point contraction off; -fno-math-errno only drops the
+errno branch after sqrt (the outputs are the same)."""
 
 from setuptools import Extension, setup
 

@@ -25,9 +25,11 @@ from service.geometry.conventions import FloatArray, IntArray
 
 __all__ = [
     "cosine_sums",
+    "euler_to_tbs",
     "hand_features",
     "hand_local",
     "library",
+    "limit_angles",
     "lm_solve",
     "matrix_to_quat",
     "pair_distances",
