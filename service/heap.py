@@ -13,7 +13,6 @@ box), and fixing the threshold instead (``mallopt``) made every large array an `
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import os
 from collections.abc import Callable
 
@@ -33,9 +32,9 @@ def current_rss_mb() -> float:
 def heap_trimmer(growth_mb: float = TRIM_GROWTH_MB) -> Callable[[], None]:
     """A function that calls glibc's ``malloc_trim(0)`` when this process has grown by more than
     ``growth_mb`` MiB since the last trim (or since this call); it does nothing off glibc."""
-    try:
-        malloc_trim = ctypes.CDLL(ctypes.util.find_library("c")).malloc_trim
-    except (OSError, AttributeError, TypeError):
+    try:  # the process's own symbols, libc's among them (no ldconfig run, as ctypes.util.find_library does)
+        malloc_trim = ctypes.CDLL(None).malloc_trim
+    except (OSError, AttributeError):
         return lambda: None
     malloc_trim.argtypes, malloc_trim.restype = [ctypes.c_size_t], ctypes.c_int
     floor = current_rss_mb()

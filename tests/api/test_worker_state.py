@@ -4,7 +4,6 @@ the heap handed back once a process has grown (``service.heap``, the server's an
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -103,7 +102,7 @@ print(during - before, freed - before, lazy_after - before, rss() - before)
 def test_the_heap_is_trimmed_once_the_process_has_grown() -> None:
     """After one large block has been freed, glibc serves 2 MiB blocks from the heap and keeps them once freed
     (64 MiB here); a trimmer gives them back once the growth passes its threshold, and not before."""
-    if not hasattr(ctypes.CDLL(ctypes.util.find_library("c")), "malloc_trim"):
+    if not hasattr(ctypes.CDLL(None), "malloc_trim"):
         pytest.skip("not glibc")
     out = subprocess.run(
         [sys.executable, "-c", _HEAP_SCRIPT], capture_output=True, text=True, check=True, cwd=REPO
