@@ -8,8 +8,8 @@ of about ``--mib`` MiB each (the suite's source GLB with a different ``--mib`` M
 VRM-sized avatar whose GLB output keeps its textures), then retargets a 30-frame clip onto every one of them,
 ``--rounds`` times over, alternating GLB and JSON output. Prints the RSS of every process (server, workers,
 helpers) after start-up, after the registrations and after each round, and the machine it ran on. What the
-worker keeps is bounded by bytes (``usecases.CACHE_BYTES`` of parsed rigs, ``workers.SHARED_BYTES`` of
-records and files), so the figures should level off after the first round whatever ``--rigs`` is.
+worker keeps is bounded by bytes (``tasks.state.CACHE_BYTES`` of parsed rigs, ``runtime.shared.SHARED_BYTES``
+of records and files), so the figures should level off after the first round whatever ``--rigs`` is.
 """
 
 from __future__ import annotations
@@ -24,9 +24,10 @@ import numpy as np
 import orjson
 import suite
 
-from service import usecases, workers
 from service.retarget import Motion, rig_from_record
 from service.rigs.register import register_rig
+from service.runtime import shared as shared_args
+from service.tasks import state as worker_state
 
 _GLB_MAGIC, _JSON_CHUNK, _BIN_CHUNK = 0x46546C67, 0x4E4F534A, 0x004E4942
 
@@ -69,8 +70,8 @@ def main() -> None:
     args = ap.parse_args()
     print(f"machine: {suite.machine_line()}")
     print(
-        f"worker bounds: CACHE_BYTES {usecases.CACHE_BYTES / 2**20:.0f} MiB of parsed rigs, "
-        f"SHARED_BYTES {workers.SHARED_BYTES / 2**20:.0f} MiB of records and files"
+        f"worker bounds: CACHE_BYTES {worker_state.CACHE_BYTES / 2**20:.0f} MiB of parsed rigs, "
+        f"SHARED_BYTES {shared_args.SHARED_BYTES / 2**20:.0f} MiB of records and files"
     )
     base = suite.SOURCE.read_bytes()
     source = rig_from_record(register_rig(base, suite.SOURCE.name))

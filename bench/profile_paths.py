@@ -4,7 +4,7 @@
 
 * ``pipeline``: ``service.retarget.retarget`` (asrn) on the suite's rigs and generated motion (hand pairs in
   sequence, ``PAIR_THREADS = 1``: cProfile only sees the calling thread);
-* ``usecase``: ``service.usecases.retarget`` — what a worker runs for ``POST /v1/retarget`` (wire motion →
+* ``usecase``: ``tasks.retarget.retarget`` — what a worker runs for ``POST /v1/retarget`` (wire motion →
   ``Motion.parse``, record cache, pipeline, orjson body), JSON and GLB outputs;
 * ``server``: the server process's share of a request: ``service.api.body.parse_fast`` (orjson, numpy
   checks, the envelope through pydantic) and the task payload pickled to the worker and back; then the same
@@ -68,33 +68,32 @@ def main() -> None:
 
     wire = {"fps": suite.FPS, "rotations": {k: v.tolist() for k, v in rotations.items()}}
     if args.what in ("usecase", "all"):
-        from service import usecases
+        from service.tasks.retarget import RetargetTask, RigRef
+        from service.tasks.retarget import retarget as retarget_task
+        from service.tasks.state import WorkerState
 
-        state = usecases.WorkerState(str(suite.MODEL), 1)  # what a worker holds: its own session and caches
+        state = WorkerState(str(suite.MODEL), 1)  # what a worker holds: its own session and caches
 
         records = (src_rec.to_json(), dst_rec.to_json())
-        for outputs in (["json"], ["glb"]):
+        for outputs in (("json",), ("glb",)):
             files = (None, suite.TARGET.read_bytes() if "glb" in outputs else None)
-            request = {
-                "source": {"key": ["src", "e1"], "filename": suite.SOURCE.name},
-                "target": {"key": ["dst", "e1"], "filename": suite.TARGET.name},
-                "motion": wire,
-                "mode": "asrn",
-                "hands": None,
-                "frame_policy": "native",
-                "outputs": outputs,
-                "max_frames": 10**6,
-            }
-            usecases.retarget(state, request, *records, *files)
+            request = RetargetTask(
+                source=RigRef(("src", "e1"), suite.SOURCE.name),
+                target=RigRef(("dst", "e1"), suite.TARGET.name),
+                motion=wire,
+                outputs=outputs,
+                max_frames=10**6,
+            )
+            retarget_task(state, request, *records, *files)
             prof = cProfile.Profile()
             t0 = time.perf_counter()
             prof.enable()
-            usecases.retarget(state, request, *records, *files)
+            retarget_task(state, request, *records, *files)
             prof.disable()
             show(
                 prof,
                 args.top,
-                f"usecases.retarget {outputs} T={args.frames} ({time.perf_counter() - t0:.3f} s)",
+                f"tasks.retarget {outputs} T={args.frames} ({time.perf_counter() - t0:.3f} s)",
             )
 
     if args.what in ("server", "all"):

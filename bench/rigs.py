@@ -22,8 +22,8 @@ from pathlib import Path
 
 from machine import cpu_model
 
+from models.procedural import generate_hand
 from service.rigs.annotate import HAS_EMBREE
-from service.rigs.procedural import generate_hand
 from service.rigs.register import RigRecord, register_rig
 
 FIXTURES = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures" / "rigs"

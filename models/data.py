@@ -1,6 +1,6 @@
 """Training / validation / test data: procedural rigs × generated motion, features by service.geometry.
 
-Rigs (§11.2): right hands from :func:`service.rigs.procedural.generate_hand`, split by seed range into
+Rigs (§11.2): right hands from :func:`models.procedural.generate_hand`, split by seed range into
 train / val / test (val ≠ test, §10.1 row 15), with random proportions, styles, units, up axes and T/A poses.
 Motion (§11.3): :mod:`models.motion` clips in TBS Euler space, realised on each rig with §2.7.
 
@@ -58,7 +58,7 @@ def make_rig(name: str, model: HandModel, meta: dict[str, Any] | None = None) ->
 
 def procedural_rigs(split: str, n: int) -> list[Rig]:
     """``n`` right hands from the split's seed range, with random unit / up axis / T-or-A pose."""
-    from service.rigs.procedural import generate_hand
+    from models.procedural import generate_hand
 
     rigs = []
     for i in range(n):

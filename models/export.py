@@ -31,7 +31,7 @@ OPSET = 17
 PARITY_TOL = 1e-4
 MODELS_DIR = Path(__file__).resolve().parent
 LICENCE = (
-    "Trained only on generated data: procedural hand rigs (service.rigs.procedural) and generated motion "
+    "Trained only on generated data: procedural hand rigs (models.procedural) and generated motion "
     "(models.motion), plus, where listed under data, features of the public fixture rigs and poses, "
     "which are CC0-1.0 / MIT / Apache-2.0 assets. No Mixamo, MANO, InterHand2.6M or other restricted "
     "data or weights were used. The model file is distributed under the project's MIT licence."

@@ -351,7 +351,7 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
 
 
 def data_licence(cfg: TrainConfig) -> str:
-    parts = ["procedural rigs (service.rigs.procedural) and generated motion (models.motion): our own"]
+    parts = ["procedural rigs (models.procedural) and generated motion (models.motion): our own"]
     if cfg.real_rigs:
         parts.append("fixture rigs godot-xr-hand (CC0-1.0) and webxr-generic-hand (MIT), right hands")
     if cfg.real_poses:

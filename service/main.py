@@ -10,6 +10,7 @@ import logging
 import os
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
+from functools import partial
 from typing import Any
 
 from fastapi import Depends, FastAPI
@@ -20,14 +21,17 @@ from starlette.middleware.cors import CORSMiddleware
 from service import __version__
 from service.api.body import document_request_bodies
 from service.api.deps import get_tenant, key_digest
+from service.api.errors import install_error_handlers
 from service.api.metrics import Metrics
 from service.api.middleware import BodyLimitMiddleware, HeapTrimMiddleware, MetricsMiddleware
 from service.api.routes import health, jobs, preview, retarget, rigs
-from service.errors import install_error_handlers
-from service.jobs_pg import job_runner_for
+from service.app.jobs import run_job
+from service.jobs.postgres import job_runner_for
+from service.jobs.runner import job_concurrency
+from service.runtime.pool import WorkerPool
 from service.settings import Settings
 from service.store import open_store
-from service.workers import WorkerPool
+from service.tasks.registry import TASKS, init_worker
 
 log = logging.getLogger("s2h")
 
@@ -61,15 +65,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         pool = WorkerPool(
             settings.workers,
             queue_size=settings.queue_size,
-            initializer="service.usecases:init_worker",
+            tasks=TASKS,
+            initializer=init_worker,
             init_args=(str(settings.model), settings.intra_op_threads),
             default_timeout_s=settings.request_timeout_s,
+            hooks=metrics.pool_hooks(),
         )
         pool.start()
         app.state.store = store
         app.state.pool = pool
         metrics.bind_pool(pool)
-        runner = job_runner_for(store, pool, settings)
+        runner = job_runner_for(
+            store, partial(run_job, store, pool, settings), job_concurrency(pool.size), settings
+        )
         app.state.jobs = runner
         readiness: dict[str, Callable[[], bool]] = {
             "store": store.ping,

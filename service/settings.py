@@ -19,7 +19,7 @@ LOOPBACK_HOSTS = frozenset({"127.0.0.1", "localhost", "::1"})
 
 
 def _default_workers() -> int:
-    """One worker per two cores (one on the 2-core dev/CI boxes), at least one."""
+    """One worker per two cores, at least one."""
     return max(1, (os.cpu_count() or 2) // 2)
 
 

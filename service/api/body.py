@@ -2,7 +2,8 @@
 
 A 3000-frame two-hand motion is ≈ 7.5 MB of JSON (≈ 360,000 floats). Declared as a pydantic body, FastAPI
 parses it with the stdlib ``json``, pydantic validates every float, ``model_dump`` rebuilds the lists and the
-lists are pickled to the worker: ≈ 0.3–0.4 s of server work before the pipeline starts (docs/performance.md).
+lists are pickled to the worker: server work of the order of the network's own time on a long clip, all of
+it before the pipeline starts (docs/performance.md).
 Here instead:
 
 1. the raw body is parsed with orjson (with the cyclic garbage collector paused: a JSON document has no
@@ -38,7 +39,7 @@ from fastapi.routing import APIRoute
 from pydantic import ValidationError
 
 from service.api.schemas import RetargetRequest
-from service.gcutil import gc_paused
+from service.runtime.gcpause import gc_paused
 
 #: one valid frame: what each track is replaced by while pydantic validates the envelope
 _PLACEHOLDER_FRAME = [0.0, 0.0, 0.0, 1.0]

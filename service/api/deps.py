@@ -1,8 +1,7 @@
 """Dependencies: typed aliases over ``app.state`` (settings, store, pool, metrics) and the tenant (auth).
 
 All are ``async``: none blocks, and FastAPI runs a plain ``def`` dependency in its thread pool, a thread hop
-each (five per request: the route was entered 3.2 instead of 2.1 ms after the client sent; see
-docs/performance.md).
+each (five per request, each adding to the time before the route is entered; docs/performance.md).
 """
 
 from __future__ import annotations
@@ -17,10 +16,10 @@ from fastapi import Depends, Request
 from starlette.concurrency import run_in_threadpool
 
 from service.api.metrics import Metrics
-from service.errors import Unauthorized
+from service.core.errors import Unauthorized
+from service.runtime.pool import WorkerPool
 from service.settings import Settings
 from service.store import Store
-from service.workers import WorkerPool
 
 T = TypeVar("T")
 

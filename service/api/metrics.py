@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
 
-from service.workers import WorkerPool
+from service.runtime.pool import PoolHooks, WorkerPool
 
 LATENCY_BUCKETS = (0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 120.0)
 
@@ -41,11 +41,16 @@ class Metrics:
             "s2h_pool_worker_restarts", "workers replaced after dying", registry=self.registry
         )
 
+    def pool_hooks(self) -> PoolHooks:
+        """What the pool pushes: task latency and refusals."""
+        return PoolHooks(
+            on_task_done=lambda task, seconds: self.task_latency.labels(task).observe(seconds),
+            on_overload=self.overloaded.inc,
+        )
+
     def bind_pool(self, pool: WorkerPool) -> None:
-        """Gauges read the pool live; task latency and refusals are pushed by the pool's hooks."""
+        """Gauges that read the pool live."""
         self.workers.set(pool.size)
         self.queue_depth.set_function(lambda: pool.queue_depth)
         self.busy.set_function(lambda: pool.busy)
         self.restarts.set_function(lambda: pool.restarts)
-        pool.on_task_done = lambda task, seconds: self.task_latency.labels(task).observe(seconds)
-        pool.on_overload = self.overloaded.inc

@@ -8,9 +8,9 @@ from typing import Any
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from service.api.errors import BodyTooLarge, problem_response
 from service.api.metrics import Metrics
-from service.errors import BodyTooLarge, problem_response
-from service.heap import heap_trimmer
+from service.runtime.heap import heap_trimmer
 
 
 class BodyLimitMiddleware:
@@ -74,7 +74,7 @@ class BodyLimitMiddleware:
 
 class HeapTrimMiddleware:
     """After each HTTP request, ``malloc_trim`` once the server has grown by ``heap.TRIM_GROWTH_MB`` since the
-    last time (:mod:`service.heap`): a large upload's buffers do not stay resident."""
+    last time (:mod:`service.runtime.heap`): a large upload's buffers do not stay resident."""
 
     def __init__(self, app: ASGIApp) -> None:
         self.app = app

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from service.errors import NotAcceptable
+from service.core.errors import NotAcceptable
 
 GLB = "model/gltf-binary"
 JSON = "application/json"

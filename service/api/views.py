@@ -8,13 +8,6 @@ from service.store import JobRow, RigRow
 
 FINGERS = ("thumb", "index", "middle", "ring", "pinky")
 
-MEDIA_TYPES = {
-    "glb": "model/gltf-binary",
-    "vrm": "model/gltf-binary",
-    "gltf": "model/gltf+json",
-    "fbx": "application/octet-stream",
-}
-
 
 def _hand(value: Any) -> dict[str, Any] | None:
     """A record hand (``HandRecord.to_dict()``) as the wire ``Hand``.

@@ -73,7 +73,7 @@ def library() -> Any:
 
 def _call(name: str, *args: Any) -> Any:
     """The kernel ``name`` on ``args``, each array checked against its kind (dtype, C order) and passed as its
-    address: ≈ 2 µs an array instead of ≈ 5 for numpy's ``ndpointer`` (≈ 100 arrays a 30-frame request)."""
+    address: cheaper per array than numpy's ``ndpointer`` (≈ 100 arrays a 30-frame request)."""
     kinds, _ = _SIGNATURES[name]
     passed = []
     for kind, arg in zip(kinds, args, strict=True):

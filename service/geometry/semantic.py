@@ -10,9 +10,9 @@ over every ASM vector (§4.2: 380 finger pairs off the diagonal, 180 palm pairs;
 so it climbs exactly the cosines that S_finger and S_palm (§7.1) average. It is the code's
 ``TBSOptimizer`` (§9) with a second-order solver instead of Adam and the limits as hard bounds instead of a
 penalty. models/ceiling.py runs it to convergence to measure how high S_finger can go; the service runs a
-few iterations from the network's output (``semantic_refinement``, off by default: ≈ 0.4 ms per frame,
-hand and iteration), with the contact refinement's objective added (:class:`SemanticRefinement`
-``contact_weight``).
+few iterations from the network's output (``semantic_refinement``, off by default: its cost grows with the
+frames, hands and iterations; docs/api.md), with the contact refinement's objective added
+(:class:`SemanticRefinement` ``contact_weight``).
 
 Jacobian (analytic; tests/geometry/test_semantic.py checks the normal equations built from it against finite
 differences): an angle about the world axis ``w`` at joint ``c`` moves the points downstream by
@@ -240,8 +240,8 @@ def optimise_asm(
         bounds: ``(low, high)``, each ``(5, 3, 3)`` or ``(T, 5, 3, 3)`` radians.
         iterations: Levenberg–Marquardt iterations (damping ×10 after a rejected step, ÷3 after an
             accepted one).
-        chunk: frames solved together (4 / 16 / 64 / 128 frames: 0.48 / 0.37 / 0.36 / 0.39 ms per frame and
-            iteration).
+        chunk: frames solved together (the cost per frame and iteration is flat from 16 to 128 frames and
+            higher below).
         contacts: the contact objective of these ``T`` frames, added to the ASM's (:class:`ContactTerms`).
 
     Returns:

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from service.geometry.conventions import TOL, DegenerateHandError, FloatArray, Side, check_shape
-from service.geometry.hand import (
+from service.geometry.layout import (
     FINGER_JOINTS,
     HAND_PARENTS,
     K_OF_ROTATED,

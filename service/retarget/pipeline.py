@@ -204,8 +204,8 @@ class _NetworkCall:
 
 def _run_together(network: Network, calls: Sequence[_NetworkCall]) -> list[NDArray[np.float32]]:
     """Each call's ``(1, 90, steps)`` output, from one network call over their inputs stacked on the batch
-    axis (the weights are read once for all of them: a 30-frame clip's two hands 7–8 ms instead of 9 for
-    two calls, in turn or in two threads; docs/performance.md)."""
+    axis (the weights are read once for all of them: faster on a short clip's two hands than two calls, in
+    turn or in two threads; docs/performance.md)."""
     out = network.run(np.concatenate([c.asm for c in calls]), np.concatenate([c.static for c in calls]))
     return [out[i : i + 1] for i in range(len(calls))]
 
@@ -320,8 +320,8 @@ def retarget(
     widened per frame to wherever the source joint itself goes (so never more violations than the source);
     ``keep_contacts`` refines the frames where the source has fingertip contacts
     (:mod:`service.geometry.refine`; docs/api.md has the measurements). ``semantic_refinement`` (off by
-    default: ≈ 2–4 ms per frame and hand) first moves the fingers towards the source's ASM directions
-    (:mod:`service.geometry.semantic`, 10 iterations from the network's output). Raises
+    default: several times the defaults' cost, docs/api.md) first moves the fingers towards the source's ASM
+    directions (:mod:`service.geometry.semantic`, 10 iterations from the network's output). Raises
     :class:`RetargetInputError` for unknown nodes, impossible hand mappings or an unknown mode or policy.
     """
     if frame_policy not in FRAME_POLICIES:
@@ -332,8 +332,8 @@ def retarget(
         target = rig_from_record(target)
     if mode not in MODES:
         raise RetargetInputError(f"mode must be one of {list(MODES)}, got {mode!r}")
-    if mode == "asrn" and model is None:
-        raise RetargetInputError("mode 'asrn' needs the ASRN model, which is not loaded", status=503)
+    if mode == "asrn" and model is None:  # the worker task says so first, naming why (ModelUnavailable)
+        raise ValueError("mode 'asrn' needs the ASRN model")
     pairs = hand_pairs(source, target, hands)
     node_rot = _node_rotations(source.tree, motion)
     frames = motion.frames

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import threading
-import weakref
-from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING
@@ -43,41 +40,11 @@ class Rig:
     hands: dict[str, RigHand]
 
 
-#: id(record) -> (weak reference to the record, its Rig); entries go when the record is collected
-_CACHE: dict[int, tuple[weakref.ref[RigRecord], Rig]] = {}
-_LOCK = threading.RLock()  # re-entrant: a weakref callback may run (GC) while a thread holds it
-
-
 def rig_from_record(record: RigRecord) -> Rig:
     """Node tree and per-side hands (HandModel + joint nodes) of a registered rig; nothing is re-annotated.
-
-    The result is cached for as long as ``record`` is alive (records are treated as immutable: a changed rig
-    is a new record, as :func:`service.rigs.register.apply_override` returns one), so a worker that keeps
-    its parsed records builds each rig's hand models once, not once per request.
-    """
-    key = id(record)
-    with _LOCK:
-        hit = _CACHE.get(key)
-        if hit is not None and hit[0]() is record:
-            return hit[1]
-    rig = _build(record)
-    try:
-        ref = weakref.ref(record, _forgetter(key))
-    except TypeError:  # not weak-referenceable: no caching
-        return rig
-    with _LOCK:
-        _CACHE[key] = (ref, rig)
-    return rig
-
-
-def _forgetter(key: int) -> Callable[[weakref.ref[RigRecord]], None]:
-    def forget(_: weakref.ref[RigRecord]) -> None:
-        with _LOCK:
-            hit = _CACHE.get(key)
-            if hit is not None and hit[0]() is None:
-                del _CACHE[key]
-
-    return forget
+    A worker keeps the result in its cache (:class:`service.tasks.state.WorkerState`), so each rig's hand
+    models are built once per worker, not once per request."""
+    return _build(record)
 
 
 def _build(record: RigRecord) -> Rig:

@@ -236,7 +236,7 @@ def write_animated_glb(
     ``rotations``: scene node → (T, 4) node-local xyzw quaternions; ``translations``: node → (T, 3) in file
     units. Times are ``k / fps`` seconds. ``fmt`` is the scene's format (``"fbx"`` re-runs the converter on
     ``original``). ``template``: :func:`glb_template` of the same arguments, if kept from an earlier call
-    (re-emitting the rig is most of a short clip's GLB: ≈ 24 ms of a 30-frame one on the suite's target).
+    (re-emitting the rig is most of the work of a short clip's GLB).
     Returns the GLB bytes and the list of repairs made. Raises :class:`ValueError` for bad animation arrays
     and :class:`RigError` for an unreadable ``original``.
     """

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
@@ -17,7 +18,16 @@ from typing import Any, Literal, Protocol, cast
 
 import orjson
 
+from service.core.errors import IdempotencyKeyReused
+
 JobStatus = Literal["queued", "running", "succeeded", "failed"]
+
+#: the columns both backends select for a :class:`RigRow` / :class:`JobRow`, in ``from_row``'s order
+RIG_COLUMNS = "tenant, id, name, format, created_at, content_sha256, size, filename, media_type, record, etag"
+JOB_COLUMNS = "tenant, id, status, created_at, updated_at, request, error, frames, result_glb IS NOT NULL"
+#: members of ``RigRecord.to_json()`` that say how the registration ran, not what it produced: kept in the
+#: stored record, left out of the ETag (the same upload registered on a faster machine is the same entity)
+UNHASHED_RECORD_KEYS = frozenset({"timings_ms"})
 
 
 def tenant_rig_id(secret: bytes, tenant: str, content: bytes) -> str:
@@ -27,10 +37,22 @@ def tenant_rig_id(secret: bytes, tenant: str, content: bytes) -> str:
     return hmac.new(secret, message, hashlib.sha256).hexdigest()
 
 
+def dumps(value: dict[str, Any]) -> str:
+    """JSON text as both backends store it (orjson, key order kept)."""
+    return orjson.dumps(value).decode()
+
+
 def record_etag(name: str, record: dict[str, Any]) -> str:
-    """The strong entity tag of a rig's name and record (changes whenever either does)."""
-    digest = hashlib.sha256(orjson.dumps({"name": name, "record": record}, option=orjson.OPT_SORT_KEYS))
+    """The strong entity tag of a rig's name and record content: changes whenever either does, but not with
+    the record's :data:`UNHASHED_RECORD_KEYS` (the registration's timings)."""
+    content = {k: v for k, v in record.items() if k not in UNHASHED_RECORD_KEYS}
+    digest = hashlib.sha256(orjson.dumps({"name": name, "record": content}, option=orjson.OPT_SORT_KEYS))
     return f'"{digest.hexdigest()[:32]}"'
+
+
+def stored_record(name: str, record: dict[str, Any]) -> tuple[str, str]:
+    """``(record text, ETag)``: what a backend writes to a rig row's ``record`` and ``etag`` columns."""
+    return dumps(record), record_etag(name, record)
 
 
 def request_digest(request: dict[str, Any]) -> str:
@@ -108,6 +130,54 @@ class JobRow:
         )
 
 
+class JobStatements(Protocol):
+    """The statements :func:`create_job_in` runs, inside one transaction of a backend (each backend's SQL)."""
+
+    def job_key(self, tenant: str, key: str) -> tuple[str, str] | None:
+        """``(job id, request sha256)`` of the job created earlier with this ``Idempotency-Key``."""
+        ...
+
+    def active_jobs(self) -> int:
+        """How many jobs, of every tenant, are ``queued`` or ``running``."""
+        ...
+
+    def insert_job(self, tenant: str, job_id: str, request_text: str) -> None:
+        """A new ``queued`` job (and, where the backend has one, its queue entry)."""
+        ...
+
+    def insert_job_key(self, tenant: str, key: str, request_sha256: str, job_id: str) -> None: ...
+
+    def job(self, tenant: str, job_id: str) -> JobRow | None: ...
+
+
+def create_job_in(
+    sql: JobStatements,
+    tenant: str,
+    request: dict[str, Any],
+    *,
+    max_active: int,
+    idempotency_key: str | None = None,
+) -> JobRow | None:
+    """:meth:`Store.create_job` on one open transaction: a replay of ``idempotency_key`` answers the job it
+    created (:class:`IdempotencyKeyReused` for another request), ``None`` past ``max_active`` active jobs,
+    else a new ``queued`` job (bound to the key when one came)."""
+    digest = request_digest(request)
+    if idempotency_key is not None:
+        known = sql.job_key(tenant, idempotency_key)
+        if known is not None:
+            job_id, known_digest = known
+            if known_digest != digest:
+                raise IdempotencyKeyReused()
+            return sql.job(tenant, job_id)
+    if sql.active_jobs() >= max_active:
+        return None
+    job_id = uuid.uuid4().hex
+    sql.insert_job(tenant, job_id, dumps(request))
+    if idempotency_key is not None:
+        sql.insert_job_key(tenant, idempotency_key, digest, job_id)
+    return sql.job(tenant, job_id)
+
+
 class Store(Protocol):
     def rig_id(self, tenant: str, content: bytes) -> str:
         """The id ``content`` gets for ``tenant``: a keyed hash, unguessable without the store's secret."""
@@ -159,7 +229,7 @@ class Store(Protocol):
         """A new queued job, or ``None`` when ``max_active`` jobs are already queued or running.
 
         With ``idempotency_key``: the job created earlier with that key and the same request (no new job),
-        :class:`service.errors.IdempotencyKeyReused` when the key came with a different request.
+        :class:`service.core.errors.IdempotencyKeyReused` when the key came with a different request.
         """
         ...
 

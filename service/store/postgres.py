@@ -10,12 +10,12 @@ Same behaviour as :class:`service.store.sqlite.SQLiteStore`, shared by every rep
   replicas registering the same bytes at once produce one record (the loser gets the winner's row and
   ``created = False``).
 * **Jobs**: the row (request, status, attempts, results) is the source of truth for the API; the queue entry
-  is procrastinate's (:mod:`service.jobs_pg`), deferred in the same transaction as the row. The replica that
-  procrastinate hands a job to marks it running with :meth:`PostgresStore.start_job` (attempt + 1; past
+  is procrastinate's (:mod:`service.jobs.postgres`), deferred in the same transaction as the row. The replica
+  that procrastinate hands a job to marks it running with :meth:`PostgresStore.start_job` (attempt + 1; past
   ``max_attempts`` it fails with a ``worker-lost`` problem) and holds a lease that a heartbeat thread renews
-  until ``finish_job``/``fail_job``. :meth:`claim_next_job` (``SELECT … FOR UPDATE SKIP LOCKED`` over
-  queued rows and rows whose lease expired) keeps the :class:`service.store.base.Store` contract for the
-  in-process runner and the contract tests.
+  until ``finish_job``/``fail_job``. :meth:`claim_next_job` (``SELECT … FOR UPDATE SKIP LOCKED`` over queued
+  rows and rows whose lease expired) keeps the :class:`service.store.base.Store` contract for the in-process
+  runner and the contract tests.
 * **Idempotency**: ``job_keys`` maps ``(tenant, Idempotency-Key)`` to the job and the sha256 of its request;
   job creation is serialised by a transaction-scoped advisory lock, so the bound on active jobs and the key
   check hold across replicas.
@@ -33,30 +33,30 @@ from datetime import UTC, datetime
 from functools import partial
 from typing import Any, Literal, TypeVar
 
-import orjson
 import psycopg
 from psycopg_pool import ConnectionPool
 
-from service.errors import IdempotencyKeyReused, StoreUnavailable
-from service.store.base import JobRow, RigRow, record_etag, request_digest, tenant_rig_id
+from service.core.errors import StoreUnavailable
+from service.store.base import (
+    JOB_COLUMNS,
+    RIG_COLUMNS,
+    JobRow,
+    RigRow,
+    create_job_in,
+    dumps,
+    stored_record,
+    tenant_rig_id,
+)
 from service.store.pg_migrate import latest_version, migrate
 
 log = logging.getLogger("s2h.store")
 
 T = TypeVar("T")
 
-_RIG_COLUMNS = (
-    "tenant, id, name, format, created_at, content_sha256, size, filename, media_type, record, etag"
-)
-_JOB_COLUMNS = "tenant, id, status, created_at, updated_at, request, error, frames, result_glb IS NOT NULL"
 _CREATE_LOCK = 0x5332485F4A4F42  # "S2H_JOB": serialises job creation (active bound, idempotency keys)
-#: procrastinate queue and task that run jobs (service.jobs_pg); deferred inside create_job's transaction
+#: procrastinate queue and task that run jobs (service.jobs.postgres), deferred in create_job's transaction
 QUEUE = "s2h"
 TASK_NAME = "s2h.retarget_job"
-
-
-def _dumps(value: dict[str, Any]) -> str:
-    return orjson.dumps(value).decode()
 
 
 def _ts(value: datetime) -> str:
@@ -173,7 +173,7 @@ class PostgresStore:
         media_type: str,
         record: dict[str, Any],
     ) -> tuple[RigRow, bool]:
-        etag = record_etag(name, record)
+        record_text, etag = stored_record(name, record)
         digest = hashlib.sha256(content).hexdigest()
 
         def insert(conn: psycopg.Connection[Any]) -> tuple[RigRow, bool]:
@@ -190,7 +190,7 @@ class PostgresStore:
                     len(content),
                     filename,
                     media_type,
-                    _dumps(record),
+                    record_text,
                     etag,
                     content,
                 ),
@@ -205,7 +205,7 @@ class PostgresStore:
     @staticmethod
     def _rig_row(conn: psycopg.Connection[Any], tenant: str, rig_id: str) -> RigRow | None:
         row = conn.execute(
-            f"SELECT {_RIG_COLUMNS} FROM rigs WHERE tenant = %s AND id = %s", (tenant, rig_id)
+            f"SELECT {RIG_COLUMNS} FROM rigs WHERE tenant = %s AND id = %s", (tenant, rig_id)
         ).fetchone()
         return None if row is None else RigRow.from_row(row, _ts)
 
@@ -224,7 +224,7 @@ class PostgresStore:
     def list_rigs(self, tenant: str) -> list[RigRow]:
         rows = self._run(
             lambda c: c.execute(
-                f"SELECT {_RIG_COLUMNS} FROM rigs WHERE tenant = %s ORDER BY seq", (tenant,)
+                f"SELECT {RIG_COLUMNS} FROM rigs WHERE tenant = %s ORDER BY seq", (tenant,)
             ).fetchall()
         )
         return [RigRow.from_row(r, _ts) for r in rows]
@@ -238,7 +238,7 @@ class PostgresStore:
                 return None
             conn.execute(
                 "UPDATE rigs SET record = %s, etag = %s WHERE tenant = %s AND id = %s",
-                (_dumps(record), record_etag(current[0], record), tenant, rig_id),
+                (*stored_record(current[0], record), tenant, rig_id),
             )
             return self._rig_row(conn, tenant, rig_id)
 
@@ -260,46 +260,18 @@ class PostgresStore:
         max_active: int,
         idempotency_key: str | None = None,
     ) -> JobRow | None:
-        digest = request_digest(request)
-
         def create(conn: psycopg.Connection[Any]) -> JobRow | None:
             conn.execute("SELECT pg_advisory_xact_lock(%s)", (_CREATE_LOCK,))
-            if idempotency_key is not None:
-                known = conn.execute(
-                    "SELECT job_id, request_sha256 FROM job_keys WHERE tenant = %s AND key = %s",
-                    (tenant, idempotency_key),
-                ).fetchone()
-                if known is not None:
-                    if known[1] != digest:
-                        raise IdempotencyKeyReused()
-                    return self._job_row(conn, tenant, known[0])
-            row = conn.execute("SELECT count(*) FROM jobs WHERE status IN ('queued', 'running')").fetchone()
-            if row is not None and row[0] >= max_active:
-                return None
-            job_id = uuid.uuid4().hex
-            conn.execute(
-                "INSERT INTO jobs (tenant, id, status, request) VALUES (%s, %s, 'queued', %s)",
-                (tenant, job_id, _dumps(request)),
+            return create_job_in(
+                _JobStatements(conn), tenant, request, max_active=max_active, idempotency_key=idempotency_key
             )
-            if idempotency_key is not None:
-                conn.execute(
-                    "INSERT INTO job_keys (tenant, key, request_sha256, job_id) VALUES (%s, %s, %s, %s)",
-                    (tenant, idempotency_key, digest, job_id),
-                )
-            # the queue entry commits with the job row: never a job without its queue entry or vice versa
-            conn.execute(
-                "SELECT procrastinate_defer_jobs_v1(ARRAY[ROW(%s, %s, 0, NULL, NULL, %s::jsonb, NULL)"
-                "::procrastinate_job_to_defer_v1])",
-                (QUEUE, TASK_NAME, _dumps({"tenant": tenant, "job_id": job_id})),
-            )
-            return self._job_row(conn, tenant, job_id)
 
         return self._run(create)
 
     @staticmethod
     def _job_row(conn: psycopg.Connection[Any], tenant: str, job_id: str) -> JobRow | None:
         row = conn.execute(
-            f"SELECT {_JOB_COLUMNS} FROM jobs WHERE tenant = %s AND id = %s", (tenant, job_id)
+            f"SELECT {JOB_COLUMNS} FROM jobs WHERE tenant = %s AND id = %s", (tenant, job_id)
         ).fetchone()
         return None if row is None else JobRow.from_row(row, _ts)
 
@@ -313,7 +285,7 @@ class PostgresStore:
             conn.execute(
                 "UPDATE jobs SET status = 'failed', error = %s, updated_at = now(), owner = NULL,"
                 " lease_until = NULL WHERE status = 'running' AND lease_until < now() AND attempts >= %s",
-                (_dumps(lost), self.max_attempts),
+                (dumps(lost), self.max_attempts),
             )
             row = conn.execute(
                 "WITH next AS ("
@@ -351,7 +323,7 @@ class PostgresStore:
                 conn.execute(
                     "UPDATE jobs SET status = 'failed', error = %s, owner = NULL, lease_until = NULL"
                     " WHERE tenant = %s AND id = %s",
-                    (_dumps(self._lost_problem()), tenant, job_id),
+                    (dumps(self._lost_problem()), tenant, job_id),
                 )
                 return None
             with self._held_lock:
@@ -411,7 +383,7 @@ class PostgresStore:
                     frames,
                     result_json,
                     result_glb,
-                    None if glb_error is None else _dumps(glb_error),
+                    None if glb_error is None else dumps(glb_error),
                     tenant,
                     job_id,
                 ),
@@ -424,7 +396,7 @@ class PostgresStore:
             lambda c: c.execute(
                 "UPDATE jobs SET status = 'failed', updated_at = now(), error = %s, owner = NULL,"
                 " lease_until = NULL WHERE tenant = %s AND id = %s AND status <> 'succeeded'",
-                (_dumps(error), tenant, job_id),
+                (dumps(error), tenant, job_id),
             )
         )
         self._release(tenant, job_id)
@@ -450,6 +422,44 @@ class PostgresStore:
                 ).rowcount
             )
         )
+
+
+class _JobStatements:
+    """:class:`service.store.base.JobStatements` on one PostgreSQL transaction (holding the creation lock)."""
+
+    def __init__(self, conn: psycopg.Connection[Any]) -> None:
+        self.conn = conn
+
+    def job_key(self, tenant: str, key: str) -> tuple[str, str] | None:
+        row = self.conn.execute(
+            "SELECT job_id, request_sha256 FROM job_keys WHERE tenant = %s AND key = %s", (tenant, key)
+        ).fetchone()
+        return None if row is None else (row[0], row[1])
+
+    def active_jobs(self) -> int:
+        row = self.conn.execute("SELECT count(*) FROM jobs WHERE status IN ('queued', 'running')").fetchone()
+        return 0 if row is None else int(row[0])
+
+    def insert_job(self, tenant: str, job_id: str, request_text: str) -> None:
+        self.conn.execute(
+            "INSERT INTO jobs (tenant, id, status, request) VALUES (%s, %s, 'queued', %s)",
+            (tenant, job_id, request_text),
+        )
+        # the queue entry commits with the job row: never a job without its queue entry or vice versa
+        self.conn.execute(
+            "SELECT procrastinate_defer_jobs_v1(ARRAY[ROW(%s, %s, 0, NULL, NULL, %s::jsonb, NULL)"
+            "::procrastinate_job_to_defer_v1])",
+            (QUEUE, TASK_NAME, dumps({"tenant": tenant, "job_id": job_id})),
+        )
+
+    def insert_job_key(self, tenant: str, key: str, request_sha256: str, job_id: str) -> None:
+        self.conn.execute(
+            "INSERT INTO job_keys (tenant, key, request_sha256, job_id) VALUES (%s, %s, %s, %s)",
+            (tenant, key, request_sha256, job_id),
+        )
+
+    def job(self, tenant: str, job_id: str) -> JobRow | None:
+        return PostgresStore._job_row(self.conn, tenant, job_id)
 
 
 def _reason(exc: BaseException) -> str:

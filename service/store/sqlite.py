@@ -16,17 +16,23 @@ import hashlib
 import secrets
 import sqlite3
 import threading
-import uuid
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
-import orjson
-
-from service.errors import IdempotencyKeyReused, StoreUnavailable
-from service.store.base import JobRow, RigRow, record_etag, request_digest, tenant_rig_id
+from service.core.errors import StoreUnavailable
+from service.store.base import (
+    JOB_COLUMNS,
+    RIG_COLUMNS,
+    JobRow,
+    RigRow,
+    create_job_in,
+    dumps,
+    stored_record,
+    tenant_rig_id,
+)
 
 T = TypeVar("T")
 
@@ -71,11 +77,6 @@ CREATE TABLE IF NOT EXISTS job_keys (
     PRIMARY KEY (tenant, key)
 );
 """
-
-_RIG_COLUMNS = (
-    "tenant, id, name, format, created_at, content_sha256, size, filename, media_type, record, etag"
-)
-_JOB_COLUMNS = "tenant, id, status, created_at, updated_at, request, error, frames, result_glb IS NOT NULL"
 
 
 def _now() -> str:
@@ -163,13 +164,12 @@ class SQLiteStore:
         media_type: str,
         record: dict[str, Any],
     ) -> tuple[RigRow, bool]:
-        record_text = orjson.dumps(record).decode()
-        etag = record_etag(name, record)
+        record_text, etag = stored_record(name, record)
         digest = hashlib.sha256(content).hexdigest()
 
         def insert(db: sqlite3.Connection) -> tuple[RigRow, bool]:
             cur = db.execute(
-                f"INSERT OR IGNORE INTO rigs ({_RIG_COLUMNS}, original) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
+                f"INSERT OR IGNORE INTO rigs ({RIG_COLUMNS}, original) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
                 (
                     tenant,
                     rig_id,
@@ -194,7 +194,7 @@ class SQLiteStore:
     @staticmethod
     def _rig_row(db: sqlite3.Connection, tenant: str, rig_id: str) -> RigRow | None:
         row = db.execute(
-            f"SELECT {_RIG_COLUMNS} FROM rigs WHERE tenant = ? AND id = ?", (tenant, rig_id)
+            f"SELECT {RIG_COLUMNS} FROM rigs WHERE tenant = ? AND id = ?", (tenant, rig_id)
         ).fetchone()
         return None if row is None else RigRow.from_row(row)
 
@@ -213,7 +213,7 @@ class SQLiteStore:
     def list_rigs(self, tenant: str) -> list[RigRow]:
         rows = self._read(
             lambda db: db.execute(
-                f"SELECT {_RIG_COLUMNS} FROM rigs WHERE tenant = ? ORDER BY rowid", (tenant,)
+                f"SELECT {RIG_COLUMNS} FROM rigs WHERE tenant = ? ORDER BY rowid", (tenant,)
             ).fetchall()
         )
         return [RigRow.from_row(r) for r in rows]
@@ -225,7 +225,7 @@ class SQLiteStore:
                 return None
             db.execute(
                 "UPDATE rigs SET record = ?, etag = ? WHERE tenant = ? AND id = ?",
-                (orjson.dumps(record).decode(), record_etag(current.name, record), tenant, rig_id),
+                (*stored_record(current.name, record), tenant, rig_id),
             )
             return self._rig_row(db, tenant, rig_id)
 
@@ -247,42 +247,16 @@ class SQLiteStore:
         max_active: int,
         idempotency_key: str | None = None,
     ) -> JobRow | None:
-        digest = request_digest(request)
-
-        def create(db: sqlite3.Connection) -> JobRow | None:
-            if idempotency_key is not None:
-                known = db.execute(
-                    "SELECT job_id, request_sha256 FROM job_keys WHERE tenant = ? AND key = ?",
-                    (tenant, idempotency_key),
-                ).fetchone()
-                if known is not None:
-                    if known[1] != digest:
-                        raise IdempotencyKeyReused()
-                    return self._job_row(db, tenant, known[0])
-            (active,) = db.execute(
-                "SELECT COUNT(*) FROM jobs WHERE status IN ('queued', 'running')"
-            ).fetchone()
-            if active >= max_active:
-                return None
-            job_id = uuid.uuid4().hex
-            now = _now()
-            db.execute(
-                "INSERT INTO jobs (tenant, id, status, created_at, updated_at, request) VALUES (?,?,?,?,?,?)",
-                (tenant, job_id, "queued", now, now, orjson.dumps(request).decode()),
+        return self._run(
+            lambda db: create_job_in(
+                _JobStatements(db), tenant, request, max_active=max_active, idempotency_key=idempotency_key
             )
-            if idempotency_key is not None:
-                db.execute(
-                    "INSERT INTO job_keys (tenant, key, request_sha256, job_id) VALUES (?,?,?,?)",
-                    (tenant, idempotency_key, digest, job_id),
-                )
-            return self._job_row(db, tenant, job_id)
-
-        return self._run(create)
+        )
 
     @staticmethod
     def _job_row(db: sqlite3.Connection, tenant: str, job_id: str) -> JobRow | None:
         row = db.execute(
-            f"SELECT {_JOB_COLUMNS} FROM jobs WHERE tenant = ? AND id = ?", (tenant, job_id)
+            f"SELECT {JOB_COLUMNS} FROM jobs WHERE tenant = ? AND id = ?", (tenant, job_id)
         ).fetchone()
         return None if row is None else JobRow.from_row(row)
 
@@ -323,7 +297,7 @@ class SQLiteStore:
                     frames,
                     sqlite3.Binary(result_json),
                     None if result_glb is None else sqlite3.Binary(result_glb),
-                    None if glb_error is None else orjson.dumps(glb_error).decode(),
+                    None if glb_error is None else dumps(glb_error),
                     tenant,
                     job_id,
                 ),
@@ -334,7 +308,7 @@ class SQLiteStore:
         self._run(
             lambda db: db.execute(
                 "UPDATE jobs SET status = 'failed', updated_at = ?, error = ? WHERE tenant = ? AND id = ?",
-                (_now(), orjson.dumps(error).decode(), tenant, job_id),
+                (_now(), dumps(error), tenant, job_id),
             )
         )
 
@@ -356,6 +330,39 @@ class SQLiteStore:
                 ).rowcount
             )
         )
+
+
+class _JobStatements:
+    """:class:`service.store.base.JobStatements` on one SQLite transaction."""
+
+    def __init__(self, db: sqlite3.Connection) -> None:
+        self.db = db
+
+    def job_key(self, tenant: str, key: str) -> tuple[str, str] | None:
+        row = self.db.execute(
+            "SELECT job_id, request_sha256 FROM job_keys WHERE tenant = ? AND key = ?", (tenant, key)
+        ).fetchone()
+        return None if row is None else (row[0], row[1])
+
+    def active_jobs(self) -> int:
+        row = self.db.execute("SELECT COUNT(*) FROM jobs WHERE status IN ('queued', 'running')").fetchone()
+        return int(row[0])
+
+    def insert_job(self, tenant: str, job_id: str, request_text: str) -> None:
+        now = _now()
+        self.db.execute(
+            "INSERT INTO jobs (tenant, id, status, created_at, updated_at, request) VALUES (?,?,?,?,?,?)",
+            (tenant, job_id, "queued", now, now, request_text),
+        )
+
+    def insert_job_key(self, tenant: str, key: str, request_sha256: str, job_id: str) -> None:
+        self.db.execute(
+            "INSERT INTO job_keys (tenant, key, request_sha256, job_id) VALUES (?,?,?,?)",
+            (tenant, key, request_sha256, job_id),
+        )
+
+    def job(self, tenant: str, job_id: str) -> JobRow | None:
+        return SQLiteStore._job_row(self.db, tenant, job_id)
 
 
 def _reason(exc: sqlite3.Error) -> str:

@@ -4,12 +4,13 @@ A reference app declares the body the FastAPI way; the fast route parses it with
 use the service's error handlers, so for every body below the status and the problem+json must be equal
 (field paths, messages, counts), and for every valid body the validated request must be equal (arrays
 compared as lists). Then the real endpoints: a bad track still names its field on ``/v1/retarget`` and
-``/v1/jobs``, a clip at the sync limit works, and ``task_args`` forward every request field.
+``/v1/jobs``, a clip at the sync limit works, and every request field reaches the worker's task.
 """
 
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import json
 from collections.abc import AsyncIterator
 from typing import Any
@@ -21,10 +22,11 @@ from api_support import SYNC_MAX_FRAMES, assert_problem
 from fastapi import FastAPI, Request
 
 from service.api.body import RetargetBody, parse_fast, retarget_body
+from service.api.errors import install_error_handlers
 from service.api.schemas import RetargetRequest
-from service.errors import install_error_handlers
-from service.jobs import task_args
+from service.app.retarget import task_arguments
 from service.store import RigRow
+from service.tasks.retarget import RetargetTask
 
 pytestmark = pytest.mark.anyio
 
@@ -257,28 +259,34 @@ class _Store:
         )
 
 
-def test_task_args_forward_every_request_field() -> None:
+def test_every_request_field_reaches_the_task() -> None:
+    """Each RetargetRequest field is a RetargetTask field (or names the rigs and the motion, which the task
+    carries as keys and arrays): a field added to the schema cannot be dropped on its way to the worker."""
+    carried = {f.name for f in dataclasses.fields(RetargetTask)}
+    assert set(RetargetRequest.model_fields) - {"source_rig", "target_rig"} <= carried
+
+
+def test_task_arguments_carry_the_request() -> None:
     request = {
         "source_rig": "s",
         "target_rig": "t",
-        "mode": "asrn",
+        "mode": "tbs_copy",
         "motion": {"fps": 30.0, "rotations": {"a": [Q, Q]}},
-        "a_field_added_later": True,
         "keep_contacts": False,
     }
-    payload, source, target, source_file, target_file = task_args(
+    task, source, target, source_file, target_file = task_arguments(
         _Store(),  # type: ignore[arg-type]
         "x",
         request,
-        outputs=["json"],
+        outputs=("json",),
         max_frames=10,
         sync=True,
     )
     assert source.load() == {"r": 1} and target.key == ("record", "t", "e")
     assert source_file is None and target_file is None  # no animation motion, no GLB output
-    assert payload["a_field_added_later"] is True and payload["keep_contacts"] is False
-    assert payload["mode"] == "asrn" and payload["source"]["key"] == ["s", "e"]
-    rotations = payload["motion"]["rotations"]
+    assert task.keep_contacts is False and task.anatomical_clamp is True  # sent, and defaulted
+    assert task.mode == "tbs_copy" and task.source.key == ("s", "e") and task.max_frames == 10
+    rotations = task.motion["rotations"]
     assert isinstance(rotations["a"], np.ndarray) and rotations["a"].tolist() == [Q, Q]
 
 

@@ -10,8 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from service.errors import StoreUnavailable
+from service.core.errors import StoreUnavailable
+from service.rigs.register import register_rig
 from service.store import SQLiteStore
+from tests.conftest import FIXTURES
 
 
 def _put(store: SQLiteStore, tenant: str, content: bytes, name: str = "hand") -> tuple[str, bool]:
@@ -59,3 +61,31 @@ def test_read_only_data_dir_is_a_clear_503(tmp_path: Path) -> None:
         tmp_path.chmod(stat.S_IRWXU)
         for path in tmp_path.iterdir():
             path.chmod(stat.S_IRUSR | stat.S_IWUSR)
+
+
+def test_a_rig_registered_on_two_machines_has_one_etag(tmp_path: Path) -> None:
+    """Registration is deterministic but for ``timings_ms`` (the machine's speed): two stores (two machines,
+    the second 40 times slower) give the same upload the same ETag and keep each its own timings."""
+    data = (FIXTURES / "rigs" / "godot-xr-hand" / "hand_l.gltf").read_bytes()
+    records = [register_rig(data, "hand_l.gltf").to_json() for _ in range(2)]
+    records[1]["timings_ms"] = {stage: 40 * ms + 1 for stage, ms in records[1]["timings_ms"].items()}
+    assert {k: v for k, v in records[0].items() if k != "timings_ms"} == {
+        k: v for k, v in records[1].items() if k != "timings_ms"
+    }
+    rows = []
+    for machine, record in zip(("one", "two"), records, strict=True):
+        store = SQLiteStore(tmp_path / machine)
+        row, created = store.put_rig(
+            "a",
+            store.rig_id("a", data),
+            name="hand_l",
+            format="gltf",
+            content=data,
+            filename="hand_l.gltf",
+            media_type="model/gltf+json",
+            record=record,
+        )
+        assert created and row.record["timings_ms"] == record["timings_ms"]
+        rows.append(row)
+        store.close()
+    assert rows[0].id != rows[1].id and rows[0].etag == rows[1].etag

@@ -1,5 +1,5 @@
-"""What a worker keeps between tasks (``usecases.WorkerState``): parsed rigs in an LRU bounded by bytes; and
-the heap handed back once a process has grown (``service.heap``, the server's and the workers')."""
+"""What a worker keeps between tasks (``tasks.state.WorkerState``): parsed rigs in an LRU bounded by bytes;
+and the heap handed back once a process has grown (``runtime.heap``, the server's and the workers')."""
 
 from __future__ import annotations
 
@@ -12,10 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from service import usecases
-from service.lru import BytesLRU
+from service.core.lru import BytesLRU
 from service.rigs.readers import read_rig
-from service.usecases import WorkerState, held_bytes
+from service.rigs.register import register_rig
+from service.tasks import state as worker_state
+from service.tasks.state import WorkerState, held_bytes
 
 REPO = Path(__file__).resolve().parents[2]
 RIGS = REPO.parent / "shared" / "fixtures" / "rigs"
@@ -54,24 +55,33 @@ def test_held_bytes_counts_arrays_and_buffers_once() -> None:
     assert held_bytes(deep) == 4
 
 
+def test_a_rig_is_built_once_per_record_version(state: WorkerState) -> None:
+    record = register_rig(SMALL.read_bytes(), SMALL.name).to_json()
+    rig = state.rig(("id", "etag-1"), record)
+    assert state.rig(("id", "etag-1"), record) is rig
+    assert not rig.tree.rest_world_rotations().flags.writeable
+    other = state.rig(("id", "etag-2"), record)  # a patched rig is a new etag: built again
+    assert other is not rig and other.hands.keys() == rig.hands.keys()
+
+
 def test_the_scene_cache_is_bounded_by_bytes(state: WorkerState, monkeypatch: pytest.MonkeyPatch) -> None:
     large, small = LARGE.read_bytes(), SMALL.read_bytes()
-    large_bytes = held_bytes(read_rig(large, LARGE.name)) + usecases._ENTRY_BYTES
-    small_bytes = held_bytes(read_rig(small, SMALL.name)) + usecases._ENTRY_BYTES
+    large_bytes = held_bytes(read_rig(large, LARGE.name)) + worker_state._ENTRY_BYTES
+    small_bytes = held_bytes(read_rig(small, SMALL.name)) + worker_state._ENTRY_BYTES
     assert large_bytes > 4 * small_bytes
-    monkeypatch.setattr(usecases, "CACHE_BYTES", large_bytes + small_bytes)
-    monkeypatch.setattr(state, "_cache", BytesLRU(lambda: usecases.CACHE_BYTES))  # empty
+    monkeypatch.setattr(worker_state, "CACHE_BYTES", large_bytes + small_bytes)
+    monkeypatch.setattr(state, "_cache", BytesLRU(lambda: worker_state.CACHE_BYTES))  # empty
 
     first = state.scene(("large", "e1"), large, LARGE.name)
     assert state.scene(("large", "e1"), large, LARGE.name) is first  # kept
     state.scene(("small-a", "e1"), small, SMALL.name)
     assert state.scene(("large", "e1"), large, LARGE.name) is first  # both fit
     state.scene(("small-b", "e1"), small, SMALL.name)  # over the bound: the least recent (small-a) goes
-    assert state._cache.bytes <= usecases.CACHE_BYTES
+    assert state._cache.bytes <= worker_state.CACHE_BYTES
     assert [k[1] for k in state._cache] == ["large", "small-b"]
     assert state.scene(("large", "e1"), large, LARGE.name) is first
 
-    monkeypatch.setattr(usecases, "CACHE_BYTES", small_bytes)  # smaller than one large scene
+    monkeypatch.setattr(worker_state, "CACHE_BYTES", small_bytes)  # smaller than one large scene
     again = state.scene(("large-2", "e1"), large, LARGE.name)
     assert [k[1] for k in state._cache] == ["large-2"]  # the most recent always stays
     assert state._cache.bytes == large_bytes
@@ -81,7 +91,7 @@ def test_the_scene_cache_is_bounded_by_bytes(state: WorkerState, monkeypatch: py
 _HEAP_SCRIPT = """
 import sys
 from pathlib import Path
-from service.heap import heap_trimmer
+from service.runtime.heap import heap_trimmer
 def rss():
     return int(Path("/proc/self/statm").read_text().split()[1]) * 4096 // 2**20
 del bytearray(16 * 2**20)[:]  # one large block freed: glibc's threshold rises to 16 MiB

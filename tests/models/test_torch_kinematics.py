@@ -9,11 +9,11 @@ torch = pytest.importorskip("torch")
 
 from models import motion  # noqa: E402
 from models import torch_kinematics as tk  # noqa: E402
+from models.procedural import generate_hand  # noqa: E402
 from service.geometry import asm as gasm  # noqa: E402
 from service.geometry import quat as gquat  # noqa: E402
 from service.geometry import tbs as gtbs  # noqa: E402
 from service.geometry.hand import HandModel  # noqa: E402
-from service.rigs.procedural import generate_hand  # noqa: E402
 
 pytestmark = pytest.mark.torch
 ATOL = 1e-6

@@ -87,9 +87,8 @@ def test_bad_requests_name_the_problem() -> None:
         retarget(rig, rig, motion, mode="magic")  # type: ignore[arg-type]
     with pytest.raises(RetargetInputError, match="no left hand"):
         retarget(rig, rig, motion, mode="copy", hands={"left": "right"})
-    with pytest.raises(RetargetInputError) as err:
+    with pytest.raises(ValueError, match="needs the ASRN model"):  # the worker task answers 503 before
         retarget(rig, rig, motion, mode="asrn", model=None)
-    assert err.value.status == 503
 
 
 @pytest.mark.parametrize(

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import trimesh
 
+from models.procedural import ProceduralHand, generate_hand, sample_hands
 from service.geometry.tbs import palm_normal
 from service.rigs import annotate as A
 from service.rigs.handfind import find_hands
-from service.rigs.procedural import ProceduralHand, generate_hand, sample_hands
 
 
 def _annotate(h: ProceduralHand) -> A.HandAnnotation:

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from models.procedural import FINGERS, ProceduralHand, generate_hand
 from service.rigs.errors import HandNotFoundError
 from service.rigs.handfind import find_hands, geometric_side
 from service.rigs.names import parse_bone
-from service.rigs.procedural import FINGERS, ProceduralHand, generate_hand
 
 FIXTURES = Path(__file__).resolve().parents[2].parent / "shared" / "fixtures" / "rigs"
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from service.rigs.procedural import STYLES, generate_hand, sample_hands
+from models.procedural import STYLES, generate_hand, sample_hands
 
 TIPS = [4, 8, 12, 16, 20]
 

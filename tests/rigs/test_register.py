@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from models.procedural import generate_hand
 from service.geometry.tbs import palm_normal
 from service.rigs.annotate import dorsal_reference
 from service.rigs.errors import HandNotFoundError, RigError, UnsupportedFormatError
-from service.rigs.procedural import generate_hand
 from service.rigs.register import SCHEMA_VERSION, RigRecord, apply_override, register_rig, register_scene
 
 FIXTURES = Path(__file__).resolve().parents[2].parent / "shared" / "fixtures" / "rigs"
@@ -179,7 +179,7 @@ def test_glb_round_trip_matches_in_memory(seed: int) -> None:
 
 
 def test_cli_rig_inspect(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    from service.cli import main
+    from service.cli.main import main
 
     rc = main(["rig", "inspect", str(FIXTURES / "webxr-generic-hand/right.glb")])
     out = capsys.readouterr().out

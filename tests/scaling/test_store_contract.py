@@ -8,8 +8,9 @@ from collections.abc import Callable
 
 import pytest
 
-from service.errors import IdempotencyKeyReused
-from service.store import Store
+from service.core.errors import IdempotencyKeyReused
+from service.store import RigRow, Store
+from service.store.base import record_etag
 from service.store.postgres import PostgresStore
 
 StoreFactory = Callable[..., Store]
@@ -68,6 +69,39 @@ def test_update_changes_etag_and_delete(store: Store) -> None:
     assert not store.delete_rig("b", rig_id)
     assert store.delete_rig("a", rig_id)
     assert store.get_rig("a", rig_id) is None and store.get_rig_file("a", rig_id) is None
+
+
+def test_etag_hashes_the_record_not_its_timings(store: Store) -> None:
+    """``timings_ms`` measures the registering machine: records differing only in it have one ETag (a slow
+    and a fast replica agree), the timings stay stored, and a re-registration keeps the stored row."""
+    slow = {**RECORD, "timings_ms": {"read": 812.5, "annotate": 1500.25, "total": 2400.0}}
+    fast = {**RECORD, "timings_ms": {"read": 3.125, "total": 9.5}}
+    assert record_etag("hand", slow) == record_etag("hand", fast) == record_etag("hand", RECORD)
+    assert record_etag("hand", slow) != record_etag("hand", {**slow, "z": "other"})
+    assert record_etag("hand", slow) != record_etag("other name", slow)
+
+    def put(tenant: str, record: dict[str, object]) -> tuple[RigRow, bool]:
+        rig_id = store.rig_id(tenant, b"rig")
+        return store.put_rig(
+            tenant,
+            rig_id,
+            name="hand",
+            format="glb",
+            content=b"rig",
+            filename=None,
+            media_type="model/gltf-binary",
+            record=record,
+        )
+
+    (a, created), (b, _) = put("a", slow), put("b", fast)
+    assert created and a.id != b.id and a.etag == b.etag
+    assert a.record["timings_ms"] == slow["timings_ms"] and b.record["timings_ms"] == fast["timings_ms"]
+    again, created_again = put("a", fast)  # the same bytes registered again: the stored row, unchanged
+    assert not created_again and again.etag == a.etag and again.record == slow
+    same = store.update_rig_record("a", a.id, fast)
+    assert same is not None and same.etag == a.etag and same.record["timings_ms"] == fast["timings_ms"]
+    changed = store.update_rig_record("a", a.id, {**fast, "z": "other"})
+    assert changed is not None and changed.etag != a.etag
 
 
 def test_concurrent_registration_of_the_same_bytes_gives_one_record(open_store: StoreFactory) -> None:

@@ -11,12 +11,12 @@ from fastapi import APIRouter, Header, Request, Response
 from service.api.body import OPENAPI_BODY, retarget_body
 from service.api.deps import SettingsDep, StoreDep, TenantDep, in_thread
 from service.api.negotiation import GLB, choose
-from service.api.routes.retarget import PROBLEMS, RESULT_CONTENT, check_motion_size
+from service.api.responses import PROBLEMS, RESULT_CONTENT
 from service.api.schemas import Job
 from service.api.views import job_view
-from service.errors import Conflict, NotFound, Overloaded
-from service.jobs import load_rig
-from service.workers import TaskError
+from service.app.jobs import submit_job
+from service.core.errors import Conflict, NotFound
+from service.runtime.pool import TaskError
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 
@@ -62,20 +62,17 @@ async def create_job(
     With ``Idempotency-Key``, a retried submission (same key, same body, same tenant) answers the job it
     created the first time instead of starting another one, on any replica."""
     body = await retarget_body(request)  # the RetargetRequest schema, without pydantic on every float
-    check_motion_size(body, settings, settings.max_frames(body.request, sync=False), sync=False)
-    await load_rig(store, tenant, body.request["source_rig"], "source_rig")  # 404 now, not later in the job
-    await load_rig(store, tenant, body.request["target_rig"], "target_rig")
-    request_json = body.json_request()  # stored as JSON (the job runner may be another replica)
-    row = await in_thread(
-        store.create_job,
+    row = await submit_job(
+        store,
+        settings,
         tenant,
-        request_json,
-        max_active=settings.max_queued_jobs,
+        body.request,
+        body.json_request(),
+        frames=body.frames,
+        nodes=body.nodes,
         idempotency_key=idempotency_key,
+        wake=request.app.state.jobs.wake,
     )
-    if row is None:
-        raise Overloaded(f"{settings.max_queued_jobs} jobs are already queued or running", retry_after=10)
-    request.app.state.jobs.wake()
     return _json(job_view(row), 202, {"Location": f"/v1/jobs/{row.id}", "Retry-After": "1"})
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 from fastapi import APIRouter
 from fastapi.responses import FileResponse, RedirectResponse, Response
 
-from service.errors import NotFound
+from service.core.errors import NotFound
 
 STATIC = Path(__file__).resolve().parents[2] / "static" / "preview"
 _ASSET = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,100}$")

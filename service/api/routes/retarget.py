@@ -3,44 +3,17 @@
 from __future__ import annotations
 
 import json
-from functools import partial
-from typing import Any
 
 from fastapi import APIRouter, Request, Response
 
-from service.api.body import OPENAPI_BODY, RetargetBody, retarget_body
+from service.api.body import OPENAPI_BODY, retarget_body
 from service.api.deps import MetricsDep, PoolDep, SettingsDep, StoreDep, TenantDep
 from service.api.negotiation import GLB, choose
-from service.api.schemas import Problem, RetargetResponse
-from service.errors import InvalidInput, TooManyFrames
-from service.jobs import task_args
-from service.settings import Settings, semantic_refinement_on
+from service.api.responses import PROBLEMS, RESULT_CONTENT
+from service.api.schemas import RetargetResponse
+from service.app import retarget as app_retarget
 
 router = APIRouter(tags=["retarget"])
-
-PROBLEMS: dict[int | str, dict[str, Any]] = {
-    code: {"model": Problem, "content": {"application/problem+json": {}}}
-    for code in (401, 404, 406, 413, 422, 503, 504)
-}
-
-RESULT_CONTENT: dict[int | str, dict[str, Any]] = {
-    200: {
-        "description": "the retargeted finger rotations (JSON) or the target rig animated with them (GLB)",
-        "content": {GLB: {"schema": {"type": "string", "format": "binary"}}},
-    }
-}
-
-
-def check_motion_size(body: RetargetBody, settings: Settings, max_frames: int, *, sync: bool) -> None:
-    if body.nodes is None or body.frames is None:  # an {"animation": ...} motion: checked by the worker
-        return
-    if body.nodes > settings.max_nodes_per_motion:
-        raise InvalidInput(
-            f"the motion animates {body.nodes} nodes; at most {settings.max_nodes_per_motion} are allowed"
-        )
-    if body.frames > max_frames:
-        semantic = semantic_refinement_on(body.request)
-        raise TooManyFrames.for_clip(body.frames, max_frames, sync=sync, semantic=semantic)
 
 
 @router.post(
@@ -68,12 +41,16 @@ async def retarget(
     """
     body = await retarget_body(request)  # the RetargetRequest schema, without pydantic on every float
     representation = choose(request.headers.get("accept"))
-    max_frames = settings.max_frames(body.request, sync=True)
-    check_motion_size(body, settings, max_frames, sync=True)
-    arguments = partial(
-        task_args, store, tenant, body.request, outputs=[representation], max_frames=max_frames, sync=True
-    )  # the stored rigs are read in the pool's slot thread, right before the task is sent
-    out = await pool.run("service.usecases:retarget", timeout_s=settings.request_timeout_s, prepare=arguments)
+    out = await app_retarget.retarget(
+        store,
+        pool,
+        settings,
+        tenant,
+        body.request,
+        frames=body.frames,
+        nodes=body.nodes,
+        output=representation,
+    )
     metrics.frames.labels(body.mode).inc(int(out["frames"]))
     if representation == "glb":
         headers = {"Content-Disposition": 'attachment; filename="retarget.glb"'}

@@ -11,8 +11,9 @@ from starlette.datastructures import UploadFile
 
 from service.api.deps import MetricsDep, PoolDep, SettingsDep, StoreDep, TenantDep, in_thread
 from service.api.schemas import Problem, Rig, RigList, RigPatch
-from service.api.views import MEDIA_TYPES, rig_view
-from service.errors import BadRequest, NotFound, S2HError, UnsupportedMediaType
+from service.api.views import rig_view
+from service.app.rigs import MEDIA_TYPES, patch_rig, register_rig
+from service.core.errors import BadRequest, NotFound, S2HError, UnsupportedMediaType
 
 router = APIRouter(prefix="/v1/rigs", tags=["rigs"])
 
@@ -136,32 +137,17 @@ async def create_rig(
     data, filename, form_name, _ = await _read_upload(request)
     if not data:
         raise BadRequest("the upload is empty")
-    rig_id = await in_thread(store.rig_id, tenant, data)
-    row = await in_thread(store.get_rig, tenant, rig_id)
-    created = False
-    if row is None:
-        registered = await pool.run(
-            "service.usecases:register",
-            data,
-            filename,
-            settings.read_limits(),
-            timeout_s=settings.request_timeout_s,
-        )
-        fmt = str(registered.get("format") or "glb")
-        row, created = await in_thread(
-            store.put_rig,
-            tenant,
-            rig_id,
-            name=(form_name or name or _default_name(filename))[:200],
-            format=fmt,
-            content=data,
-            filename=filename,
-            media_type=MEDIA_TYPES.get(fmt, "application/octet-stream"),
-            record=registered["record"],
-        )
-        if created:
-            metrics.rigs_registered.inc()
-    assert row is not None
+    row, created = await register_rig(
+        store,
+        pool,
+        settings,
+        tenant,
+        data,
+        filename=filename,
+        name=form_name or name or _default_name(filename),
+    )
+    if created:
+        metrics.rigs_registered.inc()
     headers = {"Location": f"/v1/rigs/{row.id}", "ETag": row.etag}
     return _json(rig_view(row), 201 if created else 200, headers)
 
@@ -245,16 +231,11 @@ async def update_rig(
     row = await _row(store, tenant, rig_id)
     if if_match is not None and not _etag_matches(if_match, row.etag):
         raise PreconditionFailed("the rig changed since the ETag given in If-Match")
-    overrides = {
+    overrides: dict[str, dict[str, float]] = {
         side: {finger: o.splay_rotation_deg for finger, o in fingers.items()}
         for side, fingers in patch.overrides.items()
     }
-    record = await pool.run(
-        "service.usecases:override", row.record, overrides, timeout_s=settings.request_timeout_s
-    )
-    updated = await in_thread(store.update_rig_record, tenant, rig_id, record)
-    if updated is None:
-        raise NotFound(f"no rig with id {rig_id!r}")
+    updated = await patch_rig(store, pool, settings, row, overrides)
     return _json(rig_view(updated), headers={"ETag": updated.etag, "Location": f"/v1/rigs/{rig_id}"})
 
 

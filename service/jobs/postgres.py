@@ -1,8 +1,9 @@
 """``/v1/jobs`` across replicas: the job queue is procrastinate on the shared PostgreSQL database.
 
-With the PostgreSQL store, :class:`ProcrastinateRunner` takes the place of :class:`service.jobs.JobRunner`'s
-polling loop (same ``start``/``stop``/``wake`` interface) while the work itself is the same
-(:meth:`JobRunner._run`: load the rigs, run the retarget on this replica's worker pool, store JSON + GLB):
+With the PostgreSQL store, :class:`ProcrastinateRunner` takes the place of
+:class:`service.jobs.runner.JobRunner`'s polling loop (same :class:`~service.jobs.runner.Runner` interface:
+``start``/``stop``/``wake``) while the work itself is the same (:func:`service.app.jobs.run_job`: load the
+rigs, run the retarget on this replica's worker pool, store JSON + GLB):
 
 * ``PostgresStore.create_job`` defers a procrastinate job (task ``s2h.retarget_job``, queue ``s2h``) in the
   same transaction as the job row; any replica's procrastinate worker fetches it (``LISTEN/NOTIFY``, with a
@@ -21,27 +22,24 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-from typing import Any
 
 import procrastinate
 from starlette.concurrency import run_in_threadpool
 
-from service.jobs import JobRunner
+from service.jobs.runner import JobRunner, RunJob, Runner
 from service.settings import Settings
 from service.store import Store
 from service.store.postgres import QUEUE, TASK_NAME, PostgresStore
-from service.workers import WorkerPool
 
 log = logging.getLogger("s2h.jobs")
 
 
 class ProcrastinateRunner:
-    def __init__(self, store: PostgresStore, pool: WorkerPool, settings: Settings) -> None:
+    def __init__(self, store: PostgresStore, run: RunJob, concurrency: int, settings: Settings) -> None:
         self.store = store
-        self.settings = settings
+        self.run = run
         self.lease_s = settings.job_lease_s
-        self._work = JobRunner(store, pool, settings)  # the same job body as the embedded runner
-        self.concurrency = max(1, pool.size - 1)
+        self.concurrency = concurrency
         self.app = procrastinate.App(
             connector=procrastinate.PsycopgConnector(
                 conninfo=settings.database_url.get_secret_value(), min_size=1, max_size=4
@@ -57,7 +55,7 @@ class ProcrastinateRunner:
         job = await run_in_threadpool(self.store.start_job, tenant, job_id)
         if job is None:  # finished already (a retry after the fact), unknown, or out of attempts
             return
-        await self._work._run(job)
+        await self.run(job)
 
     def wake(self) -> None:
         """Nothing to do: procrastinate's LISTEN/NOTIFY wakes every replica's worker."""
@@ -117,8 +115,8 @@ class ProcrastinateRunner:
             await self.app.close_async()
 
 
-def job_runner_for(store: Store, pool: WorkerPool, settings: Settings) -> Any:
+def job_runner_for(store: Store, run: RunJob, concurrency: int, settings: Settings) -> Runner:
     """procrastinate on the PostgreSQL store; the in-process runner on the embedded SQLite store."""
     if isinstance(store, PostgresStore):
-        return ProcrastinateRunner(store, pool, settings)
-    return JobRunner(store, pool, settings)
+        return ProcrastinateRunner(store, run, concurrency, settings)
+    return JobRunner(store, run, concurrency)

@@ -7,18 +7,16 @@ Design (one slot per worker)::
          └──────────── concurrent.futures.Future ◄── result / problem dict / crash / timeout
 
 * Workers are *spawned* (no fork of a threaded server); each runs ``initializer(*args)`` once — for the
-  service that loads the ASRN and warms it — and then serves one task at a time. A task is a dotted name
-  ``"package.module:function"`` called as ``function(state, *args)`` where ``state`` is what the initializer
-  returned.
+  service that loads the ASRN and warms it — and then serves one task at a time. A task is a name in the
+  pool's registry (``tasks``, given at construction: the pool imports no task), called as
+  ``tasks[name](state, *args)`` where ``state`` is what the initializer returned.
 * A task may name a ``prepare`` callable: the slot thread calls it right before sending the task and appends
   the tuple it returns to the arguments (the retarget tasks read the stored rigs there: blocking reads off
   the event loop without a thread hop of their own; what it raises fails the task as is).
-* An argument wrapped in :class:`Shared` (a rig's record or file) is kept by the worker, by key, for later
-  tasks: the slot sends its value only while its worker does not hold it (slot and worker keep the same
-  LRU of keys, touched in the same order; a worker that lacks one anyway answers ``missing`` and gets the
-  values again).
-* Bounded: at most ``size`` tasks run and ``queue_size`` wait; one more raises :class:`Overloaded` at once
-  (503 + ``Retry-After``), never unbounded latency.
+* An argument wrapped in :class:`~service.runtime.shared.Shared` (a rig's record or file) is kept by the
+  worker, by key, for later tasks (:mod:`service.runtime.shared`).
+* Bounded by :class:`~service.runtime.admission.Admission`: at most ``size`` tasks run and ``queue_size``
+  wait; one more raises :class:`Overloaded` at once (503 + ``Retry-After``), never unbounded latency.
 * A worker that dies mid-task (killed, segfault, OOM) fails exactly that task with :class:`WorkerCrashed`
   (503); a task past its timeout has its worker killed and fails with :class:`TaskTimeout` (504). Either way
   the slot spawns a fresh worker before taking the next task.
@@ -31,24 +29,23 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
-import importlib
 import logging
-import math
 import multiprocessing
 import queue
 import signal
-import sys
 import threading
 import time
-import traceback
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
-from service.errors import Overloaded, S2HError, TaskTimeout, WorkerCrashed
-from service.heap import heap_trimmer
-from service.lru import BytesLRU
+from service.core.errors import S2HError, TaskTimeout, WorkerCrashed, problem_of
+from service.core.lru import BytesLRU
+from service.runtime.admission import Admission
+from service.runtime.heap import heap_trimmer
+from service.runtime.shared import Sent, held_arguments, with_shared
+from service.runtime.shared import wire as wire_args
 
 log = logging.getLogger("s2h.workers")
 
@@ -67,99 +64,33 @@ class TaskError(S2HError):
         super().__init__(str(problem.get("detail", self.title)), **extensions)
 
 
-def _resolve(dotted: str) -> Callable[..., Any]:
-    module, _, name = dotted.partition(":")
-    fn = getattr(importlib.import_module(module), name)
-    if not callable(fn):
-        raise TypeError(f"{dotted} is not callable")
-    return fn  # type: ignore[no-any-return]
-
-
-def problem_of(exc: BaseException) -> dict[str, Any]:
-    """The problem dict a worker sends back for ``exc`` (typed 4xx/5xx as is; anything else a bare 500)."""
-    from service.errors import problem_from_exception
-
-    rendered = problem_from_exception(exc)
-    if rendered is not None:
-        return rendered[0]
-    traceback.print_exception(exc, file=sys.stderr)
-    return {
-        "type": "urn:s2h:problem:internal",
-        "title": "Internal error",
-        "status": 500,
-        "detail": "the worker failed to handle this request; the incident has been logged",
-    }
-
-
-#: the bytes of shared arguments a worker keeps (:class:`Shared`; least recently used out first)
-SHARED_BYTES = 32 * 2**20
+Task = Callable[..., Any]
+"""A worker task: ``task(state, *args)``, a module-level function (sent to the workers by reference)."""
 
 
 @dataclass(frozen=True)
-class Shared:
-    """A task argument its worker keeps, by ``key``, for later tasks; the task function gets its value.
-    ``load()`` gives the value (called in the slot thread, only when its worker does not hold it; what it
-    raises fails the task). ``size``: about its bytes, counted against :data:`SHARED_BYTES`."""
+class PoolHooks:
+    """Callbacks for metrics, called from the slot threads; a failing hook never breaks the pool."""
 
-    key: Hashable
-    size: int
-    load: Callable[[], Any]
+    on_task_done: Callable[[str, float], None] | None = None  # (task name, seconds including queueing)
+    on_overload: Callable[[], None] | None = None
+    on_restart: Callable[[], None] | None = None
 
 
-@dataclass(frozen=True)
-class _Sent:
-    """A :class:`Shared` argument as it crosses the pipe: with its value, or ``held`` (the worker has it)."""
-
-    key: Hashable
-    size: int
-    value: Any
-    held: bool
-
-
-def _with_shared(args: tuple[Any, ...], held: BytesLRU[Any]) -> tuple[Any, ...] | list[Hashable]:
-    """``args`` with every :class:`_Sent` replaced by its value (kept in ``held``, most recent last), or the
-    keys of those sent ``held`` that the worker does not have."""
-    missing = [a.key for a in args if isinstance(a, _Sent) and a.held and a.key not in held]
-    if missing:
-        return missing
-    out = []
-    for a in args:
-        if isinstance(a, _Sent):
-            value = held.get(a.key) if a.held else a.value
-            held.put(a.key, value, a.size)
-            a = value
-        out.append(a)
-    return tuple(out)
-
-
-def _held_arguments() -> BytesLRU[Any]:
-    """The shared arguments a worker holds (:data:`SHARED_BYTES` in all); its slot keeps the same LRU of keys
-    without the values, touched in the same order, so that it knows what the worker holds."""
-    return BytesLRU(lambda: SHARED_BYTES)
-
-
-def _wire(args: tuple[Any, ...], holds: Callable[[Hashable], bool]) -> tuple[Any, ...]:
-    """``args`` as sent: each :class:`Shared` without its value where ``holds(key)``, else loaded."""
-    return tuple(
-        (_Sent(a.key, a.size, None, True) if holds(a.key) else _Sent(a.key, a.size, a.load(), False))
-        if isinstance(a, Shared)
-        else a
-        for a in args
-    )
-
-
-def _worker_main(conn: Connection, initializer: str | None, init_args: tuple[Any, ...]) -> None:
-    """Entry point of a worker process: init once, then serve ``(task, args)`` messages until EOF/None."""
+def _worker_main(
+    conn: Connection, tasks: Mapping[str, Task], initializer: Task | None, init_args: tuple[Any, ...]
+) -> None:
+    """A worker process: init once, then serve ``(task name, args)`` messages until EOF or None."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server handles Ctrl-C and stops us
     try:
-        state = _resolve(initializer)(*init_args) if initializer else None
+        state = initializer(*init_args) if initializer else None
         info: dict[str, Any] = getattr(state, "info", dict)()
         conn.send(("ready", info))
     except BaseException as exc:
         conn.send(("init-failed", problem_of(exc)))
         return
     trim = heap_trimmer()
-    shared = _held_arguments()
+    shared = held_arguments()
     while True:
         trim()
         try:
@@ -168,13 +99,13 @@ def _worker_main(conn: Connection, initializer: str | None, init_args: tuple[Any
             return
         if message is None:
             return
-        dotted, sent = message
-        args = _with_shared(sent, shared)
+        name, sent = message
+        args = with_shared(sent, shared)
         if isinstance(args, list):
             conn.send(("missing", args))
             continue
         try:
-            result = _resolve(dotted)(state, *args)
+            result = tasks[name](state, *args)
         except BaseException as exc:
             try:
                 conn.send(("error", problem_of(exc)))
@@ -190,7 +121,7 @@ def _worker_main(conn: Connection, initializer: str | None, init_args: tuple[Any
 @dataclass
 class _Task:
     future: concurrent.futures.Future[Any]
-    dotted: str
+    name: str
     args: tuple[Any, ...]
     timeout_s: float
     queued_at: float = 0.0
@@ -202,43 +133,39 @@ class _Worker:
     process: Any  # multiprocessing.context.SpawnProcess
     conn: Connection
     info: dict[str, Any] = field(default_factory=dict)
-    shared: BytesLRU[None] = field(default_factory=_held_arguments)  # the keys of what it holds
+    shared: BytesLRU[None] = field(default_factory=held_arguments)  # the keys of what it holds
 
 
 class WorkerPool:
-    """``size`` spawned workers behind a queue of at most ``queue_size`` waiting tasks."""
+    """``size`` spawned workers behind a queue of at most ``queue_size`` waiting tasks, running the tasks of
+    the registry ``tasks`` (name → module-level function)."""
 
     def __init__(
         self,
         size: int,
         *,
         queue_size: int,
-        initializer: str | None = None,
+        tasks: Mapping[str, Task],
+        initializer: Task | None = None,
         init_args: tuple[Any, ...] = (),
         default_timeout_s: float = 120.0,
+        hooks: PoolHooks | None = None,
     ) -> None:
         self.size = size
-        self.queue_size = queue_size
+        self.tasks = dict(tasks)
         self.initializer = initializer
         self.init_args = init_args
         self.default_timeout_s = default_timeout_s
+        self.hooks = hooks or PoolHooks()
+        self.admission = Admission(size, queue_size, self.hooks.on_overload)
         self._queue: queue.Queue[_Task | None] = queue.Queue()
-        self._lock = threading.Lock()
-        self._outstanding = 0  # waiting + running
-        self._running = 0
         self._workers: list[_Worker | None] = [None] * size
         self._threads: list[threading.Thread] = []
         self._ready = [threading.Event() for _ in range(size)]
         self._stopping = threading.Event()
-        self._avg_task_s = 1.0
         self.restarts = 0
-        self.completed = 0
         self.worker_info: dict[str, Any] = {}
         self.init_error: dict[str, Any] | None = None
-        self.on_restart: Callable[[], None] | None = None
-        #: called from the slot threads as ``on_task_done(task, seconds)`` (seconds include queueing)
-        self.on_task_done: Callable[[str, float], None] | None = None
-        self.on_overload: Callable[[], None] | None = None
 
     # -- lifecycle --------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -282,65 +209,53 @@ class WorkerPool:
     @property
     def queue_depth(self) -> int:
         """Tasks accepted but not yet running."""
-        with self._lock:
-            return max(0, self._outstanding - self._running)
+        return self.admission.waiting
 
     @property
     def busy(self) -> int:
-        with self._lock:
-            return self._running
+        return self.admission.running
+
+    @property
+    def completed(self) -> int:
+        return self.admission.completed
 
     def retry_after_s(self) -> int:
-        with self._lock:
-            waiting = max(1, self._outstanding - self._running + 1)
-        return max(1, min(60, math.ceil(self._avg_task_s * waiting / self.size)))
+        return self.admission.retry_after_s()
 
     def ensure_capacity(self) -> None:
         """Raise :class:`Overloaded` now if a task would be refused (lets routes refuse before doing work)."""
-        with self._lock:
-            full = self._outstanding >= self.size + self.queue_size
-        if full:
-            if self.on_overload is not None:
-                self.on_overload()
-            raise Overloaded(retry_after=self.retry_after_s())
+        self.admission.check()
 
     def submit_nowait(
         self,
-        dotted: str,
+        name: str,
         *args: Any,
         timeout_s: float | None = None,
         prepare: Callable[[], tuple[Any, ...]] | None = None,
     ) -> concurrent.futures.Future[Any]:
-        """Queue a task or raise :class:`Overloaded`; returns a concurrent future. ``prepare()`` (called in
-        the slot thread just before the task is sent) gives the last arguments."""
+        """Queue the task ``name`` or raise :class:`Overloaded`; returns a concurrent future. ``prepare()``
+        (called in the slot thread just before the task is sent) gives the last arguments."""
         if self._stopping.is_set():
             raise WorkerCrashed("the service is shutting down")
-        with self._lock:
-            if self._outstanding >= self.size + self.queue_size:
-                full = True
-            else:
-                full = False
-                self._outstanding += 1
-        if full:
-            if self.on_overload is not None:
-                self.on_overload()
-            raise Overloaded(retry_after=self.retry_after_s())
+        if name not in self.tasks:
+            raise KeyError(f"no task {name!r} in this pool (tasks: {', '.join(sorted(self.tasks))})")
+        self.admission.admit()
         future: concurrent.futures.Future[Any] = concurrent.futures.Future()
         timeout = timeout_s or self.default_timeout_s
-        self._queue.put(_Task(future, dotted, args, timeout, time.monotonic(), prepare))
+        self._queue.put(_Task(future, name, args, timeout, time.monotonic(), prepare))
         return future
 
     async def run(
         self,
-        dotted: str,
+        name: str,
         *args: Any,
         timeout_s: float | None = None,
         prepare: Callable[[], tuple[Any, ...]] | None = None,
     ) -> Any:
-        """Run ``dotted(state, *args, *prepare())`` in a worker and await its result (raises the task's
+        """Run ``tasks[name](state, *args, *prepare())`` in a worker and await its result (raises the task's
         error, or what ``prepare`` raised)."""
         return await asyncio.wrap_future(
-            self.submit_nowait(dotted, *args, timeout_s=timeout_s, prepare=prepare)
+            self.submit_nowait(name, *args, timeout_s=timeout_s, prepare=prepare)
         )
 
     # -- slots ------------------------------------------------------------------------------------------
@@ -348,7 +263,7 @@ class WorkerPool:
         parent, child = _CTX.Pipe(duplex=True)
         process = _CTX.Process(
             target=_worker_main,
-            args=(child, self.initializer, self.init_args),
+            args=(child, self.tasks, self.initializer, self.init_args),
             name=f"s2h-worker-{k}",
             daemon=True,
         )
@@ -401,11 +316,9 @@ class WorkerPool:
             if task is None:
                 return
             if not task.future.set_running_or_notify_cancel():
-                with self._lock:
-                    self._outstanding -= 1
+                self.admission.cancel()
                 continue
-            with self._lock:
-                self._running += 1
+            self.admission.start()
             current = self._workers[k]
             if current is not None and not current.process.is_alive():  # died while idle: replace first
                 log.warning(
@@ -417,25 +330,18 @@ class WorkerPool:
                     self._ready[k].set()
             if self._workers[k] is None:
                 task.future.set_exception(WorkerCrashed("no worker could be started for this request"))
-                with self._lock:
-                    self._running -= 1
-                    self._outstanding -= 1
+                self.admission.finish(None)
                 continue
             started = time.monotonic()
             try:
                 self._execute(k, task)
             finally:
-                elapsed = time.monotonic() - started
-                self._avg_task_s = 0.8 * self._avg_task_s + 0.2 * elapsed
-                if self.on_task_done is not None:
+                self.admission.finish(time.monotonic() - started)
+                if self.hooks.on_task_done is not None:
                     try:
-                        self.on_task_done(task.dotted.rpartition(":")[2], time.monotonic() - task.queued_at)
+                        self.hooks.on_task_done(task.name, time.monotonic() - task.queued_at)
                     except Exception:  # a metrics hook never breaks the pool
                         log.exception("on_task_done hook failed")
-                with self._lock:
-                    self._running -= 1
-                    self._outstanding -= 1
-                    self.completed += 1
 
     def _execute(self, k: int, task: _Task) -> None:
         worker = self._workers[k]
@@ -443,21 +349,21 @@ class WorkerPool:
         error: BaseException
         try:
             args = task.args if task.prepare is None else (*task.args, *task.prepare())
-            wire = _wire(args, lambda key: key in worker.shared)
+            wire = wire_args(args, lambda key: key in worker.shared)
         except Exception as exc:  # the task's own failure (e.g. a rig not found): the worker is fine
             task.future.set_exception(exc)
             return
         deadline = time.monotonic() + task.timeout_s
         try:
-            kind, payload = self._exchange(worker, (task.dotted, wire), deadline)
+            kind, payload = self._exchange(worker, (task.name, wire), deadline)
             if kind == "missing":  # the worker lacks what its slot thought it held
                 log.warning("worker %d lacked %d shared argument(s); sending them", k, len(payload))
                 lacking = set(payload)
-                wire = _wire(args, lambda key: key in worker.shared and key not in lacking)
-                kind, payload = self._exchange(worker, (task.dotted, wire), deadline)
+                wire = wire_args(args, lambda key: key in worker.shared and key not in lacking)
+                kind, payload = self._exchange(worker, (task.name, wire), deadline)
             if kind in ("ok", "error"):
                 for a in wire:  # as the worker touched them
-                    if isinstance(a, _Sent):
+                    if isinstance(a, Sent):
                         worker.shared.put(a.key, None, a.size)
                 if kind == "ok":
                     task.future.set_result(payload)
@@ -465,7 +371,7 @@ class WorkerPool:
                     task.future.set_exception(TaskError(payload))
                 return
             if kind == "timeout":
-                log.warning("task %s ran past %.1f s; replacing worker %d", task.dotted, task.timeout_s, k)
+                log.warning("task %s ran past %.1f s; replacing worker %d", task.name, task.timeout_s, k)
                 error = TaskTimeout(f"the task ran longer than {task.timeout_s:g} s")
             else:
                 log.warning("worker %d died (exit code %s); replacing it", k, worker.process.exitcode)
@@ -504,5 +410,8 @@ class WorkerPool:
         self._kill(worker)
         self._workers[k] = None
         self.restarts += 1
-        if self.on_restart is not None:
-            self.on_restart()
+        if self.hooks.on_restart is not None:
+            try:
+                self.hooks.on_restart()
+            except Exception:  # a metrics hook never breaks the pool
+                log.exception("on_restart hook failed")

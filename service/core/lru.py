@@ -1,8 +1,8 @@
 """``BytesLRU``: values by key, least recently used first, bounded by the bytes they are counted for.
 
 What a worker keeps between tasks is bounded this way twice: the shared arguments it was sent
-(:class:`service.workers.Shared`, mirrored key for key by its slot) and the rigs it parsed
-(:class:`service.usecases.WorkerState`).
+(:class:`service.runtime.shared.Shared`, mirrored key for key by its slot) and the rigs it parsed
+(:class:`service.tasks.state.WorkerState`).
 """
 
 from __future__ import annotations

@@ -4,8 +4,8 @@ server (after a request) and in each worker (after a task).
 glibc serves a block of 128 KiB or more with its own ``mmap`` but raises that threshold to the size of each
 such block freed (up to 32 MiB), so after a few large uploads or long clips the next ones come from the heap,
 whose high-water mark stays resident. ``malloc_trim(0)`` gives its free pages back. Trimmed after every small
-request, though, the pages are faulted in again by the next one (2–4 ms of a 30-frame request on the 2-core
-box), and fixing the threshold instead (``mallopt``) made every large array an ``mmap`` of fresh pages
+request, though, the pages are faulted in again by the next one (a noticeable share of a 30-frame request),
+and fixing the threshold instead (``mallopt``) made every large array an ``mmap`` of fresh pages
 (a 3000-frame request ≈ 10 % slower): so the trim runs only once the process has grown by
 :data:`TRIM_GROWTH_MB` since the last one (docs/performance.md, *Memory*).
 """

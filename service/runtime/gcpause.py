@@ -1,8 +1,8 @@
 """``gc_paused()``: build many acyclic containers (parsed JSON, lists of floats) without the cyclic GC.
 
 Parsing a 3000-frame motion creates ≈ 100,000 small lists; each 700 new containers trigger a collection and
-the older generations are scanned again and again as they grow (measured: orjson.loads of a 7.5 MB motion
-54 ms → 21 ms with the collector paused, docs/performance.md). Such trees have no cycles, so nothing is
+the older generations are scanned again and again as they grow (orjson.loads of a 7.5 MB motion takes less
+than half the time with the collector paused; docs/performance.md). Such trees have no cycles, so nothing is
 left for the collector to find afterwards.
 """
 

@@ -7,7 +7,7 @@ import argparse
 import json
 import sys
 
-from service import cli_retarget
+from service.cli import retarget as cli_retarget
 from service.settings import LOOPBACK_HOSTS, Settings
 
 

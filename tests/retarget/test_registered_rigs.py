@@ -1,35 +1,16 @@
-"""rig_from_record caches the pipeline's Rig per live record object (performance, issue 7)."""
+"""The pipeline on registered rigs: scores off changes no rotation; both hands batched equal each alone."""
 
 from __future__ import annotations
 
-import gc
 from pathlib import Path
 
 import pytest
 
-from service.retarget import rig_from_record
-from service.retarget.rig import _CACHE
-from service.rigs.register import RigRecord, register_rig
+from service.rigs.register import register_rig
 
 RIG = (
     Path(__file__).resolve().parents[3] / "shared" / "fixtures" / "rigs" / "webxr-generic-hand" / "right.glb"
 )
-
-
-@pytest.mark.skipif(not RIG.is_file(), reason="fixture rigs not present")
-def test_same_record_same_rig_new_record_new_rig() -> None:
-    record = register_rig(RIG.read_bytes(), RIG.name)
-    rig = rig_from_record(record)
-    assert rig_from_record(record) is rig
-    assert not rig.tree.rest_world_rotations().flags.writeable
-    copy = RigRecord.from_json(record.to_json())
-    other = rig_from_record(copy)
-    assert other is not rig
-    assert other.hands.keys() == rig.hands.keys()
-    key = id(copy)
-    del copy, other
-    gc.collect()
-    assert key not in _CACHE or _CACHE[key][0]() is not None
 
 
 @pytest.mark.skipif(not RIG.is_file(), reason="fixture rigs not present")

@@ -1,7 +1,7 @@
 """``s2h retarget SOURCE_RIG TARGET_RIG (--motion CLIP.json [--pose NAME] | --animation NAME) -o OUT``.
 
 Offline by default: the two files are registered in process and the clip retargeted with the same code the
-service's workers run (:mod:`service.usecases`), the ASRN from ``models/asrn.onnx`` (or ``S2H_MODEL``).
+service's workers run (:mod:`service.tasks`), the ASRN from ``models/asrn.onnx`` (or ``S2H_MODEL``).
 With ``--server URL`` the same request goes to a running service over HTTP (``POST /v1/rigs`` for both files,
 then ``POST /v1/retarget``; a clip over the server's synchronous limit goes through ``/v1/jobs``).
 
@@ -259,7 +259,7 @@ def _write(path: Path, data: bytes) -> None:
 
 # -- offline -----------------------------------------------------------------------------------------------
 def _problem_exit(exc: BaseException) -> CliError | None:
-    from service.errors import problem_from_exception
+    from service.core.errors import problem_from_exception
 
     rendered = problem_from_exception(exc)
     if rendered is None:
@@ -270,8 +270,10 @@ def _problem_exit(exc: BaseException) -> CliError | None:
 
 
 def _offline(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, report: Reporter) -> int:
-    from service import usecases
     from service.settings import Settings
+    from service.tasks.registry import init_worker
+    from service.tasks.retarget import RetargetTask, RigRef, retarget
+    from service.tasks.rigs import register
 
     logging.getLogger("s2h").setLevel(logging.ERROR)  # what matters is printed below, or in the error
     motion = _motion(args)
@@ -281,7 +283,7 @@ def _offline(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, r
     try:
         with report.running():
             report.step("loading the ASRN model")
-            state = usecases.WorkerState(str(settings.model), settings.intra_op_threads)
+            state = init_worker(str(settings.model), settings.intra_op_threads)
             sides = []
             for what, data, name in (
                 ("source", source_bytes, source_name),
@@ -289,30 +291,32 @@ def _offline(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, r
             ):
                 report.step(f"registering the {what} rig ({name})")
                 try:
-                    record = usecases.register(state, data, name)["record"]
+                    record = register(state, data, name)["record"]
                 except Exception as exc:
                     err = _problem_exit(exc)
                     if err is None:
                         raise
                     raise CliError(f"{what} rig {name}: {err}", err.code) from None
-                key = [what, hashlib.sha256(data).hexdigest()]
-                sides.append(({"key": key, "filename": name}, record, data))
+                sides.append((RigRef((what, hashlib.sha256(data).hexdigest()), name), record, data))
             report.step(f"retargeting ({args.mode})")
-            request = {
-                "source": sides[0][0],
-                "target": sides[1][0],
-                "motion": motion,
+            options = {
                 "mode": args.mode,
                 "hands": hands,
                 "frame_policy": args.frame_policy or "native",
                 "anatomical_clamp": args.anatomical_clamp,
                 "keep_contacts": args.keep_contacts,
                 "semantic_refinement": args.semantic_refinement,
-                "outputs": ["json", "glb"] if fmt == "glb" else ["json"],
-                "sync": False,
             }
-            request["max_frames"] = settings.max_frames(request, sync=False)
-            out = usecases.retarget(state, request, sides[0][1], sides[1][1], sides[0][2], sides[1][2])
+            task = RetargetTask(
+                source=sides[0][0],
+                target=sides[1][0],
+                motion=motion,
+                outputs=("json", "glb") if fmt == "glb" else ("json",),
+                max_frames=settings.max_frames(options, sync=False),
+                sync=False,
+                **RetargetTask.options(options),
+            )
+            out = retarget(state, task, sides[0][1], sides[1][1], sides[0][2], sides[1][2])
             report.step("writing")
             data = out[fmt]
             _write(Path(args.output), data)

@@ -1,0 +1,20 @@
+"""OpenAPI descriptions of the retarget answers shared by ``/v1/retarget`` and ``/v1/jobs``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from service.api.negotiation import GLB
+from service.api.schemas import Problem
+
+PROBLEMS: dict[int | str, dict[str, Any]] = {
+    code: {"model": Problem, "content": {"application/problem+json": {}}}
+    for code in (401, 404, 406, 413, 422, 503, 504)
+}
+
+RESULT_CONTENT: dict[int | str, dict[str, Any]] = {
+    200: {
+        "description": "the retargeted finger rotations (JSON) or the target rig animated with them (GLB)",
+        "content": {GLB: {"schema": {"type": "string", "format": "binary"}}},
+    }
+}

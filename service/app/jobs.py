@@ -1,0 +1,101 @@
+"""Use cases: submit a retarget job, and run one (whichever runner claimed it: in-process or PostgreSQL)."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections.abc import Callable
+from typing import Any
+
+from starlette.concurrency import run_in_threadpool
+
+from service.app.retarget import check_clip, get_rig, task_arguments
+from service.core.errors import INTERNAL_ERROR, Overloaded, WorkerCrashed, problem_from_exception
+from service.runtime.pool import WorkerPool
+from service.settings import Settings
+from service.store import JobRow, Store
+
+log = logging.getLogger("s2h.jobs")
+
+#: a job whose worker died is tried this many times in all
+_ATTEMPTS_AFTER_CRASH = 2
+#: how long a job refused by a full pool waits before it asks again
+_OVERLOADED_WAIT_S = 0.5
+
+
+async def submit_job(
+    store: Store,
+    settings: Settings,
+    tenant: str,
+    request: dict[str, Any],
+    stored_request: dict[str, Any],
+    *,
+    frames: int | None,
+    nodes: int | None,
+    idempotency_key: str | None,
+    wake: Callable[[], None],
+) -> JobRow:
+    """Queue a job: ``stored_request`` is the validated request as JSON (another replica may run it);
+    unknown rigs are a 404 now, not later in the job; ``wake`` tells the runner."""
+    check_clip(frames, nodes, request, settings, sync=False)
+    for field in ("source_rig", "target_rig"):
+        await run_in_threadpool(get_rig, store, tenant, request[field], field)
+    row = await run_in_threadpool(
+        lambda: store.create_job(
+            tenant, stored_request, max_active=settings.max_queued_jobs, idempotency_key=idempotency_key
+        )
+    )
+    if row is None:
+        raise Overloaded(f"{settings.max_queued_jobs} jobs are already queued or running", retry_after=10)
+    wake()
+    return row
+
+
+async def run_job(store: Store, pool: WorkerPool, settings: Settings, job: JobRow) -> None:
+    """Compute both representations (JSON and GLB) of a claimed job and store them, or store its problem.
+    A job refused by a full pool waits and asks again; a job whose worker died is tried once more."""
+    try:
+        max_frames = settings.max_frames(job.request, sync=False)
+
+        def arguments() -> tuple[Any, ...]:
+            return task_arguments(
+                store, job.tenant, job.request, outputs=("json", "glb"), max_frames=max_frames, sync=False
+            )
+
+        crashes = 0
+        while True:
+            try:
+                out = await pool.run("retarget", timeout_s=settings.job_timeout_s, prepare=arguments)
+                break
+            except Overloaded:
+                await asyncio.sleep(_OVERLOADED_WAIT_S)
+            except WorkerCrashed:
+                crashes += 1
+                if crashes >= _ATTEMPTS_AFTER_CRASH:
+                    raise
+        await run_in_threadpool(
+            lambda: store.finish_job(
+                job.tenant,
+                job.id,
+                frames=int(out["frames"]),
+                result_json=out["json"],
+                result_glb=out.get("glb"),
+                glb_error=out.get("glb_error"),
+            )
+        )
+    except asyncio.CancelledError:
+        raise
+    except BaseException as exc:
+        problem = _problem(exc)
+        try:
+            await run_in_threadpool(store.fail_job, job.tenant, job.id, problem)
+        except Exception:
+            log.exception("cannot record the failure of job %s", job.id)
+
+
+def _problem(exc: BaseException) -> dict[str, Any]:
+    rendered = problem_from_exception(exc)
+    if rendered is not None:
+        return rendered[0]
+    log.error("job failed unexpectedly", exc_info=exc)
+    return dict(INTERNAL_ERROR)

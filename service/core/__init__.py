@@ -1,0 +1,1 @@
+"""Shared at the bottom of every layer: the typed errors (problem+json) and the byte-bounded LRU."""

@@ -1,0 +1,1 @@
+"""Job runners behind one interface: in-process (SQLite) and the PostgreSQL queue."""

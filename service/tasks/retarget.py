@@ -1,0 +1,208 @@
+"""The retarget worker task: a :class:`RetargetTask` (what the server decided) → JSON and/or GLB bytes."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+import orjson
+
+from service.core.errors import InvalidInput, ModelUnavailable, NotFound, TooManyFrames, problem_of
+from service.geometry.quat import quat_normalize, quat_slerp
+from service.retarget import Motion, RetargetResult
+from service.retarget import retarget as run_retarget
+from service.retarget.pipeline import Mode
+from service.retarget.resample import FramePolicy
+from service.rigs.scene import Scene
+from service.rigs.writer import write_animated_glb
+from service.tasks.state import WorkerState
+
+
+@dataclass(frozen=True)
+class RigRef:
+    """A stored rig as the worker's caches know it: ``key`` = (id, etag); the upload's file name."""
+
+    key: tuple[str, str]
+    filename: str | None
+
+
+@dataclass(frozen=True)
+class RetargetTask:
+    """One retarget as the server decided it (the request's validated fields, the rigs' keys, the limits).
+
+    ``motion`` is the wire motion (``{"fps", "rotations": {node: (T, 4) xyzw}}``) or ``{"animation": name
+    | index}`` of the source rig's file; ``outputs`` ⊆ ("json", "glb"); ``max_frames`` the clip limit in
+    force (the sync or job limit), checked here for animation motions, whose length only the worker knows.
+    """
+
+    source: RigRef
+    target: RigRef
+    motion: dict[str, Any]
+    outputs: tuple[str, ...]
+    max_frames: int
+    sync: bool = True
+    mode: Mode = "asrn"
+    hands: dict[str, str] | None = None
+    frame_policy: FramePolicy = "native"
+    anatomical_clamp: bool = True
+    keep_contacts: bool = True
+    semantic_refinement: bool = False
+
+    @classmethod
+    def options(cls, request: Mapping[str, Any]) -> dict[str, Any]:
+        """The request fields that are task options (a job stored by an older version may lack some: their
+        defaults apply)."""
+        names = {f.name for f in fields(cls)} - {
+            "source",
+            "target",
+            "motion",
+            "outputs",
+            "max_frames",
+            "sync",
+        }
+        return {k: v for k, v in request.items() if k in names and v is not None}
+
+
+def motion_from_animation(scene: Scene, selector: str | int, fps: float | None = None) -> Motion:
+    """Sample the rotation tracks of one stored animation uniformly (slerp) into a ``Motion``.
+
+    The rate is the animation's own key rate (median key spacing) rounded to a whole fps, clamped to
+    [1, 120]; a single-key animation gives one frame.
+    """
+    names = list(scene.animations)
+    if isinstance(selector, int):
+        if selector >= len(names):
+            raise NotFound(
+                f"the source rig's file has {len(names)} animation(s); there is no index {selector}"
+            )
+        animation = scene.animations[names[selector]]
+    else:
+        if selector not in scene.animations:
+            raise NotFound(
+                f"the source rig's file has no animation named {selector!r}"
+                + (f" (it has {', '.join(map(repr, names[:10]))})" if names else " (it has none)")
+            )
+        animation = scene.animations[selector]
+    if not animation.rotations:
+        raise InvalidInput(f"animation {animation.name!r} has no rotation tracks")
+    if fps is None:
+        spacings = np.concatenate(
+            [np.diff(t.times) for t in animation.rotations.values() if len(t.times) > 1] or [np.zeros(0)]
+        )
+        spacings = spacings[spacings > 1e-6]
+        fps = float(np.clip(np.round(1.0 / np.median(spacings)), 1, 120)) if spacings.size else 30.0
+    start = min(float(t.times[0]) for t in animation.rotations.values())
+    end = max(float(t.times[-1]) for t in animation.rotations.values())
+    frames = max(1, round((end - start) * fps) + 1)
+    times = start + np.arange(frames) / fps
+    rotations: dict[str, np.ndarray] = {}
+    for node, track in animation.rotations.items():
+        values = quat_normalize(track.values)
+        if len(track.times) == 1:
+            rotations[scene.names[node]] = np.repeat(values[:1], frames, axis=0)
+            continue
+        if track.interpolation == "STEP":
+            idx = np.clip(np.searchsorted(track.times, times, side="right") - 1, 0, len(track.times) - 1)
+            rotations[scene.names[node]] = values[idx]
+            continue
+        idx = np.clip(np.searchsorted(track.times, times, side="right") - 1, 0, len(track.times) - 2)
+        t0, t1 = track.times[idx], track.times[idx + 1]
+        u = np.clip((times - t0) / np.maximum(t1 - t0, 1e-12), 0.0, 1.0)
+        rotations[scene.names[node]] = quat_slerp(values[idx], values[idx + 1], u)
+    return Motion.parse(fps, rotations)
+
+
+def _motion(state: WorkerState, task: RetargetTask, source_file: bytes | None) -> Motion:
+    if "animation" in task.motion:
+        if source_file is None:  # pragma: no cover - the server always sends it for animation motions
+            raise InvalidInput("the source rig's file is needed for an animation motion")
+        scene = state.scene(task.source.key, source_file, task.source.filename)
+        return motion_from_animation(scene, task.motion["animation"])
+    return Motion.parse(task.motion["fps"], task.motion["rotations"])
+
+
+def retarget(
+    state: WorkerState,
+    task: RetargetTask,
+    source_record: dict[str, Any],
+    target_record: dict[str, Any],
+    source_file: bytes | None = None,
+    target_file: bytes | None = None,
+) -> dict[str, Any]:
+    """Run one retarget. The records are ``RigRecord.to_json()``; the source's file comes with an
+    ``{"animation": ...}`` motion, the target's with GLB output.
+
+    Returns ``{"frames": T, "json": bytes | None, "glb": bytes | None, "glb_warnings": [...],
+    "glb_error": problem | None}``.
+    """
+    motion = _motion(state, task, source_file)
+    if (
+        motion.frames > task.max_frames
+    ):  # the server checked wire motions; an animation's length is known here
+        semantic = task.semantic_refinement and task.mode == "asrn"
+        raise TooManyFrames.for_clip(motion.frames, task.max_frames, sync=task.sync, semantic=semantic)
+    if task.mode == "asrn" and state.model is None:
+        raise ModelUnavailable(
+            "mode 'asrn' needs the ASRN model, which is not loaded"
+            + (f" ({state.model_error})" if state.model_error else "")
+            + "; modes 'tbs_copy' and 'copy' work without it"
+        )
+    result = run_retarget(
+        state.rig(task.source.key, source_record),
+        state.rig(task.target.key, target_record),
+        motion,
+        mode=task.mode,
+        hands=task.hands,
+        model=state.model,
+        frame_policy=task.frame_policy,
+        anatomical_clamp=task.anatomical_clamp,
+        keep_contacts=task.keep_contacts,
+        semantic_refinement=task.semantic_refinement,
+        scores="json" in task.outputs,  # a GLB carries no scores: skip them
+    )
+    out: dict[str, Any] = {"frames": int(result.frames), "json": None, "glb": None, "glb_warnings": []}
+    if "glb" in task.outputs:
+        try:
+            out["glb"], out["glb_warnings"] = _write_glb(state, task.target, target_file, result)
+        except Exception as exc:
+            if "json" not in task.outputs:
+                raise
+            out["glb_error"] = problem_of(exc)
+    if "json" in task.outputs:
+        out["json"] = _json_body(result)
+    return out
+
+
+def _json_body(result: RetargetResult) -> bytes:
+    body: dict[str, Any] = {
+        "mode": result.mode,
+        "fps": float(result.fps),
+        "frames": int(result.frames),
+        "rotations": {name: np.asarray(q, dtype=np.float64) for name, q in result.rotations.items()},
+    }
+    if result.translations:
+        body["translations"] = {name: np.asarray(p, np.float64) for name, p in result.translations.items()}
+    body["scores"] = {side: {k: float(v) for k, v in s.items()} for side, s in result.scores.items()}
+    body["warnings"] = list(result.warnings)
+    return orjson.dumps(body, option=orjson.OPT_SERIALIZE_NUMPY)
+
+
+def _write_glb(
+    state: WorkerState, target: RigRef, target_file: bytes | None, result: RetargetResult
+) -> tuple[bytes, list[str]]:
+    """The target rig's file with one animation holding the result (validator-clean; see rigs.writer)."""
+    if target_file is None:  # pragma: no cover - the server always sends it for GLB output
+        raise InvalidInput("the target rig's file is needed for GLB output")
+    scene = state.scene(target.key, target_file, target.filename)
+    glb, warnings = write_animated_glb(
+        target_file,
+        scene.format,
+        scene,
+        {scene.node_index(name): q for name, q in result.rotations.items()},
+        {scene.node_index(name): p for name, p in result.translations.items()} or None,
+        fps=float(result.fps),
+        template=state.glb_template(target.key, target_file, scene),
+    )
+    return glb, [*result.warnings, *warnings]
