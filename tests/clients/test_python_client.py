@@ -7,6 +7,7 @@ Retry behaviour is checked with ``httpx.MockTransport`` (a fake network, not a f
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import subprocess
@@ -15,6 +16,7 @@ from collections.abc import AsyncIterator, Iterator
 from pathlib import Path
 from typing import Any
 
+import anyio
 import httpx
 import pytest
 import s2h_client
@@ -28,6 +30,7 @@ from s2h_client import (
     NotFound,
     Overloaded,
     PayloadTooLarge,
+    RetargetOptions,
     RetargetResult,
     Retry,
     Rig,
@@ -36,6 +39,7 @@ from s2h_client import (
     Unauthorized,
     Unprocessable,
 )
+from s2h_client._options import RetargetFields
 from starlette.exceptions import StarletteDeprecationWarning
 
 from service.main import create_app
@@ -342,6 +346,40 @@ def test_retarget_is_not_retried_and_jobs_are_with_one_idempotency_key() -> None
         assert client.submit_job("a", "b", left_pose()).id == "j"
     assert keys[0] is None, "retarget carries no key and is tried once"
     assert len(keys) == 3 and keys[1] and keys[1] == keys[2], "the job's retry reuses its key"
+
+
+def test_retarget_options_and_keywords_build_the_same_body() -> None:
+    """``options=`` (a :class:`RetargetOptions`), its fields as keywords, or both (keywords on top): one body,
+    for ``retarget`` and ``submit_job`` of both clients."""
+    bodies: list[dict[str, Any]] = []
+
+    def handler(request: httpx.Request) -> httpx.Response:
+        bodies.append(json.loads(request.content))
+        if request.url.path == "/v1/jobs":
+            job = {"id": "j", "status": "queued", "created_at": "2026-01-01T00:00:00Z"}
+            return httpx.Response(202, json=job | {"updated_at": "2026-01-01T00:00:00Z"})
+        return httpx.Response(200, json={"mode": "copy", "frames": 1, "fps": 30.0, "rotations": {}})
+
+    keywords: dict[str, Any] = {"mode": "tbs_copy", "hands": {"left": "right"}, "keep_contacts": False}
+    options = RetargetOptions(mode="tbs_copy", hands={"left": "right"}, keep_contacts=False)
+    with S2HClient("http://s2h.test", transport=httpx.MockTransport(handler)) as client:
+        client.retarget("a", "b", left_pose(), **keywords)
+        client.retarget("a", "b", left_pose(), options=options)
+        client.retarget("a", "b", left_pose(), options=RetargetOptions(mode="copy"), **keywords)
+        client.submit_job("a", "b", left_pose(), options=options)
+        client.retarget("a", "b", left_pose())
+        with pytest.raises(TypeError):
+            client.retarget("a", "b", left_pose(), frame_polcy="native")  # type: ignore[call-overload]
+
+    async def run_async() -> None:
+        async with AsyncS2HClient("http://s2h.test", transport=httpx.MockTransport(handler)) as client:
+            await client.submit_job("a", "b", left_pose(), options=options.replace(mode="copy"), **keywords)
+
+    anyio.run(run_async)
+    plain = {"source_rig": "a", "target_rig": "b", "motion": left_pose().model_dump(mode="json")}
+    assert bodies == [plain | keywords] * 4 + [plain | {"mode": "asrn"}, plain | keywords]
+    assert list(bodies[0]) == ["source_rig", "target_rig", "motion", "mode", "hands", "keep_contacts"]
+    assert set(RetargetFields.__annotations__) == {f.name for f in dataclasses.fields(RetargetOptions)}
 
 
 def test_same_idempotency_key_same_job(alice: S2HClient, rigs: dict[str, Rig]) -> None:

@@ -40,6 +40,7 @@ from s2h_client._models import (
     Side,
     Vec3,
 )
+from s2h_client._options import RetargetOptions
 from s2h_client._version import __version__
 
 __all__ = [
@@ -66,6 +67,7 @@ __all__ = [
     "PayloadTooLarge",
     "Problem",
     "Quat",
+    "RetargetOptions",
     "RetargetResult",
     "Retry",
     "Rig",

@@ -17,22 +17,14 @@ from urllib.parse import quote
 import httpx
 from pydantic import BaseModel
 
-from s2h_client._models import (
-    FingerOverride,
-    FramePolicy,
-    Job,
-    Mode,
-    Motion,
-    RetargetResult,
-    Rig,
-    Side,
-    dump_motion,
-)
+from s2h_client._models import FingerOverride, Job, Motion, RetargetResult, Rig, Side, dump_motion
+from s2h_client._options import RetargetFields, RetargetOptions, resolve
 
 Accept = Literal["json", "glb"]
 RigRef = str | Rig
 JobRef = str | Job
 FileSource = str | os.PathLike[str] | bytes
+MotionLike = Motion | Mapping[str, Any]
 
 MEDIA = {"json": "application/json", "glb": "model/gltf-binary"}
 _EXTENSIONS = {".glb": "model/gltf-binary", ".vrm": "model/gltf-binary", ".gltf": "model/gltf+json"}
@@ -137,31 +129,17 @@ def patch_rig(
 def retarget_body(
     source_rig: RigRef,
     target_rig: RigRef,
-    motion: Motion | Mapping[str, Any],
-    mode: Mode,
-    hands: Mapping[Side, Side] | None,
-    frame_policy: FramePolicy | None = None,
-    anatomical_clamp: bool | None = None,
-    keep_contacts: bool | None = None,
-    semantic_refinement: bool | None = None,
+    motion: MotionLike,
+    options: RetargetOptions | None,
+    fields: RetargetFields,
 ) -> dict[str, Any]:
-    body: dict[str, Any] = {
+    """The body of ``POST /v1/retarget`` and ``POST /v1/jobs``: ``options`` with ``fields`` applied on top."""
+    return {
         "source_rig": source_rig.id if isinstance(source_rig, Rig) else source_rig,
         "target_rig": target_rig.id if isinstance(target_rig, Rig) else target_rig,
         "motion": dump_motion(motion),
-        "mode": mode,
+        **resolve(options, fields).body(),
     }
-    if hands is not None:
-        body["hands"] = dict(hands)
-    if frame_policy is not None:
-        body["frame_policy"] = frame_policy
-    if anatomical_clamp is not None:
-        body["anatomical_clamp"] = anatomical_clamp
-    if keep_contacts is not None:
-        body["keep_contacts"] = keep_contacts
-    if semantic_refinement is not None:
-        body["semantic_refinement"] = semantic_refinement
-    return body
 
 
 def _accept(accept: Accept) -> dict[str, str]:

@@ -5,17 +5,21 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping
 from types import TracebackType
-from typing import Any, Literal, overload
+from typing import TYPE_CHECKING, Any, Literal, overload
 
 import anyio
 import httpx
 
 from s2h_client import _calls
-from s2h_client._calls import Accept, Call, FileSource, JobRef, RigRef
+from s2h_client._calls import Accept, Call, FileSource, JobRef, MotionLike, RigRef
 from s2h_client._config import DEFAULT_BASE_URL, DEFAULT_TIMEOUT, Retry
 from s2h_client._errors import JobFailed, JobTimeout, error_from_response, parse_retry_after
-from s2h_client._models import FingerOverride, FramePolicy, Job, Mode, Motion, RetargetResult, Rig, Side
+from s2h_client._models import FingerOverride, Job, RetargetResult, Rig, Side
+from s2h_client._options import RetargetFields, RetargetOptions
 from s2h_client._version import __version__
+
+if TYPE_CHECKING:  # typing.Unpack is 3.11+; typing_extensions comes with pydantic
+    from typing_extensions import Unpack
 
 __all__ = ["AsyncS2HClient", "S2HClient"]
 
@@ -157,67 +161,43 @@ class S2HClient(_Base):
         self,
         source_rig: RigRef,
         target_rig: RigRef,
-        motion: Motion | Mapping[str, Any],
+        motion: MotionLike,
         *,
-        mode: Mode = ...,
-        hands: Mapping[Side, Side] | None = ...,
-        frame_policy: FramePolicy | None = ...,
-        anatomical_clamp: bool | None = ...,
-        keep_contacts: bool | None = ...,
-        semantic_refinement: bool | None = ...,
+        options: RetargetOptions | None = ...,
         accept: Literal["json"] = ...,
+        **fields: Unpack[RetargetFields],
     ) -> RetargetResult: ...
     @overload
     def retarget(
         self,
         source_rig: RigRef,
         target_rig: RigRef,
-        motion: Motion | Mapping[str, Any],
+        motion: MotionLike,
         *,
-        mode: Mode = ...,
-        hands: Mapping[Side, Side] | None = ...,
-        frame_policy: FramePolicy | None = ...,
-        anatomical_clamp: bool | None = ...,
-        keep_contacts: bool | None = ...,
-        semantic_refinement: bool | None = ...,
+        options: RetargetOptions | None = ...,
         accept: Literal["glb"],
+        **fields: Unpack[RetargetFields],
     ) -> bytes: ...
     def retarget(
         self,
         source_rig: RigRef,
         target_rig: RigRef,
-        motion: Motion | Mapping[str, Any],
+        motion: MotionLike,
         *,
-        mode: Mode = "asrn",
-        hands: Mapping[Side, Side] | None = None,
-        frame_policy: FramePolicy | None = None,
-        anatomical_clamp: bool | None = None,
-        keep_contacts: bool | None = None,
-        semantic_refinement: bool | None = None,
+        options: RetargetOptions | None = None,
         accept: Accept = "json",
+        **fields: Unpack[RetargetFields],
     ) -> RetargetResult | bytes:
         """Retarget a clip synchronously: a :class:`RetargetResult` (``accept="json"``) or GLB bytes.
 
-        ``hands`` maps source side → target side (default: the service's). ``frame_policy`` (mode asrn):
-        ``"native"`` runs the network on the clip's frames, ``"resample"`` at its 5 fps training rate and
-        slerps back (default: the service's). ``anatomical_clamp`` / ``keep_contacts`` (mode asrn): the
-        service's decode-side limit clamp and contact refinement (default: the service's, on);
-        ``semantic_refinement`` (mode asrn): its semantic pass (default: off; ≈ 2–4 ms per frame and hand, and
-        shorter clips only). Not retried.
+        How: a :class:`RetargetOptions` (``options=``), its fields as keywords (``mode="tbs_copy"``,
+        ``hands=``, ``frame_policy=``, ``anatomical_clamp=``, ``keep_contacts=``, ``semantic_refinement=``),
+        or both, the keywords applied on top of ``options``; a field left out is the default of
+        :class:`RetargetOptions` (mode asrn, the rest the service's). Not retried.
         Clips longer than the service's synchronous limit raise :class:`PayloadTooLarge`: use
         :meth:`submit_job`.
         """
-        body = _calls.retarget_body(
-            source_rig,
-            target_rig,
-            motion,
-            mode,
-            hands,
-            frame_policy,
-            anatomical_clamp,
-            keep_contacts,
-            semantic_refinement,
-        )
+        body = _calls.retarget_body(source_rig, target_rig, motion, options, fields)
         return _calls.result(self._send(_calls.retarget(body, accept)), accept)
 
     # -- jobs ----------------------------------------------------------------------------------------------
@@ -225,32 +205,18 @@ class S2HClient(_Base):
         self,
         source_rig: RigRef,
         target_rig: RigRef,
-        motion: Motion | Mapping[str, Any],
+        motion: MotionLike,
         *,
-        mode: Mode = "asrn",
-        hands: Mapping[Side, Side] | None = None,
-        frame_policy: FramePolicy | None = None,
-        anatomical_clamp: bool | None = None,
-        keep_contacts: bool | None = None,
-        semantic_refinement: bool | None = None,
+        options: RetargetOptions | None = None,
         idempotency_key: str | None = None,
+        **fields: Unpack[RetargetFields],
     ) -> Job:
         """Start an asynchronous retarget (same arguments as :meth:`retarget`).
 
         The request carries an ``Idempotency-Key`` (``idempotency_key``, or a fresh random one), so it is
         retried like a GET: a repeated submission answers the job the first one created.
         """
-        body = _calls.retarget_body(
-            source_rig,
-            target_rig,
-            motion,
-            mode,
-            hands,
-            frame_policy,
-            anatomical_clamp,
-            keep_contacts,
-            semantic_refinement,
-        )
+        body = _calls.retarget_body(source_rig, target_rig, motion, options, fields)
         return _calls.job(self._send(_calls.submit_job(body, idempotency_key)))
 
     def get_job(self, job: JobRef) -> Job:
@@ -369,56 +335,35 @@ class AsyncS2HClient(_Base):
         self,
         source_rig: RigRef,
         target_rig: RigRef,
-        motion: Motion | Mapping[str, Any],
+        motion: MotionLike,
         *,
-        mode: Mode = ...,
-        hands: Mapping[Side, Side] | None = ...,
-        frame_policy: FramePolicy | None = ...,
-        anatomical_clamp: bool | None = ...,
-        keep_contacts: bool | None = ...,
-        semantic_refinement: bool | None = ...,
+        options: RetargetOptions | None = ...,
         accept: Literal["json"] = ...,
+        **fields: Unpack[RetargetFields],
     ) -> RetargetResult: ...
     @overload
     async def retarget(
         self,
         source_rig: RigRef,
         target_rig: RigRef,
-        motion: Motion | Mapping[str, Any],
+        motion: MotionLike,
         *,
-        mode: Mode = ...,
-        hands: Mapping[Side, Side] | None = ...,
-        frame_policy: FramePolicy | None = ...,
-        anatomical_clamp: bool | None = ...,
-        keep_contacts: bool | None = ...,
-        semantic_refinement: bool | None = ...,
+        options: RetargetOptions | None = ...,
         accept: Literal["glb"],
+        **fields: Unpack[RetargetFields],
     ) -> bytes: ...
     async def retarget(
         self,
         source_rig: RigRef,
         target_rig: RigRef,
-        motion: Motion | Mapping[str, Any],
+        motion: MotionLike,
         *,
-        mode: Mode = "asrn",
-        hands: Mapping[Side, Side] | None = None,
-        frame_policy: FramePolicy | None = None,
-        anatomical_clamp: bool | None = None,
-        keep_contacts: bool | None = None,
-        semantic_refinement: bool | None = None,
+        options: RetargetOptions | None = None,
         accept: Accept = "json",
+        **fields: Unpack[RetargetFields],
     ) -> RetargetResult | bytes:
-        body = _calls.retarget_body(
-            source_rig,
-            target_rig,
-            motion,
-            mode,
-            hands,
-            frame_policy,
-            anatomical_clamp,
-            keep_contacts,
-            semantic_refinement,
-        )
+        """See :meth:`S2HClient.retarget`."""
+        body = _calls.retarget_body(source_rig, target_rig, motion, options, fields)
         return _calls.result(await self._send(_calls.retarget(body, accept)), accept)
 
     # -- jobs ----------------------------------------------------------------------------------------------
@@ -426,27 +371,14 @@ class AsyncS2HClient(_Base):
         self,
         source_rig: RigRef,
         target_rig: RigRef,
-        motion: Motion | Mapping[str, Any],
+        motion: MotionLike,
         *,
-        mode: Mode = "asrn",
-        hands: Mapping[Side, Side] | None = None,
-        frame_policy: FramePolicy | None = None,
-        anatomical_clamp: bool | None = None,
-        keep_contacts: bool | None = None,
-        semantic_refinement: bool | None = None,
+        options: RetargetOptions | None = None,
         idempotency_key: str | None = None,
+        **fields: Unpack[RetargetFields],
     ) -> Job:
-        body = _calls.retarget_body(
-            source_rig,
-            target_rig,
-            motion,
-            mode,
-            hands,
-            frame_policy,
-            anatomical_clamp,
-            keep_contacts,
-            semantic_refinement,
-        )
+        """See :meth:`S2HClient.submit_job`."""
+        body = _calls.retarget_body(source_rig, target_rig, motion, options, fields)
         return _calls.job(await self._send(_calls.submit_job(body, idempotency_key)))
 
     async def get_job(self, job: JobRef) -> Job:

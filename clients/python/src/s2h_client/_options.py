@@ -1,0 +1,65 @@
+"""``RetargetOptions``: how the service retargets a clip, shared by ``retarget`` and ``submit_job`` of both
+clients (the fields are declared here once, and so is the part of the request body they make)."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, TypedDict
+
+from s2h_client._models import FramePolicy, Mode, Side
+
+if TYPE_CHECKING:  # typing.Unpack is 3.11+; typing_extensions comes with pydantic
+    from typing_extensions import Unpack
+
+__all__ = ["RetargetFields", "RetargetOptions"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class RetargetOptions:
+    """The options of a retarget request, reusable across calls: ``retarget(src, dst, clip, options=opts)``.
+
+    ``mode``: ``"asrn"`` (the network), ``"tbs_copy"`` or ``"copy"``. ``hands`` maps source side → target
+    side. ``frame_policy`` (mode asrn): ``"native"`` runs the network on the clip's frames, ``"resample"`` at
+    its 5 fps training rate and slerps back. ``anatomical_clamp`` / ``keep_contacts`` (mode asrn): the
+    service's decode-side limit clamp and contact refinement (the service's default: on);
+    ``semantic_refinement`` (mode asrn): its semantic pass (default: off; ≈ 2–4 ms per frame and hand, and
+    shorter clips only). ``None`` leaves a field to the service's default (it is not sent).
+    """
+
+    mode: Mode = "asrn"
+    hands: Mapping[Side, Side] | None = None
+    frame_policy: FramePolicy | None = None
+    anatomical_clamp: bool | None = None
+    keep_contacts: bool | None = None
+    semantic_refinement: bool | None = None
+
+    def replace(self, **fields: Unpack[RetargetFields]) -> RetargetOptions:
+        """A copy with ``fields`` changed (an unknown name raises ``TypeError``)."""
+        return dataclasses.replace(self, **fields) if fields else self
+
+    def body(self) -> dict[str, Any]:
+        """The request members these options set, in field order: the mode and every field not ``None``."""
+        body: dict[str, Any] = {}
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if value is not None or field.name == "mode":  # the mode is always sent
+                body[field.name] = dict(value) if isinstance(value, Mapping) else value
+        return body
+
+
+class RetargetFields(TypedDict, total=False):
+    """:class:`RetargetOptions`' fields as keywords: ``retarget(src, dst, clip, mode="copy")``."""
+
+    mode: Mode
+    hands: Mapping[Side, Side] | None
+    frame_policy: FramePolicy | None
+    anatomical_clamp: bool | None
+    keep_contacts: bool | None
+    semantic_refinement: bool | None
+
+
+def resolve(options: RetargetOptions | None, fields: RetargetFields) -> RetargetOptions:
+    """``options`` (default: :class:`RetargetOptions`) with the keywords given alongside it applied on top."""
+    return (RetargetOptions() if options is None else options).replace(**fields)
