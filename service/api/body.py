@@ -3,7 +3,7 @@
 A 3000-frame two-hand motion is ≈ 7.5 MB of JSON (≈ 360,000 floats). Declared as a pydantic body, FastAPI
 parses it with the stdlib ``json``, pydantic validates every float, ``model_dump`` rebuilds the lists and the
 lists are pickled to the worker: server work of the order of the network's own time on a long clip, all of
-it before the pipeline starts (docs/performance.md).
+it before the pipeline starts (CHANGELOG.md).
 Here instead:
 
 1. the raw body is parsed with orjson (with the cyclic garbage collector paused: a JSON document has no

@@ -1,7 +1,7 @@
 """Dependencies: typed aliases over ``app.state`` (settings, store, pool, metrics) and the tenant (auth).
 
 All are ``async``: none blocks, and FastAPI runs a plain ``def`` dependency in its thread pool, a thread hop
-each (five per request, each adding to the time before the route is entered; docs/performance.md).
+each (five per request, each adding to the time before the route is entered; CHANGELOG.md).
 """
 
 from __future__ import annotations

@@ -160,7 +160,7 @@ def hand_features(local_rot: ArrayLike, model: HandModel) -> tuple[FloatArray, F
     """FK (§3) of hand-local rotations on ``model`` and their flat ASM (§4.2 in the §5.1 layout), frame by
     frame in the compiled kernel (:mod:`service.geometry.native`): the values of ``model.fk`` and
     :func:`asm_features` (to ≈ 1e-15, tested), without numpy's per-call overhead (≈ 3.5 × faster at 30 and
-    at 300 frames; docs/performance.md).
+    at 300 frames; CHANGELOG.md).
 
     Args:
         local_rot: ``(..., 21, 3, 3) float64`` hand-local rotations.

@@ -2,7 +2,7 @@
 with :mod:`ctypes`, so it runs without the GIL). Their work per frame is small (FK of 21 joints and 1,740 ASM
 numbers; the contact refinement's 45 angles, FK of 15 joints, a few pair distances and their Jacobian rows;
 a rig's chain of 30-odd nodes), so numpy spends it in array-call overhead; the kernels run the same
-arithmetic frame by frame (docs/performance.md has the figures).
+arithmetic frame by frame (CHANGELOG.md has the figures).
 
 Callers, which document the arrays: :func:`service.geometry.asm.hand_features`,
 :func:`service.geometry.contact.pair_distances`, :func:`service.geometry.contact.posed_pair_distances`,

@@ -20,7 +20,7 @@ the frames where such a pair exists and solves, per frame, by damped Gauss–New
 
 Frames without near pairs are returned unchanged; the frames that have one cost up to ``iterations`` damped
 Gauss–Newton steps (each an FK pass and the involved pair distances), solved frame by frame in the compiled
-kernel (:mod:`service.geometry.contact_solver`; docs/performance.md has the figures). Several hands (a
+kernel (:mod:`service.geometry.contact_solver`; CHANGELOG.md has the figures). Several hands (a
 clip's two) can be refined together (:func:`refine_hands`): their frames share the batches, each posed on its
 own hand. On motion faster than ``key_fps``, :func:`constrain_hands` solves key frames first and starts the
 others from the keys' interpolated corrections (a warm start that keeps more contacts than the network's pose
@@ -176,7 +176,7 @@ def refine_hands(
     and the first and last of each run of such frames are solved first; the others then start from their
     given angles plus the keys' corrections interpolated (their prior stays at the given angles). On 30 fps
     validation clips this warm start kept more contacts than solving every frame from the given angles
-    (docs/performance.md)."""
+    (CHANGELOG.md)."""
     near = settings.pair_near()
     problems = [_Problem.of(*hand, near=near) for hand in hands]
     active = [np.flatnonzero(np.any(p.involved, axis=1)) for p in problems]

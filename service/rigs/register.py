@@ -208,7 +208,7 @@ class RigRecord:
     up_axis: str = "y"
     filename: str | None = None
     warnings: list[str] = field(default_factory=list)
-    #: how long each stage took on this machine: stored, but not part of the rig's ETag
+    #: how long each stage took where the rig was registered: stored, but not part of the rig's ETag
     #: (service.store.base.UNHASHED_RECORD_KEYS); a new member like it belongs there too
     timings_ms: dict[str, float] = field(default_factory=dict)
     schema_version: int = SCHEMA_VERSION

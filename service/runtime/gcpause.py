@@ -2,7 +2,7 @@
 
 Parsing a 3000-frame motion creates ≈ 100,000 small lists; each 700 new containers trigger a collection and
 the older generations are scanned again and again as they grow (orjson.loads of a 7.5 MB motion takes less
-than half the time with the collector paused; docs/performance.md). Such trees have no cycles, so nothing is
+than half the time with the collector paused; CHANGELOG.md). Such trees have no cycles, so nothing is
 left for the collector to find afterwards.
 """
 

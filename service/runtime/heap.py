@@ -7,7 +7,7 @@ whose high-water mark stays resident. ``malloc_trim(0)`` gives its free pages ba
 request, though, the pages are faulted in again by the next one (a noticeable share of a 30-frame request),
 and fixing the threshold instead (``mallopt``) made every large array an ``mmap`` of fresh pages
 (a 3000-frame request ≈ 10 % slower): so the trim runs only once the process has grown by
-:data:`TRIM_GROWTH_MB` since the last one (docs/performance.md, *Memory*).
+:data:`TRIM_GROWTH_MB` since the last one (CHANGELOG.md has the measurements).
 """
 
 from __future__ import annotations
