@@ -12,6 +12,8 @@ from numpy.typing import NDArray
 from service.geometry.canonical import static_input
 from service.geometry.hand import HandModel
 from service.retarget.nodes import HandNodes, NodeTree
+from service.rigs.pivots import COLLAPSED
+from service.rigs.scene import Pivots
 
 if TYPE_CHECKING:
     from service.rigs.register import RigRecord
@@ -34,10 +36,20 @@ class RigHand:
 
 @dataclass(frozen=True)
 class Rig:
-    """What the pipeline needs of a registered rig: its node tree and its hands by side."""
+    """What the pipeline needs of a registered rig: its node tree and its hands by side; and how the tree's
+    node-local rotations relate to the uploaded file's nodes (:mod:`service.retarget.file_nodes`):
+    ``pivots`` (None: the tree is the file's), ``stale`` (a record stored before pivots were kept although
+    the file had some: its rotations stay on the collapsed tree)."""
 
     tree: NodeTree
     hands: dict[str, RigHand]
+    pivots: Pivots | None = None
+    stale: bool = False
+
+    @cached_property
+    def node_index(self) -> dict[str, int]:
+        """Node name → index in ``tree``, built once."""
+        return {name: i for i, name in enumerate(self.tree.names)}
 
 
 def rig_from_record(record: RigRecord) -> Rig:
@@ -61,4 +73,8 @@ def _build(record: RigRecord) -> Rig:
         joints = np.array([-1 if n is None else index[n] for n in hand.joint_names()], dtype=np.int64)
         model = HandModel.build(hand.rest_pos, hand.bend_axes, hand.side)
         hands[side] = RigHand(model, HandNodes(joints, flat=hand.flat))
-    return Rig(tree, hands)
+    pivots = record.nodes.pivots
+    stale = pivots is None and any(
+        w.startswith("collapsed ") and w.endswith(COLLAPSED) for w in record.warnings
+    )
+    return Rig(tree, hands, pivots, stale)

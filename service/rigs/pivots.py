@@ -4,6 +4,11 @@ assimp turns each FBX transform component (Translation, RotationOffset, Rotation
 PostRotation, Scaling, GeometricTranslation, ...) into an extra parent node. We fold each chain into the real
 node below it so that node names are the artist's and world rest transforms are unchanged. Used for FBX
 uploads and for glTF/GLB files that such a conversion produced.
+
+The uploaded file keeps its pivot nodes, and so does every node tree a user's engine imports from it: the
+collapsed scene records, per node, the chain it absorbed (:class:`~service.rigs.scene.Pivots`), so that
+node-local rotations can be given and answered on the file's own nodes (``service.retarget.file_nodes``,
+``service.rigs.writer``).
 """
 
 from __future__ import annotations
@@ -13,9 +18,12 @@ from numpy.typing import NDArray
 
 from service.geometry.quat import quat_mul
 from service.rigs._transforms import decompose
-from service.rigs.scene import Animation, Scene, Skin, SkinnedMesh, Track
+from service.rigs.scene import Animation, Pivots, Scene, Skin, SkinnedMesh, Track
 
 PIVOT_MARK = "_$AssimpFbx$_"
+COLLAPSED = "FBX converter pivot nodes ($AssimpFbx$) into their nodes"
+"""The end of the warning a collapsing read adds (``collapsed <n> ...``): a rig record says so even when it
+was stored before records kept the pivots."""
 
 
 def _pivot_base(name: str) -> str | None:
@@ -28,7 +36,8 @@ def collapse_assimp_pivots(scene: Scene) -> Scene:
     A pivot node ``X_$AssimpFbx$_*`` is removed when it has exactly one child that is either the node ``X``
     or another removable pivot of ``X``, and it is neither a skin joint nor animated. The kept node's rest
     transform becomes ``inverse(world[new parent]) @ world[node]`` (world transforms do not change), and its
-    animation tracks are composed with the (static) chain.
+    animation tracks are composed with the (static) chain. The result's ``pivots`` hold each kept node's
+    chain (identity for the others); a scene with nothing to collapse is returned as it is.
     """
     n = len(scene.names)
     base = [_pivot_base(nm) for nm in scene.names]
@@ -64,6 +73,7 @@ def collapse_assimp_pivots(scene: Scene) -> Scene:
     t = scene.rest_translation[keep].copy()
     r = scene.rest_rotation[keep].copy()
     s = scene.rest_scale[keep].copy()
+    pivots = Pivots.identity(len(keep))
     warnings = list(scene.warnings)
     for k, i in enumerate(keep.tolist()):
         pa = kept_ancestor(i)
@@ -76,6 +86,7 @@ def collapse_assimp_pivots(scene: Scene) -> Scene:
             m = local[p] @ m
             p = int(scene.parents[p])
         chain_local[k] = m
+        pivots.translation[k], pivots.rotation[k], pivots.scale[k], _ = decompose(m)
         ti, ri, si, resid = decompose(m @ local[i])
         if resid > 1e-6 * max(1.0, float(np.abs(m[:3, 3]).max())):
             warnings.append(f"node {scene.names[i]!r}: collapsed FBX pivots leave shear; approximated")
@@ -101,9 +112,7 @@ def collapse_assimp_pivots(scene: Scene) -> Scene:
     animations = {
         name: _remap_animation(a, new_index, chain_local, warnings) for name, a in scene.animations.items()
     }
-    warnings.append(
-        f"collapsed {int(removable.sum())} FBX converter pivot nodes ($AssimpFbx$) into their nodes"
-    )
+    warnings.append(f"collapsed {int(removable.sum())} {COLLAPSED}")
     source = (scene.source_node if scene.source_node is not None else np.arange(n))[keep]
     out = Scene(
         format=scene.format,
@@ -122,6 +131,7 @@ def collapse_assimp_pivots(scene: Scene) -> Scene:
         up_axis=scene.up_axis,
         warnings=warnings,
         source_node=source.astype(np.int64),
+        pivots=pivots,
     )
     return out
 

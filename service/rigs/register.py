@@ -34,6 +34,7 @@ from service.rigs.annotate import (
 from service.rigs.errors import HandNotFoundError
 from service.rigs.handfind import HandMapping, find_hands
 from service.rigs.limits import DEFAULT_LIMITS, ReadLimits
+from service.rigs.scene import Pivots
 
 F64 = NDArray[np.float64]
 
@@ -52,7 +53,14 @@ def _round(a: F64, digits: int = 12) -> Any:
 @dataclass
 class NodeTree:
     """The rig's nodes: ``names (N,)``, ``parents (N,)`` (−1 roots), node-local rest ``translation (N, 3)``,
-    ``rotation (N, 4) xyzw``, ``scale (N, 3)`` and ``world (N, 4, 4)`` rest matrices (file units/axes)."""
+    ``rotation (N, 4) xyzw``, ``scale (N, 3)`` and ``world (N, 4, 4)`` rest matrices (file units/axes).
+
+    ``pivots``: where the FBX converter's pivot nodes were collapsed (``service.rigs.pivots``), what each node
+    absorbed, so that rotations can be given and answered on the uploaded file's own nodes; ``None`` when
+    nothing was. Stored only then (``"pivots"``: its ``translation``, ``rotation``, ``scale``), so other rigs'
+    records are unchanged; a record stored before it existed reads as ``None``, as does a record of a rig that
+    had nothing to collapse (``SCHEMA_VERSION`` stays: the field is optional and no field changed meaning).
+    """
 
     names: list[str]
     parents: list[int]
@@ -60,6 +68,7 @@ class NodeTree:
     rotation: F64
     scale: F64
     world: F64
+    pivots: Pivots | None = None
 
     def index(self, name: str) -> int:
         return self.names.index(name)
@@ -72,11 +81,13 @@ class NodeTree:
             "rotation": _round(self.rotation),
             "scale": _round(self.scale),
             "world": _round(self.world),
+            **({} if self.pivots is None else {"pivots": _pivots_dict(self.pivots)}),
         }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> NodeTree:
         n = len(d["names"])
+        p = d.get("pivots")
         return cls(
             list(d["names"]),
             [int(p) for p in d["parents"]],
@@ -84,7 +95,18 @@ class NodeTree:
             _arr(d["rotation"]).reshape(n, 4),
             _arr(d["scale"]).reshape(n, 3),
             _arr(d["world"]).reshape(n, 4, 4),
+            None
+            if p is None
+            else Pivots(
+                _arr(p["translation"]).reshape(n, 3),
+                _arr(p["rotation"]).reshape(n, 4),
+                _arr(p["scale"]).reshape(n, 3),
+            ),
         )
+
+
+def _pivots_dict(p: Pivots) -> dict[str, Any]:
+    return {"translation": _round(p.translation), "rotation": _round(p.rotation), "scale": _round(p.scale)}
 
 
 @dataclass
@@ -312,6 +334,7 @@ def register_scene(scene: Any, filename: str | None = None) -> RigRecord:
         rotation=np.asarray(scene.rest_rotation, dtype=np.float64),
         scale=np.asarray(scene.rest_scale, dtype=np.float64),
         world=world,
+        pivots=getattr(scene, "pivots", None),
     )
     return RigRecord(
         format=str(scene.format),

@@ -3,19 +3,20 @@
 All arrays are float64 (indices int64), in the file's own units and axes; ``unit_to_metres`` and ``up_axis``
 say how to normalise. Quaternions are (x, y, z, w). Node indices are positions in ``names``; they are the
 reader's own numbering (for FBX, after the converter's pivot nodes were collapsed), not necessarily the
-source file's — ``source_node`` maps back.
+source file's — ``source_node`` maps back, and ``pivots`` relates node-local transforms on the two trees.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from service.geometry.quat import quat_to_matrix
+from service.geometry.quat import quat_apply, quat_conj, quat_mul, quat_to_matrix
 
 RigFormat = Literal["glb", "gltf", "vrm", "fbx"]
 
@@ -93,6 +94,63 @@ class Animation:
         return times, rots, trans
 
 
+@dataclass(frozen=True)
+class Pivots:
+    """Per scene node, the converter's pivot nodes that were collapsed into it (``service.rigs.pivots``).
+
+    A kept node whose file parents were a chain of removed pivot nodes with local product ``P`` has the
+    scene-local transform ``P @ file-local``; ``P`` is held as TRS: ``translation (N, 3)``, ``rotation
+    (N, 4)`` xyzw, ``scale (N, 3)`` (identity where nothing was collapsed). With ``P`` rigid or uniformly
+    scaled (the FBX pivots are), a rotation ``q_file`` of the file's node is ``q_scene = rotation ⊗ q_file``
+    on the scene's node and a translation ``t_file`` is ``t_scene = translation + rotation · (scale ⊙
+    t_file)``.
+    """
+
+    translation: NDArray[np.float64]
+    rotation: NDArray[np.float64]
+    scale: NDArray[np.float64]
+
+    @classmethod
+    def identity(cls, n: int) -> Pivots:
+        """No pivots above any of ``n`` nodes."""
+        rotation = np.zeros((n, 4))
+        rotation[:, 3] = 1.0
+        return cls(np.zeros((n, 3)), rotation, np.ones((n, 3)))
+
+    @cached_property
+    def moved(self) -> frozenset[int]:
+        """The nodes that have collapsed pivots above them (a non-identity ``P``)."""
+        rotated = np.any(self.rotation[:, :3] != 0, axis=1)
+        moved = rotated | np.any(self.translation != 0, axis=1) | np.any(self.scale != 1, axis=1)
+        return frozenset(np.flatnonzero(moved).tolist())
+
+    def scene_rotations(self, nodes: NDArray[np.int64], q_file: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``(K, ..., 4)`` rotations of the file's nodes ``nodes (K,)`` → the same rotations of the scene's
+        nodes."""
+        return quat_mul(self._per_node(self.rotation, nodes, q_file), q_file)
+
+    def file_rotations(self, nodes: NDArray[np.int64], q_scene: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``(K, ..., 4)`` rotations of the scene's nodes ``nodes (K,)`` → the same rotations of the file's
+        nodes."""
+        return quat_mul(quat_conj(self._per_node(self.rotation, nodes, q_scene)), q_scene)
+
+    def file_translations(
+        self, nodes: NDArray[np.int64], t_scene: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """``(K, ..., 3)`` translations of the scene's nodes ``nodes (K,)`` → those of the file's nodes."""
+        r = self._per_node(self.rotation, nodes, t_scene)
+        moved = quat_apply(quat_conj(r), t_scene - self._per_node(self.translation, nodes, t_scene))
+        out: NDArray[np.float64] = moved / self._per_node(self.scale, nodes, t_scene)
+        return out
+
+    @staticmethod
+    def _per_node(
+        a: NDArray[np.float64], nodes: NDArray[np.int64], like: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """``a[nodes]`` shaped to broadcast against ``like (K, ..., C)``."""
+        return a[nodes].reshape(len(nodes), *([1] * (like.ndim - 2)), a.shape[-1])
+
+
 @dataclass
 class Scene:
     """Nodes with rest TRS (node-local, file units), skinned meshes, skins, animations, VRM humanoid map."""
@@ -113,6 +171,7 @@ class Scene:
     up_axis: Literal["y", "z"] = "y"
     warnings: list[str] = field(default_factory=list)
     source_node: NDArray[np.int64] | None = None  # (N,) node index in the (converted) glTF
+    pivots: Pivots | None = None  # the collapsed FBX pivots above each node; None: nothing was collapsed
 
     def __len__(self) -> int:
         return len(self.names)

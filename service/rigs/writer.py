@@ -3,8 +3,9 @@
 Two entry points:
 
 * :func:`write_animated_glb` re-emits an uploaded rig (glTF/GLB/VRM, or the glTF that FBX converts to) as a
-  self-contained GLB whose node ``i`` is the :class:`~service.rigs.scene.Scene`'s node ``i`` (so FBX pivot
-  nodes stay collapsed), with the file's animations removed and one new LINEAR animation added.
+  self-contained GLB with the file's own nodes (the FBX converter's pivot nodes included, which the
+  :class:`~service.rigs.scene.Scene` has collapsed: scene node ``i`` is output node ``scene.source_node[i]``,
+  posed through ``scene.pivots``), with the file's animations removed and one new LINEAR animation added.
 * :func:`write_rig_glb` writes a skinned mesh + joint hierarchy from arrays (the procedural hand generator).
 
 Every geometry accessor is re-encoded from decoded values (float32 attributes, u8/u16 joints, u16/u32
@@ -23,7 +24,7 @@ import json
 import re
 import struct
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -35,6 +36,7 @@ from service.rigs.gltf_reader import (
     HARMLESS_REQUIRED,
     AccessorReader,
     GltfDocument,
+    build_scene,
     merge_duplicate_influences,
     parse_container,
     read_influences,
@@ -45,6 +47,7 @@ from service.rigs.scene import Scene, Skin
 F32, U8, U16, U32 = 5126, 5121, 5123, 5125
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
 TEXTURE_KEY = re.compile(r".*Texture$")
+_UNBOUNDED = 2**62
 FLOAT_ATTRS = re.compile(r"^(POSITION|NORMAL|TANGENT|TEXCOORD_\d+|COLOR_\d+|_[A-Z0-9_]+)$")
 
 
@@ -198,11 +201,13 @@ class GlbTemplate:
     gltf: dict[str, Any]
     bin: _Bin
     warnings: tuple[str, ...]  # the repairs made re-emitting the rig
+    nodes: tuple[int, ...] | None = None  # the output node of each scene node; None: the same index
 
 
 def glb_template(original: bytes, fmt: str, scene: Scene, limits: ReadLimits = DEFAULT_LIMITS) -> GlbTemplate:
     """Re-emit ``original`` (the file ``scene`` was read from; ``fmt`` its format, ``"fbx"`` re-runs the
-    converter). Raises :class:`RigError` for an unreadable ``original``."""
+    converter) with all of its nodes: where ``scene`` collapsed the converter's pivot nodes, the file's own
+    node tree is read again and re-emitted. Raises :class:`RigError` for an unreadable ``original``."""
     warnings: list[str] = []
     if fmt == "fbx":
         from service.rigs.fbx_reader import convert_fbx
@@ -210,14 +215,17 @@ def glb_template(original: bytes, fmt: str, scene: Scene, limits: ReadLimits = D
         doc = parse_container(convert_fbx(original, limits), limits)
     else:
         doc = parse_container(original, limits)
+    source = scene.source_node if scene.pivots is not None else None  # the file's node of each scene node
     try:
         with np.errstate(all="ignore"):
-            gltf, b = _reemit(doc, scene, limits, warnings)
+            file_scene = scene if source is None else build_scene(doc, _counted_once(limits), scene.format)
+            gltf, b = _reemit(doc, file_scene, limits, warnings)
     except RigError:
         raise
     except (KeyError, TypeError, IndexError, AttributeError, ValueError, OverflowError) as exc:
         raise malformed(exc, "the rig's glTF structure") from None
-    return GlbTemplate(gltf, b, tuple(warnings))
+    nodes = None if source is None else tuple(int(o) for o in source.tolist())
+    return GlbTemplate(gltf, b, tuple(warnings), nodes)
 
 
 def write_animated_glb(
@@ -234,20 +242,66 @@ def write_animated_glb(
     """The uploaded rig as a self-contained GLB with one animation.
 
     ``rotations``: scene node → (T, 4) node-local xyzw quaternions; ``translations``: node → (T, 3) in file
-    units. Times are ``k / fps`` seconds. ``fmt`` is the scene's format (``"fbx"`` re-runs the converter on
-    ``original``). ``template``: :func:`glb_template` of the same arguments, if kept from an earlier call
-    (re-emitting the rig is most of the work of a short clip's GLB).
+    units; both on the scene's node tree, written onto the file's own nodes (through ``scene.pivots`` where
+    the scene collapsed FBX pivot nodes, which the output keeps). Times are ``k / fps`` seconds. ``fmt`` is
+    the scene's format (``"fbx"`` re-runs the converter on ``original``). ``template``: :func:`glb_template`
+    of the same arguments, if kept from an earlier call (re-emitting the rig is most of the work of a short
+    clip's GLB).
     Returns the GLB bytes and the list of repairs made. Raises :class:`ValueError` for bad animation arrays
     and :class:`RigError` for an unreadable ``original``.
     """
     t = glb_template(original, fmt, scene, limits) if template is None else template
     warnings = list(t.warnings)
     gltf, b = dict(t.gltf), t.bin.copy()  # _finish and the animation change only the top level and the buffer
-    anim = _animation_json(b, rotations, translations or {}, fps, len(scene.names), name, warnings)
+    n_nodes = len(scene.names)
+    if t.nodes is not None:  # scene nodes → the file's nodes
+        rotations, translations = _on_file_nodes(scene, t.nodes, rotations, translations or {})
+        n_nodes = len(gltf["nodes"])
+    anim = _animation_json(b, rotations, translations or {}, fps, n_nodes, name, warnings)
     if anim is not None:
         gltf["animations"] = [anim]
     _finish(gltf, b)
     return pack_glb(gltf, bytes(b.data)), warnings
+
+
+def _counted_once(limits: ReadLimits) -> ReadLimits:
+    """``limits`` without the counts the file already passed when ``scene`` was read (a worker reads stored
+    rigs with none of them: ``service.tasks.state``)."""
+    return replace(
+        limits,
+        max_nodes=_UNBOUNDED,
+        max_vertices=_UNBOUNDED,
+        max_faces=_UNBOUNDED,
+        max_skin_joints=_UNBOUNDED,
+        max_animations=_UNBOUNDED,
+        max_keyframes=_UNBOUNDED,
+    )
+
+
+def _on_file_nodes(
+    scene: Scene,
+    nodes: tuple[int, ...],
+    rotations: Mapping[int, ArrayLike],
+    translations: Mapping[int, ArrayLike],
+) -> tuple[dict[int, ArrayLike], dict[int, ArrayLike]]:
+    """The tracks of scene nodes as tracks of the file's nodes ``nodes[i]``, converted through the collapsed
+    pivots (:class:`~service.rigs.scene.Pivots`); arrays of the wrong shape go through unchanged, for
+    :func:`_animation_json` to refuse."""
+    pivots = scene.pivots
+
+    def convert(tracks: Mapping[int, ArrayLike], width: int, rotation: bool) -> dict[int, ArrayLike]:
+        out: dict[int, ArrayLike] = {}
+        for node, values in tracks.items():
+            if not 0 <= int(node) < len(nodes):
+                raise ValueError(f"animated node {node} is out of range (the rig has {len(nodes)} nodes)")
+            a = np.asarray(values, dtype=np.float64)
+            if pivots is not None and int(node) in pivots.moved and a.ndim == 2 and a.shape[1] == width:
+                convert = pivots.file_rotations if rotation else pivots.file_translations
+                a = convert(np.array([int(node)]), a[None])[0]
+            out[nodes[int(node)]] = a
+        return out
+
+    return convert(rotations, 4, True), convert(translations, 3, False)
 
 
 def _reemit(

@@ -11,8 +11,9 @@ import orjson
 
 from service.core.errors import InvalidInput, ModelUnavailable, NotFound, TooManyFrames, problem_of
 from service.geometry.quat import quat_normalize, quat_slerp
-from service.retarget import Motion, RetargetResult
+from service.retarget import Motion, RetargetResult, Rig
 from service.retarget import retarget as run_retarget
+from service.retarget.file_nodes import motion_on_tree, result_on_file
 from service.retarget.pipeline import Mode
 from service.retarget.resample import FramePolicy
 from service.rigs.scene import Scene
@@ -114,13 +115,13 @@ def motion_from_animation(scene: Scene, selector: str | int, fps: float | None =
     return Motion.parse(fps, rotations)
 
 
-def _motion(state: WorkerState, task: RetargetTask, source_file: bytes | None) -> Motion:
+def _motion(state: WorkerState, task: RetargetTask, source_file: bytes | None, source: Rig) -> Motion:
     if "animation" in task.motion:
         if source_file is None:  # pragma: no cover - the server always sends it for animation motions
             raise InvalidInput("the source rig's file is needed for an animation motion")
         scene = state.scene(task.source.key, source_file, task.source.filename)
-        return motion_from_animation(scene, task.motion["animation"])
-    return Motion.parse(task.motion["fps"], task.motion["rotations"])
+        return motion_from_animation(scene, task.motion["animation"])  # the scene's tracks: on its tree
+    return motion_on_tree(source, Motion.parse(task.motion["fps"], task.motion["rotations"]))
 
 
 def retarget(
@@ -137,7 +138,8 @@ def retarget(
     Returns ``{"frames": T, "json": bytes | None, "glb": bytes | None, "glb_warnings": [...],
     "glb_error": problem | None}``.
     """
-    motion = _motion(state, task, source_file)
+    source, target = state.rig(task.source.key, source_record), state.rig(task.target.key, target_record)
+    motion = _motion(state, task, source_file, source)
     if (
         motion.frames > task.max_frames
     ):  # the server checked wire motions; an animation's length is known here
@@ -150,8 +152,8 @@ def retarget(
             + "; modes 'tbs_copy' and 'copy' work without it"
         )
     result = run_retarget(
-        state.rig(task.source.key, source_record),
-        state.rig(task.target.key, target_record),
+        source,
+        target,
         motion,
         mode=task.mode,
         hands=task.hands,
@@ -171,7 +173,7 @@ def retarget(
                 raise
             out["glb_error"] = problem_of(exc)
     if "json" in task.outputs:
-        out["json"] = _json_body(result)
+        out["json"] = _json_body(result_on_file(result, target, source))  # the GLB writer converts its own
     return out
 
 

@@ -12,7 +12,7 @@ from api_support import client_for
 from fastapi import FastAPI
 
 from service.main import create_app
-from service.rigs.readers import read_rig
+from service.rigs.gltf_reader import read_gltf
 from service.settings import Settings
 from tests.conftest import FIXTURES, REPO
 from tests.rigs.gltf_validator import errors_of, validate_many
@@ -97,8 +97,9 @@ async def test_retarget_json_and_glb(
     if target == SOURCE and mode != "asrn":
         assert scores["s_finger_offdiag"] == pytest.approx(1.0)
 
-    # the GLB's one animation holds the JSON's rotations (float32) on the same nodes
-    scene = read_rig(glb.content, "out.glb")
+    # the GLB's one animation holds the JSON's rotations (float32) on the same nodes: the file's own, FBX
+    # pivot nodes included (read as they are, not collapsed)
+    scene = read_gltf(glb.content)
     (animation,) = scene.animations.values()
     for name, track in result["rotations"].items():
         values = animation.rotations[scene.node_index(name)].values
