@@ -131,7 +131,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_origins=origins,
             allow_methods=["GET", "POST", "PATCH", "DELETE"],
             allow_headers=["Authorization", "Content-Type", "Accept", "If-None-Match", "If-Match"],
-            expose_headers=["ETag", "Location", "Retry-After"],
+            expose_headers=["ETag", "Location", "Retry-After", "S2H-Warnings", "S2H-Scores"],
         )
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     app.add_middleware(HeapTrimMiddleware)

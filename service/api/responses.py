@@ -16,5 +16,16 @@ RESULT_CONTENT: dict[int | str, dict[str, Any]] = {
     200: {
         "description": "the retargeted finger rotations (JSON) or the target rig animated with them (GLB)",
         "content": {GLB: {"schema": {"type": "string", "format": "binary"}}},
+        "headers": {
+            "S2H-Scores": {
+                "description": "GLB answers of POST /v1/retarget: per target side, s_palm, s_finger_offdiag, "
+                "contact_precision, contact_recall and contact_f1, as compact JSON",
+                "schema": {"type": "string"},
+            },
+            "S2H-Warnings": {
+                "description": "GLB answers: what was repaired or dropped, a JSON list of strings",
+                "schema": {"type": "string"},
+            },
+        },
     }
 }

@@ -14,7 +14,7 @@ from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_val
 
 Side = Literal["left", "right"]
 Finger = Literal["thumb", "index", "middle", "ring", "pinky"]
-Mode = Literal["asrn", "tbs_copy", "copy"]
+Mode = Literal["asrn", "tbs_copy", "copy", "direction_copy"]
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Mat3 = Annotated[list[Vec3], Field(min_length=3, max_length=3)]
 
@@ -185,7 +185,8 @@ class RetargetRequest(BaseModel):
     mode: Mode = Field(
         default="asrn",
         description="asrn: the network (semantics-preserving); tbs_copy: copy twist-bend-splay angles; "
-        "copy: copy hand-local rotations",
+        "copy: copy hand-local rotations; direction_copy: each finger bone points where the source's does in "
+        "the palm frame (what engines' aligned retargeters give)",
     )
     frame_policy: Literal["native", "resample"] = Field(
         default="native",
@@ -218,6 +219,16 @@ class RetargetRequest(BaseModel):
     )
 
 
+class SkinContact(BaseModel):
+    pair: str = Field(
+        description="'<finger>-<finger>' (fingertips), 'thumb-<finger> phalanx' or '<finger>-palm'"
+    )
+    frames: int = Field(description="frames where the source has this contact")
+    source: float = Field(description="mean distance over those frames on the source, σ units")
+    result: float = Field(description="mean distance over those frames on the result, σ units")
+    kept: float = Field(description="share of those frames where the result has the contact too")
+
+
 class Scores(BaseModel):
     s_palm: float = Field(description="S_palm between source and result (paper §6)")
     s_finger: float = Field(description="S_finger between source and result (paper §6)")
@@ -227,8 +238,18 @@ class Scores(BaseModel):
     s_finger_pinky: float = Field(description="the same for the pinky")
     s_finger_index: float = Field(description="the same for the index finger")
     s_finger_thumb: float = Field(description="the same for the thumb")
-    contact_precision: float
-    contact_recall: float
+    contact_precision: float = Field(
+        description="of the result's skin contacts, the share the source has too (1 when the result has none)"
+    )
+    contact_recall: float = Field(
+        description="of the source's skin contacts, the share the result keeps (1 when the source has none); "
+        "pooled over frames and the 19 skin pairs"
+    )
+    contact_f1: float = Field(description="harmonic mean of contact_precision and contact_recall")
+    contact_threshold: float = Field(
+        description="σ units (hand size): a skin pair whose joint centres are nearer than this is in contact"
+    )
+    contacts: list[SkinContact] = Field(description="every skin pair in contact somewhere in the source")
 
 
 class RetargetResponse(BaseModel):

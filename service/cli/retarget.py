@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_SERVER = 0, 1, 2, 3
-MODES = ("asrn", "tbs_copy", "copy")
+MODES = ("asrn", "tbs_copy", "copy", "direction_copy")
 SIDES = ("left", "right")
 
 

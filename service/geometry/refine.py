@@ -46,7 +46,13 @@ from service.geometry.conventions import BoolArray, FloatArray, IntArray, check_
 from service.geometry.hand import HandModel
 from service.geometry.kinematics import hands_of
 from service.geometry.metrics import PLAUSIBLE_LIMITS, euler_to_tbs, limit_angles, limit_bounds
-from service.geometry.semantic import SemanticRefinement, interpolate_keys, key_frames, optimise_asm
+from service.geometry.semantic import (
+    SemanticRefinement,
+    asm_cost,
+    interpolate_keys,
+    key_frames,
+    optimise_asm,
+)
 
 __all__ = [
     "ContactRefinement",
@@ -303,6 +309,7 @@ class HandToConstrain:
     source_tbs: ArrayLike
     source_distances: ArrayLike
     source_asm: ArrayLike | None = None
+    starts: tuple[ArrayLike, ...] = ()  # other (T, 5, 3, 3, 3) candidates for Q, chosen per frame by ASM cost
 
 
 def constrain_tbs(
@@ -351,19 +358,22 @@ def constrain_hands(
     """:func:`constrain_tbs` of a clip's hands; the semantic and the contact refinement each solve the frames
     of all hands together (one solver loop for a short clip's two hands instead of two)."""
     qs = [check_shape(h.Q, "T 5 3 3 3", "Q") for h in hands]
-    if not clamp and contacts is None and semantics is None:
+    if not clamp and contacts is None and semantics is None and not any(h.starts for h in hands):
         return qs
     # the frame-by-frame steps on every hand's frames at once (a short clip's two hands: half the calls)
     split = np.cumsum([len(q) for q in qs])[:-1]
     src = limit_angles(_joined([np.asarray(h.source_tbs, dtype=np.float64) for h in hands]))
-    low, high = (
-        limit_bounds(PLAUSIBLE_LIMITS, allow_angles=src)
-        if clamp
-        else (np.full(src.shape, -np.inf), np.full(src.shape, np.inf))
-    )
+    starts = [_best_start(h, q) for h, q in zip(hands, qs, strict=True)]
+    start = limit_angles(_joined(starts))
+    if clamp:  # the anatomical limits, widened where the source goes
+        low, high = limit_bounds(PLAUSIBLE_LIMITS, allow_angles=src)
+        start = np.clip(start, low, high)
+    else:  # the limits widened to wherever the source or the start go: the solves never make a joint worse
+        low, high = limit_bounds(PLAUSIBLE_LIMITS, allow_angles=src)
+        low, high = np.minimum(low, start), np.maximum(high, start)
     src_angles = np.split(src, split)
     bounds = list(zip(np.split(low, split), np.split(high, split), strict=True))
-    angles = np.split(np.clip(limit_angles(_joined(qs)), low, high), split)
+    angles = np.split(start, split)
     if semantics is not None or contacts is not None:
 
         def smoothed(
@@ -386,6 +396,20 @@ def constrain_hands(
             angles = smoothed(refine_hands(problems, contacts, keys), contacts)
     final = _joined(angles)
     return np.split(euler_to_tbs(final[..., 0], final[..., 1], final[..., 2]), split)
+
+
+def _best_start(hand: HandToConstrain, Q: FloatArray) -> FloatArray:
+    """``Q`` or one of ``hand.starts``, frame by frame: whichever is nearest the source's ASM (the cost the
+    semantic pass minimises, :func:`~service.geometry.semantic.asm_cost`)."""
+    if not hand.starts:
+        return Q
+    if hand.source_asm is None:
+        raise ValueError("choosing a start needs source_asm")
+    candidates = np.stack([Q, *(check_shape(q, "T 5 3 3 3", "start") for q in hand.starts)])
+    costs = np.stack([asm_cost(hand.model, c, hand.source_asm) for c in candidates])  # (S, T)
+    best = np.argmin(costs, axis=0)
+    out: FloatArray = candidates[best, np.arange(len(Q))]
+    return out
 
 
 def _joined(arrays: Sequence[FloatArray]) -> FloatArray:

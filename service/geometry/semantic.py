@@ -33,9 +33,11 @@ from service.geometry.contact_objective import ContactTerms
 from service.geometry.conventions import TOL, BoolArray, FloatArray, IntArray, check_shape, cross
 from service.geometry.hand import ROTATED
 from service.geometry.kinematics import Hands, joint_axes, pose_from_angles, take
+from service.geometry.tbs import local_from_tbs
 
 __all__ = [
     "SemanticRefinement",
+    "asm_cost",
     "asm_vectors",
     "interpolate_keys",
     "key_frames",
@@ -219,6 +221,18 @@ def _t(x: NDArray[np.float32]) -> NDArray[np.float32]:
 def _flat(x: NDArray[np.float32]) -> NDArray[np.float32]:
     """``(N, f, g, 9, ...)`` → ``(N, f, g, 9, rows)``."""
     return x.reshape(*x.shape[:4], -1)
+
+
+def asm_cost(model: Hands, Q: ArrayLike, src_asm: ArrayLike) -> FloatArray:
+    """The semantic pass's cost ``Σ ‖û_B − û_A‖²`` of each frame of TBS rotations ``Q (T, 5, 3, 3, 3)`` posed
+    on ``model`` against the source's flat ASM ``(T, 1740)`` (on the target's side): ``(T,) float64``."""
+    q = check_shape(Q, "T 5 3 3 3", "Q")
+    src = check_shape(src_asm, "T 1740", "src_asm")
+    G, p = model.fk(local_from_tbs(q, model.R, model.M))
+    u = _unit(asm_vectors(asm_features(G, p, model.M)))[0]
+    r = (u - _unit(asm_vectors(src))[0]) * _OFF_DIAGONAL[..., None]
+    out: FloatArray = np.sum(r**2, axis=(1, 2, 3))
+    return out
 
 
 def optimise_asm(

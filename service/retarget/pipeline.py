@@ -7,7 +7,7 @@ Per mapped pair of hands (source side → target side):
    ASM + target static vector → network → 6D → Q_tbs → ``L_B`` (§2.7). The network is a right-hand network;
    left hands go through the exact mirror map of §10.3;
 3. ``L_B`` → target node-local rotations (and translations for flat hands);
-4. scores between source and result: S_palm, S_finger (both forms, §7.1) and contact precision/recall.
+4. scores between source and result: S_palm, S_finger (both forms, §7.1) and the skin contacts kept.
 
 Each pair (hand) goes through the chain — features, one network call over all its frames, decoding, the
 decode-side steps (mode ``asrn``), node-local output and scores. Clips of at least
@@ -15,31 +15,33 @@ decode-side steps (mode ``asrn``), node-local output and scores. Clips of at lea
 threads (numpy's array loops and onnxruntime release the GIL, so a worker's second core is used); shorter
 ones run their pairs' network inputs through one network call, then take the decode-side steps of both hands
 together, so that their contact refinement is one solve (:func:`service.geometry.refine.constrain_hands`),
-and finish the pairs in turn; docs/performance.md has the measurements.
+and finish the pairs in turn; CHANGELOG.md has the measurements.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import TYPE_CHECKING, Literal, Protocol, TypeVar
+from typing import TYPE_CHECKING, Any, Literal, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from service.geometry import native
 from service.geometry.asm import hand_features
-from service.geometry.baselines import copy_retarget
+from service.geometry.baselines import copy_retarget, direction_copy, tbs_copy
 from service.geometry.canonical import CANONICAL_MIRROR, canonical_frame
-from service.geometry.contact import contact_scores_of, pair_distances
+from service.geometry.contact import pair_distances
 from service.geometry.hand import FINGERS, HandModel
 from service.geometry.mirror import mirror_asm_flat, mirror_tbs
 from service.geometry.quat import sixd_to_matrix
 from service.geometry.refine import ContactRefinement, HandToConstrain, constrain_hands
 from service.geometry.semantic import SemanticRefinement
+from service.geometry.skin_contact import skin_contact_report, skin_distances
 from service.geometry.tbs import local_from_tbs, tbs_from_local
 from service.retarget.errors import RetargetInputError
 from service.retarget.motion import Motion
@@ -63,8 +65,8 @@ if TYPE_CHECKING:
     from service.rigs.register import RigRecord
 
 Array = NDArray[np.float64]
-Mode = Literal["asrn", "tbs_copy", "copy"]
-MODES: tuple[Mode, ...] = ("asrn", "tbs_copy", "copy")
+Mode = Literal["asrn", "tbs_copy", "copy", "direction_copy"]
+MODES: tuple[Mode, ...] = ("asrn", "tbs_copy", "copy", "direction_copy")
 
 
 class Network(Protocol):
@@ -86,7 +88,7 @@ class RetargetResult:
     frames: int
     rotations: dict[str, Array] = field(default_factory=dict)
     translations: dict[str, Array] = field(default_factory=dict)
-    scores: dict[str, dict[str, float]] = field(default_factory=dict)
+    scores: dict[str, dict[str, Any]] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
 
 
@@ -205,7 +207,7 @@ class _NetworkCall:
 def _run_together(network: Network, calls: Sequence[_NetworkCall]) -> list[NDArray[np.float32]]:
     """Each call's ``(1, 90, steps)`` output, from one network call over their inputs stacked on the batch
     axis (the weights are read once for all of them: faster on a short clip's two hands than two calls, in
-    turn or in two threads; docs/performance.md)."""
+    turn or in two threads; CHANGELOG.md)."""
     out = network.run(np.concatenate([c.asm for c in calls]), np.concatenate([c.static for c in calls]))
     return [out[i : i + 1] for i in range(len(calls))]
 
@@ -218,21 +220,31 @@ class _HandPair:
     dst: RigHand
     L_src: Array  # (T, 21, 3, 3) the source's hand-local rotations
     feat: _Features | None  # the source's features (mode asrn, or scores)
-    out: Array  # the result: (T, 21, 3, 3) L_B; in mode asrn the target's (T, 5, 3, 3, 3) TBS rotations
+    out: Array  # the result: (T, 21, 3, 3) L_B
 
-    def to_constrain(self, semantics: bool) -> HandToConstrain:
-        """The decode-side steps' inputs: the network's output, and the source's TBS rotations, contact
-        distances and (for the semantic pass) flat ASM as the target's side sees them."""
-        assert self.feat is not None
-        src, dst, feat = self.src.model, self.dst.model, self.feat
+    @property
+    def features(self) -> _Features:
+        assert self.feat is not None, "this mode computes no features"
+        return self.feat
+
+    def to_constrain(self, Q: Array, *, semantics: bool, starts: bool) -> HandToConstrain:
+        """The decode-side steps' inputs: the decoded ``Q (T, 5, 3, 3, 3)``, and the source's TBS rotations,
+        contact distances and (for the semantic pass and the choice of start) flat ASM as the target's side
+        sees them; with ``starts``, TBS Copy and direction copy as other starts."""
+        src, dst, feat = self.src.model, self.dst.model, self.features
         mirrored = src.side != dst.side
         q_src = tbs_from_local(self.L_src, src.R, src.M)
+        q_copy = mirror_tbs(q_src) if mirrored else q_src
+        others = (
+            (q_copy, tbs_from_local(direction_copy(self.L_src, src, dst), dst.R, dst.M)) if starts else ()
+        )
         return HandToConstrain(
-            self.out,
+            Q,
             dst,
-            mirror_tbs(q_src) if mirrored else q_src,
+            q_copy,
             feat.contacts,
-            (feat.mirrored_flat if mirrored else feat.flat) if semantics else None,
+            (feat.mirrored_flat if mirrored else feat.flat) if semantics or starts else None,
+            others,
         )
 
 
@@ -246,16 +258,16 @@ def _cosine_sums(a: Array, b: Array) -> tuple[Array, float]:
     return by_pair.reshape(20, 20), palm
 
 
-def _scores(src: HandModel, feat_a: _Features, dst: HandModel, feat_b: _Features) -> dict[str, float]:
-    """S_palm, S_finger (both forms, and per finger) and contact precision/recall (§7.1) of the result
-    (``feat_b``, posed on ``dst``) against the source; the same values as
-    :func:`service.geometry.metrics.s_finger` / ``s_palm`` on the two ASMs."""
+def _scores(src: HandModel, feat_a: _Features, dst: HandModel, feat_b: _Features) -> dict[str, Any]:
+    """S_palm, S_finger (both forms, and per finger; the same values as
+    :func:`service.geometry.metrics.s_finger` / ``s_palm`` on the two ASMs, §7.1) and the skin contacts
+    (:mod:`service.geometry.skin_contact`) of the result (``feat_b``, posed on ``dst``) against the source."""
     flat_a = feat_a.flat if src.side == dst.side else feat_a.mirrored_flat
     frames = flat_a.shape[0]
     c_f, palm = _cosine_sums(flat_a, feat_b.flat)
     total = float(np.sum(c_f))
     diagonal = float(np.trace(c_f))
-    precision, recall = contact_scores_of(feat_a.contacts, feat_b.contacts)
+    skin = skin_contact_report(skin_distances(feat_a.contacts), skin_distances(feat_b.contacts))
     # per finger: the off-diagonal mean over the rows k of its 4 joints (its relations to every other joint)
     rows = c_f.sum(axis=1) - np.diag(c_f)  # (20,)
     by_finger = rows.reshape(5, 4).sum(axis=1) / (frames * 4 * 19)
@@ -264,8 +276,11 @@ def _scores(src: HandModel, feat_a: _Features, dst: HandModel, feat_b: _Features
         "s_finger": total / (frames * 400),
         "s_finger_offdiag": (total - diagonal) / (frames * 380),
         **{f"s_finger_{name}": float(v) for name, v in zip(FINGERS, by_finger, strict=True)},
-        "contact_precision": precision,
-        "contact_recall": recall,
+        "contact_precision": skin.precision,
+        "contact_recall": skin.recall,
+        "contact_f1": skin.f1,
+        "contact_threshold": skin.threshold,
+        "contacts": [dataclasses.asdict(c) for c in skin.contacts],
     }
 
 
@@ -314,106 +329,42 @@ def retarget(
 
     ``frame_policy`` (mode ``asrn`` only): run the network on the clip's own frames, or at the training
     rate and back (:mod:`service.retarget.resample`). ``scores=False`` skips the scores (``result.scores``
-    stays empty): a caller that only writes an animation saves the target's FK + ASM and the metrics
-    (≈ 30 % of a long clip's pipeline time). Mode ``asrn`` only, both on by default: ``anatomical_clamp``
-    clamps the network's TBS Euler angles into :data:`~service.geometry.metrics.PLAUSIBLE_LIMITS` (§6.3),
-    widened per frame to wherever the source joint itself goes (so never more violations than the source);
-    ``keep_contacts`` refines the frames where the source has fingertip contacts
-    (:mod:`service.geometry.refine`; docs/api.md has the measurements). ``semantic_refinement`` (off by
-    default: several times the defaults' cost, docs/api.md) first moves the fingers towards the source's ASM
-    directions (:mod:`service.geometry.semantic`, 10 iterations from the network's output). Raises
+    stays empty): a caller that only writes an animation saves the target's FK + ASM and the metrics.
+    Mode ``asrn`` only, both on by default: ``anatomical_clamp`` clamps the network's TBS Euler angles into
+    :data:`~service.geometry.metrics.PLAUSIBLE_LIMITS` (§6.3), widened per frame to wherever the source joint
+    itself goes (so never more violations than the source); ``keep_contacts`` refines the frames where the
+    source has fingertip contacts (:mod:`service.geometry.refine`). ``semantic_refinement`` (off by default)
+    first moves the fingers towards the source's ASM directions (:mod:`service.geometry.semantic`). Raises
     :class:`RetargetInputError` for unknown nodes, impossible hand mappings or an unknown mode or policy.
     """
     if frame_policy not in FRAME_POLICIES:
         raise RetargetInputError(f"frame_policy must be one of {list(FRAME_POLICIES)}, got {frame_policy!r}")
-    if not isinstance(source, Rig):
-        source = rig_from_record(source)
-    if not isinstance(target, Rig):
-        target = rig_from_record(target)
     if mode not in MODES:
         raise RetargetInputError(f"mode must be one of {list(MODES)}, got {mode!r}")
     if mode == "asrn" and model is None:  # the worker task says so first, naming why (ModelUnavailable)
         raise ValueError("mode 'asrn' needs the ASRN model")
+    source = source if isinstance(source, Rig) else rig_from_record(source)
+    target = target if isinstance(target, Rig) else rig_from_record(target)
     pairs = hand_pairs(source, target, hands)
-    node_rot = _node_rotations(source.tree, motion)
-    frames = motion.frames
-    src_tree, dst_tree = source.tree, target.tree
-
-    def features(sides: tuple[str, str]) -> _HandPair:
-        """The pair with the source's hand-local rotations and features (``out``: a placeholder until
-        :func:`decode`)."""
-        src, dst = source.hands[sides[0]], target.hands[sides[1]]
-        L_src = hand_local_rotations(src_tree, src.nodes, node_rot, frames)
-        feat = _Features.of(src.model, L_src) if mode == "asrn" or scores else None
-        return _HandPair(src, dst, L_src, feat, L_src)
-
-    def network_call(hp: _HandPair) -> _NetworkCall:
-        assert hp.feat is not None
-        return _NetworkCall.of(hp.src, hp.dst, hp.feat, motion.fps, frame_policy)
-
-    def decode(hp: _HandPair, ran: tuple[_NetworkCall, NDArray[np.float32]] | None = None) -> _HandPair:
-        """``hp.out`` by mode (``ran``: mode asrn's network call for ``hp`` and its output, if run)."""
-        src, dst, L_src = hp.src.model, hp.dst.model, hp.L_src
-        if mode == "asrn":
-            assert model is not None
-            if ran is None:
-                call = network_call(hp)
-                ran = call, call.run(model)
-            hp.out = ran[0].decoded(ran[1], hp.dst, frames, motion.fps)
-        elif mode == "tbs_copy":
-            q = tbs_from_local(L_src, src.R, src.M)
-            hp.out = local_from_tbs(mirror_tbs(q) if src.side != dst.side else q, dst.R, dst.M)
-        else:
-            hp.out = copy_retarget(L_src if src.side == dst.side else _mirror_world(L_src, src, dst))
-        return hp
-
-    def constrain(decoded: list[_HandPair]) -> None:
-        """Mode asrn: the decode-side steps of these pairs' hands at once (their contact solves share
-        batches)."""
-        if mode != "asrn":
-            return
-        constrained = constrain_hands(
-            [hp.to_constrain(semantic_refinement) for hp in decoded],
-            fps=motion.fps,
+    if mode == "asrn":
+        assert model is not None
+        decode_side = ContactRefinement() if keep_contacts else None
+        strategy: _Strategy = _Network(
+            model,
+            frame_policy,
             clamp=anatomical_clamp,
-            contacts=ContactRefinement() if keep_contacts else None,
+            contacts=decode_side,
             semantics=SemanticRefinement() if semantic_refinement else None,
         )
-        for hp, q in zip(decoded, constrained, strict=True):
-            hp.out = q
-
-    def finish(hp: _HandPair) -> tuple[dict[int, Array], dict[int, Array], dict[str, float] | None]:
-        L_dst = local_from_tbs(hp.out, hp.dst.model.R, hp.dst.model.M) if mode == "asrn" else hp.out
-        rotations = node_rotations(dst_tree, hp.dst.nodes, L_dst)
-        posed = _Features.of(hp.dst.model, L_dst) if hp.feat is not None and scores else None
-        translations: dict[int, Array] = {}
-        if hp.dst.nodes.flat:  # the result's positions: from the scores' FK when there is one
-            pos = hp.dst.model.fk(L_dst)[1] if posed is None else posed.pos
-            translations = node_translations(dst_tree, hp.dst.nodes, pos)
-        if hp.feat is None or posed is None:
-            return rotations, translations, None
-        return rotations, translations, _scores(hp.src.model, hp.feat, hp.dst.model, posed)
-
-    def chain(sides: tuple[str, str]) -> tuple[dict[int, Array], dict[int, Array], dict[str, float] | None]:
-        hp = decode(features(sides))
-        constrain([hp])
-        return finish(hp)
-
-    if _in_threads(len(pairs), frames):  # a long clip: each pair's whole chain in a thread of its own
-        outputs = _map_pairs(chain, pairs)
-    else:  # the decode-side steps of both hands together
-        prepared = [features(sides) for sides in pairs]
-        if mode == "asrn" and len(prepared) >= 2:  # both hands in one network call, as the bare row's
-            assert model is not None
-            calls = [network_call(hp) for hp in prepared]
-            ran = zip(calls, _run_together(model, calls), strict=True)
-            decoded = [decode(hp, r) for hp, r in zip(prepared, ran, strict=True)]
-        else:
-            decoded = [decode(hp) for hp in prepared]
-        constrain(decoded)
-        outputs = [finish(hp) for hp in decoded]
-    result = RetargetResult(mode=mode, fps=motion.fps, frames=frames)
-    names = dst_tree.names
+    else:
+        strategy = _Baseline(_BASELINES[mode])
+    run = _Run(source, target, motion, strategy, scores)
+    if _in_threads(len(pairs), motion.frames):  # a long clip: each pair's whole chain in a thread of its own
+        outputs = _map_pairs(run.chain, pairs)
+    else:  # the pairs together: one network call, one decode-side solve
+        outputs = run.together(pairs)
+    result = RetargetResult(mode=mode, fps=motion.fps, frames=motion.frames)
+    names = target.tree.names
     for (s, d), (rotations, translations, pair_scores) in zip(pairs, outputs, strict=True):
         for node, q in rotations.items():
             result.rotations[names[node]] = q
@@ -424,3 +375,127 @@ def retarget(
         if s != d:
             result.warnings.append(f"the source's {s} hand was mirrored onto the target's {d} hand")
     return result
+
+
+_Output = tuple[dict[int, Array], dict[int, Array], dict[str, Any] | None]
+"""One pair's result: target node rotations ``(T, 4)`` and translations ``(T, 3)`` by node, and scores."""
+
+
+class _Strategy(Protocol):
+    """How a mode turns a pair's source rotations into the target's hand-local rotations ``L_B``."""
+
+    @property
+    def needs_features(self) -> bool:
+        """Whether it reads the source's ASM and contact distances (the scores do anyway)."""
+
+    def decode(self, run: _Run, pairs: Sequence[_HandPair]) -> None:
+        """Set each pair's ``out`` to its ``L_B (T, 21, 3, 3)``."""
+
+
+def _copy(hp: _HandPair) -> Array:
+    src, dst = hp.src.model, hp.dst.model
+    return copy_retarget(hp.L_src if src.side == dst.side else _mirror_world(hp.L_src, src, dst))
+
+
+def _tbs_copy(hp: _HandPair) -> Array:
+    return tbs_copy(hp.L_src, hp.src.model, hp.dst.model)
+
+
+def _direction_copy(hp: _HandPair) -> Array:
+    return direction_copy(hp.L_src, hp.src.model, hp.dst.model)
+
+
+_BASELINES: dict[str, Callable[[_HandPair], Array]] = {
+    "copy": _copy,
+    "tbs_copy": _tbs_copy,
+    "direction_copy": _direction_copy,
+}
+
+
+@dataclass(frozen=True)
+class _Baseline:
+    """Modes ``copy``, ``tbs_copy`` and ``direction_copy``: a closed form per pair."""
+
+    method: Callable[[_HandPair], Array]
+    needs_features: bool = False
+
+    def decode(self, run: _Run, pairs: Sequence[_HandPair]) -> None:
+        for hp in pairs:
+            hp.out = self.method(hp)
+
+
+@dataclass(frozen=True)
+class _Network:
+    """Mode ``asrn``: the network (both hands of a short clip in one call), then the decode-side steps of
+    all pairs together (:func:`~service.geometry.refine.constrain_hands`)."""
+
+    model: Network
+    frame_policy: FramePolicy
+    clamp: bool
+    contacts: ContactRefinement | None
+    semantics: SemanticRefinement | None
+    starts: bool = False
+    needs_features: bool = True
+
+    def decode(self, run: _Run, pairs: Sequence[_HandPair]) -> None:
+        fps, frames = run.motion.fps, run.motion.frames
+        calls = [_NetworkCall.of(hp.src, hp.dst, hp.features, fps, self.frame_policy) for hp in pairs]
+        outputs = _run_together(self.model, calls) if len(calls) >= 2 else [calls[0].run(self.model)]
+        decoded = [c.decoded(o, hp.dst, frames, fps) for c, o, hp in zip(calls, outputs, pairs, strict=True)]
+        constrained = constrain_hands(
+            [
+                hp.to_constrain(q, semantics=self.semantics is not None, starts=self.starts)
+                for hp, q in zip(pairs, decoded, strict=True)
+            ],
+            fps=fps,
+            clamp=self.clamp,
+            contacts=self.contacts,
+            semantics=self.semantics,
+        )
+        for hp, q in zip(pairs, constrained, strict=True):
+            hp.out = local_from_tbs(q, hp.dst.model.R, hp.dst.model.M)
+
+
+@dataclass(frozen=True)
+class _Run:
+    """One retarget call: its rigs, motion and mode; a pair's chain is features → decode → finish."""
+
+    source: Rig
+    target: Rig
+    motion: Motion
+    strategy: _Strategy
+    scores: bool
+
+    @cached_property
+    def node_rotations(self) -> dict[int, Array]:
+        return _node_rotations(self.source.tree, self.motion)
+
+    def prepared(self, sides: tuple[str, str]) -> _HandPair:
+        """The pair with the source's hand-local rotations and (if needed) features."""
+        src, dst = self.source.hands[sides[0]], self.target.hands[sides[1]]
+        L_src = hand_local_rotations(self.source.tree, src.nodes, self.node_rotations, self.motion.frames)
+        needed = self.strategy.needs_features or self.scores
+        return _HandPair(src, dst, L_src, _Features.of(src.model, L_src) if needed else None, L_src)
+
+    def finish(self, hp: _HandPair) -> _Output:
+        """Target node rotations, translations (flat hands) and scores of a decoded pair."""
+        L_dst, tree = hp.out, self.target.tree
+        rotations = node_rotations(tree, hp.dst.nodes, L_dst)
+        posed = _Features.of(hp.dst.model, L_dst) if hp.feat is not None and self.scores else None
+        translations: dict[int, Array] = {}
+        if hp.dst.nodes.flat:  # the result's positions: from the scores' FK when there is one
+            pos = hp.dst.model.fk(L_dst)[1] if posed is None else posed.pos
+            translations = node_translations(tree, hp.dst.nodes, pos)
+        if hp.feat is None or posed is None:
+            return rotations, translations, None
+        return rotations, translations, _scores(hp.src.model, hp.feat, hp.dst.model, posed)
+
+    def chain(self, sides: tuple[str, str]) -> _Output:
+        hp = self.prepared(sides)
+        self.strategy.decode(self, [hp])
+        return self.finish(hp)
+
+    def together(self, pairs: Sequence[tuple[str, str]]) -> list[_Output]:
+        prepared = [self.prepared(sides) for sides in pairs]
+        self.strategy.decode(self, prepared)
+        return [self.finish(hp) for hp in prepared]

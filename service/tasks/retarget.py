@@ -149,7 +149,7 @@ def retarget(
         raise ModelUnavailable(
             "mode 'asrn' needs the ASRN model, which is not loaded"
             + (f" ({state.model_error})" if state.model_error else "")
-            + "; modes 'tbs_copy' and 'copy' work without it"
+            + "; modes 'tbs_copy', 'copy' and 'direction_copy' work without it"
         )
     result = run_retarget(
         source,
@@ -162,9 +162,14 @@ def retarget(
         anatomical_clamp=task.anatomical_clamp,
         keep_contacts=task.keep_contacts,
         semantic_refinement=task.semantic_refinement,
-        scores="json" in task.outputs,  # a GLB carries no scores: skip them
     )
-    out: dict[str, Any] = {"frames": int(result.frames), "json": None, "glb": None, "glb_warnings": []}
+    out: dict[str, Any] = {
+        "frames": int(result.frames),
+        "json": None,
+        "glb": None,
+        "glb_warnings": [],
+        "scores": score_summary(result.scores),
+    }
     if "glb" in task.outputs:
         try:
             out["glb"], out["glb_warnings"] = _write_glb(state, task.target, target_file, result)
@@ -177,6 +182,15 @@ def retarget(
     return out
 
 
+#: the scores a GLB answer carries in its ``S2H-Scores`` header, per side (the JSON answer has them all)
+SUMMARY_SCORES = ("s_palm", "s_finger_offdiag", "contact_precision", "contact_recall", "contact_f1")
+
+
+def score_summary(scores: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """``{side: {score: value}}`` of :data:`SUMMARY_SCORES`, rounded to 4 decimals."""
+    return {side: {k: round(float(s[k]), 4) for k in SUMMARY_SCORES} for side, s in scores.items()}
+
+
 def _json_body(result: RetargetResult) -> bytes:
     body: dict[str, Any] = {
         "mode": result.mode,
@@ -186,7 +200,7 @@ def _json_body(result: RetargetResult) -> bytes:
     }
     if result.translations:
         body["translations"] = {name: np.asarray(p, np.float64) for name, p in result.translations.items()}
-    body["scores"] = {side: {k: float(v) for k, v in s.items()} for side, s in result.scores.items()}
+    body["scores"] = result.scores
     body["warnings"] = list(result.warnings)
     return orjson.dumps(body, option=orjson.OPT_SERIALIZE_NUMPY)
 

@@ -33,7 +33,7 @@ TARGETS = [
     "webxr-generic-hand/left.glb",
     "webxr-generic-hand/right.glb",
 ]
-MODES = ["asrn", "tbs_copy", "copy"]
+MODES = ["asrn", "tbs_copy", "copy", "direction_copy"]
 
 
 def godot_poses() -> dict[str, object]:
@@ -94,8 +94,13 @@ async def test_retarget_json_and_glb(
     assert result["frames"] == 12 and result["mode"] == mode
     scores = result["scores"][side]
     assert 0.0 <= scores["s_finger"] <= 0.95 + 1e-9 and 0.0 <= scores["s_palm"] <= 1.0
-    if target == SOURCE and mode != "asrn":
+    if target == SOURCE and mode in ("copy", "tbs_copy"):  # direction copy drops the twist
         assert scores["s_finger_offdiag"] == pytest.approx(1.0)
+    # the GLB answer carries the JSON's summary scores in a header
+    summary = json.loads(glb.headers["S2H-Scores"])
+    assert summary.keys() == result["scores"].keys()
+    for key, value in summary[side].items():
+        assert value == pytest.approx(scores[key], abs=1e-4)
 
     # the GLB's one animation holds the JSON's rotations (float32) on the same nodes: the file's own, FBX
     # pivot nodes included (read as they are, not collapsed)

@@ -81,6 +81,9 @@ async def test_retarget_json_and_glb(alice: httpx.AsyncClient, mode: str) -> Non
         *(f"s_finger_{f}" for f in fingers),
         "contact_precision",
         "contact_recall",
+        "contact_f1",
+        "contact_threshold",
+        "contacts",
     }
     # every finger's rows hold 4 × 19 of the 380 off-diagonal pairs: their mean is the whole
     assert np.mean([scores[f"s_finger_{f}"] for f in fingers]) == pytest.approx(scores["s_finger_offdiag"])

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+import pytest
 
 from service.geometry.hand import FINGER_JOINTS, HAND_PARENTS, HandModel
 from service.geometry.quat import matrix_to_quat, quat_to_matrix
@@ -74,3 +77,16 @@ def node_fk(tree: NodeTree, local_t: np.ndarray, node_rot: dict[int, np.ndarray]
 
 
 __all__ = ["HAND_PARENTS", "hand_rig", "node_fk"]
+
+
+def assert_scores_close(a: dict[str, Any], b: dict[str, Any], tol: float) -> None:
+    """Two retarget results' scores agree: every number to ``tol``, the same contacts with close values."""
+    assert a.keys() == b.keys()
+    for key, value in b.items():
+        if key == "contacts":
+            assert [c["pair"] for c in a[key]] == [c["pair"] for c in value]
+            for got, want in zip(a[key], value, strict=True):
+                numbers = {k: v for k, v in want.items() if k != "pair"}
+                assert {k: got[k] for k in numbers} == pytest.approx(numbers, rel=0.0, abs=tol), got["pair"]
+        else:
+            assert a[key] == pytest.approx(value, rel=0.0, abs=tol), key

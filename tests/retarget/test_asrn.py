@@ -15,7 +15,7 @@ from service.retarget import Motion, retarget
 from service.retarget.nodes import node_rotations
 from tests.conftest import REPO
 from tests.geometry.hands import random_tbs
-from tests.retarget.rigs import hand_rig
+from tests.retarget.rigs import assert_scores_close, hand_rig
 from tests.retarget.test_fixture_rigs import POSES, RIGS, godot_motion, record
 
 
@@ -40,8 +40,7 @@ def test_left_hands_are_served_exactly_as_mirrored_right_hands() -> None:
     dst_l, _ = hand_rig(np.random.default_rng(2), "left")
     right = retarget(src_r, dst_r, _motion_on(src_r, "right", q), mode="asrn", model=model())
     left = retarget(src_l, dst_l, _motion_on(src_l, "left", mirror_tbs(q)), mode="asrn", model=model())
-    for key, value in right.scores["right"].items():
-        assert left.scores["left"][key] == pytest.approx(value, abs=1e-5), key
+    assert_scores_close(left.scores["left"], right.scores["right"], 1e-5)
 
 
 def test_asrn_on_the_same_rig_keeps_the_semantics() -> None:

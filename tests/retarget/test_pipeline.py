@@ -1,10 +1,13 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
 from service.geometry import metrics
 from service.geometry.asm import asm
-from service.geometry.contact import contact_scores
+from service.geometry.contact import pair_distances
 from service.geometry.hand import ROTATED
+from service.geometry.skin_contact import SKIN_CONTACT_THRESHOLD, skin_contact_report, skin_distances
 from service.retarget import Motion, RetargetInputError, retarget
 from service.retarget.nodes import hand_local_rotations, node_rotations
 from service.retarget.pipeline import hand_pairs
@@ -76,7 +79,10 @@ def test_the_scores_are_the_metrics_of_the_two_hands_poses() -> None:
     assert scores["s_finger_index"] == pytest.approx(
         index_rows.sum() / (300 * 4 * 19), abs=1e-12
     )  # diagonal: 0
-    assert (scores["contact_precision"], scores["contact_recall"]) == contact_scores(posa, posb)
+    skin = skin_contact_report(skin_distances(pair_distances(posa)), skin_distances(pair_distances(posb)))
+    assert (scores["contact_precision"], scores["contact_recall"]) == (skin.precision, skin.recall)
+    assert scores["contact_f1"] == skin.f1 and scores["contact_threshold"] == SKIN_CONTACT_THRESHOLD
+    assert scores["contacts"] == [pytest.approx(dataclasses.asdict(c), abs=1e-12) for c in skin.contacts]
 
 
 def test_bad_requests_name_the_problem() -> None:

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from service.rigs.register import register_rig
+from tests.retarget.rigs import assert_scores_close
 
 RIG = (
     Path(__file__).resolve().parents[3] / "shared" / "fixtures" / "rigs" / "webxr-generic-hand" / "right.glb"
@@ -71,7 +72,7 @@ def test_pairs_in_threads_equal_pairs_in_sequence(monkeypatch: pytest.MonkeyPatc
         np.testing.assert_allclose(value, threaded.rotations[name], rtol=0.0, atol=1e-4)
     assert threaded.scores.keys() == sequential.scores.keys()
     for side, scores in sequential.scores.items():
-        assert threaded.scores[side] == pytest.approx(scores, rel=0.0, abs=1e-4)
+        assert_scores_close(threaded.scores[side], scores, 1e-4)
 
 
 @pytest.mark.skipif(not TWO_HANDS.is_file(), reason="fixture rigs not present")

@@ -40,7 +40,7 @@ export type RigRef = string | { id: string };
 export type JobRef = string | { id: string };
 
 export interface RetargetOptions {
-  /** `"asrn"` (default, the network), `"tbs_copy"` or `"copy"`. */
+  /** `"asrn"` (default, the network), `"tbs_copy"`, `"copy"` or `"direction_copy"`. */
   mode?: Mode;
   /** source side → target side (default: the service's mapping). */
   hands?: Partial<Record<Side, Side>>;

@@ -57,11 +57,14 @@ async def retarget(
         warnings = out.get("glb_warnings") or []
         if warnings:
             headers[WARNINGS_HEADER] = warnings_header(warnings)
+        headers[SCORES_HEADER] = json.dumps(out["scores"], separators=(",", ":"))
         return Response(out["glb"], media_type=GLB, headers=headers)
     return Response(out["json"], media_type="application/json")
 
 
 WARNINGS_HEADER = "S2H-Warnings"
+SCORES_HEADER = "S2H-Scores"
+"""A GLB answer's scores per target side (``tasks.retarget.SUMMARY_SCORES``), as compact JSON."""
 
 
 def warnings_header(warnings: list[str], limit: int = 4096) -> str:

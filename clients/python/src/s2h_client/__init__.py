@@ -38,6 +38,7 @@ from s2h_client._models import (
     Rig,
     Scores,
     Side,
+    SkinContact,
     Vec3,
 )
 from s2h_client._options import RetargetOptions
@@ -76,6 +77,7 @@ __all__ = [
     "Scores",
     "ServerError",
     "Side",
+    "SkinContact",
     "Unauthorized",
     "Unprocessable",
     "Vec3",

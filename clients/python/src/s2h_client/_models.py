@@ -46,7 +46,7 @@ Vec3: TypeAlias = tuple[float, float, float]
 Mat3: TypeAlias = tuple[Vec3, Vec3, Vec3]
 Side: TypeAlias = Literal["left", "right"]
 Finger: TypeAlias = Literal["thumb", "index", "middle", "ring", "pinky"]
-Mode: TypeAlias = Literal["asrn", "tbs_copy", "copy"]
+Mode: TypeAlias = Literal["asrn", "tbs_copy", "copy", "direction_copy"]
 #: How mode asrn handles the frame rate: the clip's own frames, or resampled to the 5 fps training rate.
 FramePolicy: TypeAlias = Literal["native", "resample"]
 JobStatus: TypeAlias = Literal["queued", "running", "succeeded", "failed"]
@@ -148,8 +148,20 @@ class MotionAnimation(_Request):
 Motion: TypeAlias = MotionTracks | MotionAnimation
 
 
+class SkinContact(_Response):
+    """A skin contact of the source (fingertips, thumb and phalanx, fingertip and palm) and whether the
+    result kept it; distances in units of the hand size σ."""
+
+    pair: str
+    frames: int
+    source: float
+    result: float
+    kept: float
+
+
 class Scores(_Response):
-    """Semantic agreement between source and result for one target hand (the paper's measures)."""
+    """Semantic agreement between source and result for one target hand (the paper's measures) and the
+    skin contacts it kept."""
 
     s_palm: float
     s_finger: float
@@ -162,6 +174,10 @@ class Scores(_Response):
     s_finger_thumb: float | None = None
     contact_precision: float
     contact_recall: float
+    #: skin contacts (None / empty from an older service)
+    contact_f1: float | None = None
+    contact_threshold: float | None = None
+    contacts: list[SkinContact] = Field(default_factory=list)
 
 
 class RetargetResult(_Response):

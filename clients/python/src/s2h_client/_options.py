@@ -20,7 +20,8 @@ __all__ = ["RetargetFields", "RetargetOptions"]
 class RetargetOptions:
     """The options of a retarget request, reusable across calls: ``retarget(src, dst, clip, options=opts)``.
 
-    ``mode``: ``"asrn"`` (the network), ``"tbs_copy"`` or ``"copy"``. ``hands`` maps source side → target
+    ``mode``: ``"asrn"`` (the network), ``"tbs_copy"``, ``"copy"`` or ``"direction_copy"``. ``hands`` maps
+    source side → target
     side. ``frame_policy`` (mode asrn): ``"native"`` runs the network on the clip's frames, ``"resample"`` at
     its 5 fps training rate and slerps back. ``anatomical_clamp`` / ``keep_contacts`` (mode asrn): the
     service's decode-side limit clamp and contact refinement (the service's default: on);

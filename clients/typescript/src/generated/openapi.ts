@@ -415,11 +415,11 @@ export type components = {
             keep_contacts: boolean;
             /**
              * Mode
-             * @description asrn: the network (semantics-preserving); tbs_copy: copy twist-bend-splay angles; copy: copy hand-local rotations
+             * @description asrn: the network (semantics-preserving); tbs_copy: copy twist-bend-splay angles; copy: copy hand-local rotations; direction_copy: each finger bone points where the source's does in the palm frame (what engines' aligned retargeters give)
              * @default asrn
              * @enum {string}
              */
-            mode: "asrn" | "tbs_copy" | "copy";
+            mode: "asrn" | "tbs_copy" | "copy" | "direction_copy";
             /** Motion */
             motion: components["schemas"]["MotionTracks"] | components["schemas"]["MotionAnimation"];
             /**
@@ -455,7 +455,7 @@ export type components = {
              * Mode
              * @enum {string}
              */
-            mode: "asrn" | "tbs_copy" | "copy";
+            mode: "asrn" | "tbs_copy" | "copy" | "direction_copy";
             /**
              * Rotations
              * @description target node name → T quaternions [x, y, z, w], glTF node-local: every mapped finger joint of each retargeted hand
@@ -539,10 +539,31 @@ export type components = {
         };
         /** Scores */
         Scores: {
-            /** Contact Precision */
+            /**
+             * Contact F1
+             * @description harmonic mean of contact_precision and contact_recall
+             */
+            contact_f1: number;
+            /**
+             * Contact Precision
+             * @description of the result's skin contacts, the share the source has too (1 when the result has none)
+             */
             contact_precision: number;
-            /** Contact Recall */
+            /**
+             * Contact Recall
+             * @description of the source's skin contacts, the share the result keeps (1 when the source has none); pooled over frames and the 19 skin pairs
+             */
             contact_recall: number;
+            /**
+             * Contact Threshold
+             * @description σ units (hand size): a skin pair whose joint centres are nearer than this is in contact
+             */
+            contact_threshold: number;
+            /**
+             * Contacts
+             * @description every skin pair in contact somewhere in the source
+             */
+            contacts: components["schemas"]["SkinContact"][];
             /**
              * S Finger
              * @description S_finger between source and result (paper §6)
@@ -583,6 +604,34 @@ export type components = {
              * @description S_palm between source and result (paper §6)
              */
             s_palm: number;
+        };
+        /** SkinContact */
+        SkinContact: {
+            /**
+             * Frames
+             * @description frames where the source has this contact
+             */
+            frames: number;
+            /**
+             * Kept
+             * @description share of those frames where the result has the contact too
+             */
+            kept: number;
+            /**
+             * Pair
+             * @description '<finger>-<finger>' (fingertips), 'thumb-<finger> phalanx' or '<finger>-palm'
+             */
+            pair: string;
+            /**
+             * Result
+             * @description mean distance over those frames on the result, σ units
+             */
+            result: number;
+            /**
+             * Source
+             * @description mean distance over those frames on the source, σ units
+             */
+            source: number;
         };
     };
     responses: never;
@@ -865,6 +914,10 @@ export interface operations {
             /** @description the retargeted finger rotations (JSON) or the target rig animated with them (GLB) */
             200: {
                 headers: {
+                    /** @description GLB answers of POST /v1/retarget: per target side, s_palm, s_finger_offdiag, contact_precision, contact_recall and contact_f1, as compact JSON */
+                    "S2H-Scores"?: string;
+                    /** @description GLB answers: what was repaired or dropped, a JSON list of strings */
+                    "S2H-Warnings"?: string;
                     [name: string]: unknown;
                 };
                 content: {
@@ -970,6 +1023,10 @@ export interface operations {
             /** @description the retargeted finger rotations (JSON) or the target rig animated with them (GLB) */
             200: {
                 headers: {
+                    /** @description GLB answers of POST /v1/retarget: per target side, s_palm, s_finger_offdiag, contact_precision, contact_recall and contact_f1, as compact JSON */
+                    "S2H-Scores"?: string;
+                    /** @description GLB answers: what was repaired or dropped, a JSON list of strings */
+                    "S2H-Warnings"?: string;
                     [name: string]: unknown;
                 };
                 content: {
