@@ -15,6 +15,11 @@ rule with a warning.
 Ray queries go through trimesh's Embree wrapper (``embreex``, ``trimesh.ray.ray_pyembree``) when it imports,
 else through :class:`NumpyRayCaster` (trimesh's own fallback needs ``rtree``, which we do not depend on):
 exact, but O(rays × triangles) — see docs/rigs.md for the measured cost.
+
+The ray fan's bend axis is one estimate of the finger's hinge among several: :mod:`service.rigs.hinges`
+adds the rig's joint orientation, its stored animations and the rest curl plane, and
+:func:`annotate_positions` keeps the one :func:`~service.rigs.hinges.choose_hinge` picks, recording which
+in each finger's diagnostics (``source``, ``hinges``; docs/rigs.md "Hinge axes").
 """
 
 from __future__ import annotations
@@ -26,6 +31,16 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
+
+from service.rigs.hinges import (
+    MIN_CONFIDENCE,
+    HingeChoice,
+    HingeEvidence,
+    all_estimates,
+    angle_deg,
+    choose_hinge,
+    hinge_evidence,
+)
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -408,6 +423,15 @@ def splay_rotation(bend: F64, t: F64, degrees: float) -> F64:
 
 @dataclass
 class FingerDiagnostics:
+    """How one finger's bend axis was found.
+
+    ``mode``: what the §2.2 step did (``"mesh"`` | ``"skeleton"`` | ``"override"``); ``source``: which hinge
+    estimate the bend axis in use came from (:data:`service.rigs.hinges.SOURCES`, or ``"a+b"`` for the
+    confidence-weighted mean of two that agree; None in records written before estimates were compared,
+    meaning the mesh/skeleton answer); ``hinges``: per estimate its angle to the axis in use, its confidence
+    and evidence (:meth:`service.rigs.hinges.HingeChoice.to_dict`).
+    """
+
     mode: str  # "mesh" | "skeleton" | "override"
     hit_ratio: float | None = None
     width_ratio: float | None = None
@@ -415,9 +439,11 @@ class FingerDiagnostics:
     flipped: bool | None = None
     splay_rotation_deg: float = 0.0
     window: str | None = None
+    source: str | None = None
+    hinges: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "mode": self.mode,
             "hit_ratio": self.hit_ratio,
             "width_ratio": None if self.width_ratio is None else float(min(self.width_ratio, 1e6)),
@@ -426,6 +452,11 @@ class FingerDiagnostics:
             "splay_rotation_deg": self.splay_rotation_deg,
             "window": self.window,
         }
+        if self.source is not None:
+            out["source"] = self.source
+        if self.hinges is not None:
+            out["hinges"] = self.hinges
+        return out
 
 
 @dataclass
@@ -436,6 +467,7 @@ class HandAnnotation:
     fingers: list[FingerDiagnostics]
     warnings: list[str] = field(default_factory=list)
     engine: str | None = None
+    hinges: list[HingeChoice] = field(default_factory=list)  # per finger: every estimate and the choice
 
     @property
     def mode(self) -> str:
@@ -453,8 +485,16 @@ def annotate_positions(
     *,
     side_label: str = "",
     hand_mesh: FingerMesh | None = None,
+    evidence: HingeEvidence | None = None,
 ) -> HandAnnotation:
-    """Annotate the five fingers of one hand from rest positions ``(21, 3)`` and per-finger sub-meshes."""
+    """Annotate the five fingers of one hand from rest positions ``(21, 3)`` and per-finger sub-meshes.
+
+    The §2.2 ray fan (§2.5 skeleton rule without a usable skin) gives each finger's mesh estimate; with
+    ``evidence`` (:func:`service.rigs.hinges.hinge_evidence`: the rig's joint orientation and stored motion)
+    the bend axis is then chosen among the estimates by :func:`service.rigs.hinges.choose_hinge`, and each
+    finger's diagnostics say which (``source``) and how the others compared (``hinges``). Without it the
+    choice is among the rest-pose estimates only (the mesh/skeleton answer and the curl plane).
+    """
     bend = np.zeros((5, 3))
     diags: list[FingerDiagnostics] = []
     warns: list[str] = []
@@ -519,7 +559,47 @@ def annotate_positions(
             warns.append(
                 f"{label}{FINGER_NAMES[f]}: poor normal alignment ({res.score:.2f}) at the splay ray"
             )
-    return HandAnnotation(bend, diags, warns, engine)
+    choices = choose_hinges(rest_pos, n_palm, bend, diags, evidence, warns, label)
+    return HandAnnotation(bend, diags, warns, engine, choices)
+
+
+def choose_hinges(
+    rest_pos: F64,
+    n_palm: F64,
+    bend: F64,
+    diags: Sequence[FingerDiagnostics],
+    evidence: HingeEvidence | None,
+    warns: list[str],
+    label: str = "",
+) -> list[HingeChoice]:
+    """Replace ``bend (5, 3)`` in place by the chosen hinge estimates (``hinges.choose_hinge``, docs/rigs.md
+    "Hinge axes") and record the choice in ``diags``; a warning where the rig's joint orientation
+    was consistent but too far from the mesh to be used. Returns the choices (every estimate per finger)."""
+    refs = np.array([dorsal_reference(rest_pos, n_palm, f) for f in range(5)])
+    per = all_estimates(rest_pos, refs, bend, diags, evidence)
+    choices = []
+    for f in range(5):
+        choice = choose_hinge(per[f])
+        choices.append(choice)
+        if choice.source not in ("mesh", "skeleton"):
+            bend[f] = choice.axis
+        diags[f].source = choice.source
+        diags[f].hinges = choice.to_dict()["estimates"]
+        orient = per[f].get("orientation")
+        base = per[f].get("mesh") or per[f]["skeleton"]
+        if (
+            orient is not None
+            and orient.axis is not None
+            and base.axis is not None
+            and orient.confidence >= MIN_CONFIDENCE
+            and choice.source == base.source
+        ):
+            axis = orient.detail.get("local_axis")
+            warns.append(
+                f"{label}{FINGER_NAMES[f]}: the joint orientation's hinge ({axis}) is "
+                f"{angle_deg(orient.axis, base.axis):.0f}° from the mesh's; the mesh's is used"
+            )
+    return choices
 
 
 # --------------------------------------------------------------------------------------------------- tips
@@ -636,10 +716,14 @@ def annotate_hand(
     mapping: Any,
     rest_pos: F64 | None = None,
     soup: SkinSoup | None = None,
+    rig_hinges: bool = True,
 ) -> HandAnnotation:
     """Bend axes ``(5, 3)`` of one hand (§2.2 on its skin, §2.5 without) with diagnostics.
 
-    ``rest_pos (21, 3)`` defaults to the mapping's joints with mesh/extrapolated tips.
+    ``rest_pos (21, 3)`` defaults to the mapping's joints with mesh/extrapolated tips. ``rig_hinges``: also
+    weigh the rig's joint orientation and stored animations (:func:`service.rigs.hinges.hinge_evidence`);
+    False: only what the rest pose says (the mesh, the curl plane), as :func:`annotate_positions` without
+    ``evidence``. Today's mesh answer alone is always in ``hinges[f].estimates["mesh"]``.
     """
     from service.geometry.tbs import palm_normal
 
@@ -651,4 +735,7 @@ def annotate_hand(
         rest_pos = mapping.positions(scene.world_rest[:, :3, 3], tips)
     assert rest_pos is not None
     n_palm = palm_normal(rest_pos, mapping.side)
-    return annotate_positions(rest_pos, n_palm, per, side_label=mapping.side, hand_mesh=hand)
+    evidence = hinge_evidence(scene, mapping) if rig_hinges else None
+    return annotate_positions(
+        rest_pos, n_palm, per, side_label=mapping.side, hand_mesh=hand, evidence=evidence
+    )
