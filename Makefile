@@ -9,7 +9,7 @@ HOST    ?= 127.0.0.1
 PORT    ?= 8000
 
 .DEFAULT_GOAL := help
-.PHONY: help venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-rigs bench-memory bench-suite train train-smoke evaluate quantize-study ceiling-study lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts fuzz load audit audit-report
+.PHONY: help venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-rigs bench-hinges bench-memory bench-suite train train-smoke evaluate quantize-study ceiling-study lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts fuzz load audit audit-report
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-16s %s\n", $$1, $$2}'
@@ -109,13 +109,16 @@ fmt: $(STAMP) ## format the code
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
-bench: bench-geometry bench-rigs bench-suite bench-memory ## all benchmarks
+bench: bench-geometry bench-rigs bench-hinges bench-suite bench-memory ## all benchmarks
 
 bench-geometry: $(STAMP) ## frames/s of FK + TBS + ASM for one hand, T = 1000
 	$(BIN)/python bench/geometry.py
 
 bench-rigs: $(STAMP) ## registration time of a 35k-vertex procedural rig and of every fixture rig
 	$(BIN)/python bench/rigs.py --fixtures
+
+bench-hinges: $(STAMP) ## error of each finger hinge (bend axis) estimate on rigs with known hinges
+	$(BIN)/python bench/hinges.py --fixtures
 
 bench-memory: $(STAMP) ## the default service's RSS with twelve 20 MiB rigs retargeted onto in turn
 	$(BIN)/python bench/memory.py
