@@ -5,7 +5,7 @@ Run with ``.venv/bin/python bench/rigs.py [--repeats N] [--fixtures] [--markdown
 * The main figure: a procedural right hand with about 35k vertices (``ring_segments=88, stations=22``),
   written as GLB by the service's writer and registered from the bytes with :func:`register_rig`; the
   median of ``--repeats`` runs after one warm-up, with the per-stage breakdown of the last run.
-* ``--fixtures``: the same for every rig in ``../shared/fixtures/rigs`` (GLB, glTF and FBX forms);
+* ``--fixtures``: the same for every rig in ``fixtures/rigs`` (GLB, glTF and FBX forms);
   ``--markdown`` prints that as the table of docs/rigs.md.
 
 Target (issue 3): ≤ 2 s for the 35k-vertex rig on the CI/dev machine. Prints the machine it ran on and the
@@ -26,7 +26,7 @@ from models.procedural import generate_hand
 from service.rigs.annotate import HAS_EMBREE
 from service.rigs.register import RigRecord, register_rig
 
-FIXTURES = Path(__file__).resolve().parents[1].parent / "shared" / "fixtures" / "rigs"
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "rigs"
 
 
 def timed(data: bytes, name: str, repeats: int) -> tuple[float, RigRecord]:

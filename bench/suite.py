@@ -67,7 +67,7 @@ from service.retarget.rig import Rig
 from service.rigs.register import register_rig
 
 ROOT = Path(__file__).resolve().parents[1]
-FIXTURES = Path(os.environ.get("S2H_FIXTURES", ROOT.parent / "shared" / "fixtures")) / "rigs"
+FIXTURES = Path(os.environ.get("S2H_FIXTURES", ROOT / "fixtures")) / "rigs"
 SOURCE = FIXTURES / "quaternius-superhero-male" / "Superhero_Male_FullBody.glb"
 TARGET = FIXTURES / "rocketbox-male-adult-01" / "Male_Adult_01.assimp.glb"
 MODEL = ROOT / "models" / "asrn.onnx"

@@ -75,7 +75,7 @@ def procedural_rigs(split: str, n: int) -> list[Rig]:
     return rigs
 
 
-FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "fixtures"
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 REAL_TRAIN = {
     "godot-xr-hand": "godot-xr-hand/hand_r.gltf",
     "webxr-generic-hand": "webxr-generic-hand/right.glb",

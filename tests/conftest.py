@@ -1,4 +1,4 @@
-"""Shared fixtures: a clean S2H_* environment and paths to the shared fixtures."""
+"""Shared by every test: a clean S2H_* environment and the path of the in-repo fixtures (fixtures/)."""
 
 from __future__ import annotations
 
@@ -16,8 +16,7 @@ settings.register_profile("dev", max_examples=300, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared"
-FIXTURES = SHARED / "fixtures"
+FIXTURES = REPO / "fixtures"
 
 
 @pytest.fixture(autouse=True)

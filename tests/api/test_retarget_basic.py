@@ -20,7 +20,7 @@ from service.main import create_app
 
 pytestmark = pytest.mark.anyio
 
-FIXTURES = Path(__file__).resolve().parents[2].parent / "shared" / "fixtures"
+FIXTURES = Path(__file__).resolve().parents[2] / "fixtures"
 GODOT_L = FIXTURES / "rigs" / "godot-xr-hand" / "hand_l.gltf"
 TARGET_L = FIXTURES / "rigs" / "webxr-generic-hand" / "left.glb"
 SUPERHERO = FIXTURES / "rigs" / "quaternius-superhero-male" / "Superhero_Male_FullBody.glb"

@@ -14,7 +14,7 @@ from service.api.schemas import Rig
 
 pytestmark = pytest.mark.anyio
 
-RIGS = Path(__file__).resolve().parents[2].parent / "shared" / "fixtures" / "rigs"
+RIGS = Path(__file__).resolve().parents[2] / "fixtures" / "rigs"
 FILES = sorted(p for p in RIGS.glob("*/*") if p.suffix in (".glb", ".gltf", ".fbx", ".vrm"))
 FORMATS = {".glb": "glb", ".gltf": "gltf", ".fbx": "fbx", ".vrm": "vrm"}
 FINGERS = {"thumb", "index", "middle", "ring", "pinky"}

@@ -18,7 +18,7 @@ from service.store import SQLiteStore
 from tests.servers import free_port, service_env, spawn_service, wait_ready
 
 REPO = Path(__file__).resolve().parents[2]
-FBX = REPO.parent / "shared" / "fixtures" / "rigs" / "rocketbox-male-adult-01" / "Male_Adult_01.fbx"
+FBX = REPO / "fixtures" / "rigs" / "rocketbox-male-adult-01" / "Male_Adult_01.fbx"
 KEY = "uvicorn-secret-key"
 AUTH = {"Authorization": f"Bearer {KEY}"}
 
@@ -64,7 +64,7 @@ def test_sigkill_during_registration_leaves_rigs_whole(tmp_path: Path, tiny_mode
     with server(tmp_path / "data", tiny_model, log) as (base, proc):
         small = httpx.post(
             f"{base}/v1/rigs",
-            content=(REPO.parent / "shared/fixtures/rigs/webxr-generic-hand/left.glb").read_bytes(),
+            content=(REPO / "fixtures/rigs/webxr-generic-hand/left.glb").read_bytes(),
             headers={**AUTH, "Content-Type": "model/gltf-binary"},
             timeout=60,
         )

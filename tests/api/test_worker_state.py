@@ -19,7 +19,7 @@ from service.tasks import state as worker_state
 from service.tasks.state import WorkerState, held_bytes
 
 REPO = Path(__file__).resolve().parents[2]
-RIGS = REPO.parent / "shared" / "fixtures" / "rigs"
+RIGS = REPO / "fixtures" / "rigs"
 SMALL = RIGS / "webxr-generic-hand" / "right.glb"
 LARGE = RIGS / "quaternius-superhero-male" / "Superhero_Male_FullBody.glb"
 

@@ -21,7 +21,7 @@ from fastapi import FastAPI
 from tests.servers import free_port, service_env, spawn_service, wait_ready
 
 REPO = Path(__file__).resolve().parents[2]
-RIGS = REPO.parent / "shared" / "fixtures" / "rigs"
+RIGS = REPO / "fixtures" / "rigs"
 CORPUS_DIR = Path(__file__).resolve().parent / "corpus"
 
 KEYS = {"alice": "alice-rel-key-0123456789abcdef", "bob": "bob-rel-key-fedcba9876543210"}

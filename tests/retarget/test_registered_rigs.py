@@ -9,9 +9,7 @@ import pytest
 from service.rigs.register import register_rig
 from tests.retarget.rigs import assert_scores_close
 
-RIG = (
-    Path(__file__).resolve().parents[3] / "shared" / "fixtures" / "rigs" / "webxr-generic-hand" / "right.glb"
-)
+RIG = Path(__file__).resolve().parents[2] / "fixtures" / "rigs" / "webxr-generic-hand" / "right.glb"
 
 
 @pytest.mark.skipif(not RIG.is_file(), reason="fixture rigs not present")

@@ -26,7 +26,7 @@ from service.rigs.handfind import find_hands
 from service.rigs.readers import read_rig
 from service.rigs.scene import Animation, Track
 
-FIXTURES = Path(__file__).resolve().parents[2].parent / "shared" / "fixtures"
+FIXTURES = Path(__file__).resolve().parents[2] / "fixtures"
 GODOT = {"left": "hand_l.gltf", "right": "hand_r.gltf"}
 
 

@@ -13,7 +13,7 @@ from service.rigs.errors import HandNotFoundError
 from service.rigs.handfind import find_hands, geometric_side
 from service.rigs.names import parse_bone
 
-FIXTURES = Path(__file__).resolve().parents[2].parent / "shared" / "fixtures" / "rigs"
+FIXTURES = Path(__file__).resolve().parents[2] / "fixtures" / "rigs"
 
 
 # --------------------------------------------------------------------------------------------------- tables

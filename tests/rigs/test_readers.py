@@ -1,4 +1,4 @@
-"""The glTF/GLB/VRM reader on the shared fixture rigs and on small rigs built in code."""
+"""The glTF/GLB/VRM reader on the fixture rigs (fixtures/rigs) and on small rigs built in code."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from service.rigs.readers import read_rig, sniff_format
 from service.rigs.scene import Scene
 
 # same location as tests/conftest.py's FIXTURES (not imported: conftest modules share one name)
-FIXTURES = Path(__file__).resolve().parents[2].parent / "shared" / "fixtures"
+FIXTURES = Path(__file__).resolve().parents[2] / "fixtures"
 RIGS = FIXTURES / "rigs"
 
 #: fixture → (format, node count, skin joints, mesh vertices in total, world box half-size in file units)

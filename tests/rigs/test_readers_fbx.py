@@ -18,7 +18,7 @@ from service.rigs.limits import ReadLimits
 from service.rigs.pivots import PIVOT_MARK
 from service.rigs.readers import read_rig
 
-RIGS = Path(__file__).resolve().parents[2].parent / "shared" / "fixtures" / "rigs"
+RIGS = Path(__file__).resolve().parents[2] / "fixtures" / "rigs"
 
 FBX = {
     "rocketbox-male-adult-01/Male_Adult_01.fbx": (

@@ -27,7 +27,7 @@ from service.rigs.errors import (
 from service.rigs.limits import ReadLimits
 from service.rigs.readers import read_rig
 
-RIGS = Path(__file__).resolve().parents[2].parent / "shared" / "fixtures" / "rigs"
+RIGS = Path(__file__).resolve().parents[2] / "fixtures" / "rigs"
 
 
 def expect(

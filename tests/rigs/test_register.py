@@ -14,7 +14,7 @@ from service.rigs.annotate import dorsal_reference
 from service.rigs.errors import HandNotFoundError, RigError, UnsupportedFormatError
 from service.rigs.register import SCHEMA_VERSION, RigRecord, apply_override, register_rig, register_scene
 
-FIXTURES = Path(__file__).resolve().parents[2].parent / "shared" / "fixtures" / "rigs"
+FIXTURES = Path(__file__).resolve().parents[2] / "fixtures" / "rigs"
 
 FIXTURE_SIDES = {
     "godot-xr-hand/hand_l.gltf": {"left"},

@@ -16,7 +16,7 @@ from service.rigs.readers import read_rig
 from service.rigs.scene import Scene
 from service.rigs.writer import glb_template, write_animated_glb, write_rig_glb
 
-RIGS = Path(__file__).resolve().parents[2].parent / "shared" / "fixtures" / "rigs"
+RIGS = Path(__file__).resolve().parents[2] / "fixtures" / "rigs"
 FIXTURE_FILES = sorted(p for p in RIGS.glob("*/*") if p.suffix in (".glb", ".gltf", ".fbx"))
 FPS = 24.0
 T = 9

@@ -15,7 +15,7 @@ import httpx
 from tests.servers import free_port, service_env, spawn_service, wait_ready
 
 REPO = Path(__file__).resolve().parents[2]
-FIXTURES = REPO.parent / "shared" / "fixtures"
+FIXTURES = REPO / "fixtures"
 GODOT_L = FIXTURES / "rigs" / "godot-xr-hand" / "hand_l.gltf"
 WEBXR_L = FIXTURES / "rigs" / "webxr-generic-hand" / "left.glb"
 KEY = "scaling-secret-key"

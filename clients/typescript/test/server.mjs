@@ -8,7 +8,7 @@ import { join, resolve } from "node:path";
 import { fileURLToPath } from "node:url";
 
 export const REPO = resolve(fileURLToPath(new URL("../../..", import.meta.url)));
-export const FIXTURES = resolve(REPO, "..", "shared", "fixtures");
+export const FIXTURES = resolve(REPO, "fixtures");
 export const KEYS = { alice: "alice-ts-key-0123", bob: "bob-ts-key-4567" };
 export const SYNC_MAX_FRAMES = 40;
 
