@@ -2,36 +2,61 @@
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
-BUILT   := requirements.lock pyproject.toml setup.py service/geometry/_kernels.c
-STAMP   := $(VENV)/.installed-$(shell cat $(BUILT) | sha1sum | cut -c1-12)
-TRAIN_STAMP := $(VENV)/.train-$(shell cat $(BUILT) | sha1sum | cut -c1-12)
-HOST    ?= 127.0.0.1
-PORT    ?= 8000
+BUILT   := requirements.lock pyproject.toml setup.py service/geometry/_kernels.c clients/python/pyproject.toml
+HASH    := $(shell cat $(BUILT) | sha1sum | cut -c1-12)
+RUNTIME := $(VENV)/.runtime-$(HASH)
+STAMP   := $(VENV)/.installed-$(HASH)
+TRAIN_STAMP := $(VENV)/.train-$(HASH)
+# make serve HOST=0.0.0.0 PORT=8301 passes --host/--port; without them the S2H_HOST / S2H_PORT settings apply
+HOST    ?=
+PORT    ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-rigs bench-hinges bench-memory bench-suite train train-smoke evaluate quantize-study ceiling-study lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts fuzz load audit audit-report
+.PHONY: help runtime venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-rigs bench-hinges bench-memory bench-suite train train-smoke evaluate quantize-study ceiling-study lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts fuzz load audit audit-report
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-16s %s\n", $$1, $$2}'
 
-$(STAMP):
+# the runtime alone (make serve): Python 3.11 and a C compiler, nothing installed as root, no Node, no PostgreSQL
+$(RUNTIME):
+	@t0=$$(date +%s); \
+	$(PY) -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null || { \
+	  echo "s2h: needs Python 3.11 as $(PY) (found: $$($(PY) --version 2>&1)); try: make serve PY=python3.11" >&2; exit 1; }; \
+	command -v $${CC:-cc} >/dev/null || { echo "s2h: needs a C compiler for service/geometry/_kernels.c:" \
+	  "apt-get install gcc libc6-dev (Debian), xcode-select --install (macOS)" >&2; exit 1; }; \
+	if [ ! -x $(BIN)/python ]; then \
+	  echo "s2h: creating $(VENV) with $$($(PY) --version)"; \
+	  $(PY) -m venv $(VENV) || { echo "s2h: python3 -m venv failed; Debian: apt-get install python3-venv" >&2; exit 1; }; \
+	fi; \
+	echo "s2h: installing the runtime into $(VENV) (pinned by requirements.lock; no dev tools) and compiling the C kernels..."; \
+	$(BIN)/pip install -q --upgrade pip==25.3 \
+	  && $(BIN)/pip install -q -c requirements.lock -e . \
+	  && $(BIN)/pip install -q --no-deps -e clients/python \
+	  || { echo "s2h: the install failed (above); make clean and retry, or see README.md (Install)" >&2; exit 1; }; \
+	rm -f $(VENV)/.runtime-*; touch $@; \
+	echo "s2h: runtime installed in $$(( $$(date +%s) - t0 )) s"
+	@command -v assimp >/dev/null || echo "s2h: note: no assimp on PATH, so FBX uploads answer 422;" \
+	  "apt-get install assimp-utils (Debian), brew install assimp (macOS)"
+
+# everything make test needs on top: the dev tools, [embree], [postgres]; Debian packages through system-deps
+$(STAMP): $(RUNTIME)
 	$(MAKE) --no-print-directory system-deps
-	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip==25.3
-	$(BIN)/pip install -q -c requirements.lock -e '.[dev,embree]'
-	$(BIN)/pip install -q -e clients/python --no-deps
+	@echo "s2h: installing the dev tools, [embree] and [postgres] into $(VENV)..."
+	$(BIN)/pip install -q -c requirements.lock -e '.[dev,embree,postgres]'
 	rm -f $(VENV)/.installed-*; touch $(STAMP)
 
 $(TRAIN_STAMP): $(STAMP)
-	$(BIN)/pip install -q -c requirements.lock -e '.[dev,embree,train]'
+	$(BIN)/pip install -q -c requirements.lock -e '.[dev,embree,postgres,train]'
 	rm -f $(VENV)/.train-*; touch $(TRAIN_STAMP)
 
-venv: $(STAMP) ## create .venv and install the service + dev tools (pinned by requirements.lock)
+runtime: $(RUNTIME) ## create .venv with the runtime only (what make serve needs; pinned by requirements.lock)
+
+venv: $(STAMP) ## create .venv and install the service + dev tools + [embree] + [postgres] (pinned by requirements.lock)
 
 venv-train: $(TRAIN_STAMP) ## add the [train] extra (PyTorch) to .venv
 
-serve: $(STAMP) ## start the service on $(HOST):$(PORT) with embedded defaults
-	$(BIN)/python -m service serve --host $(HOST) --port $(PORT)
+serve: $(RUNTIME) ## install the runtime (only) and serve on S2H_HOST:S2H_PORT (127.0.0.1:8000; HOST=, PORT= override)
+	$(BIN)/python -m service serve$(if $(HOST), --host $(HOST))$(if $(PORT), --port $(PORT))
 
 openapi: $(STAMP) clients/typescript/node_modules/.s2h-installed ## regenerate the committed API snapshot clients/openapi.json (+ the TS client's types)
 	$(BIN)/python -m service openapi --output clients/openapi.json
@@ -55,7 +80,7 @@ typecheck: $(STAMP) ## mypy (strict for service/geometry and the Python client)
 pytest: $(STAMP) node-deps ## the test suite alone
 	$(BIN)/pytest
 
-system-deps: ## Debian tools the service needs: a C compiler (the kernels, service/geometry/_kernels.c), assimp (FBX → glTF); node/npm for the glTF validator, PostgreSQL for tests/scaling (tests)
+system-deps: ## (make test) Debian packages, apt-get as root: a C compiler, assimp (FBX → glTF), node/npm (glTF validator, clients, preview), PostgreSQL (tests/scaling)
 	@command -v cc >/dev/null || { apt-get update -q && apt-get install -y -q gcc libc6-dev; }
 	@command -v assimp >/dev/null || { apt-get update -q && apt-get install -y -q assimp-utils; }
 	@command -v npm >/dev/null || { apt-get update -q && apt-get install -y -q nodejs npm; }
@@ -142,10 +167,11 @@ quantize-study: $(TRAIN_STAMP) ## int8 / fp16 / rewritten variants of models/asr
 ceiling-study: $(TRAIN_STAMP) ## how high S_finger can go: its per-frame optimum inside the limits, held-out rigs -> models/CEILING.md
 	$(BIN)/python -m models.ceiling
 
-lock: ## re-pin requirements.lock from a fresh resolve of pyproject.toml (all extras)
+lock: ## re-pin requirements.lock from a fresh resolve of pyproject.toml (all extras), in sections by use (tools/lock.py)
 	rm -rf /tmp/s2h-lock && $(PY) -m venv /tmp/s2h-lock
-	/tmp/s2h-lock/bin/pip install -q '.[dev,embree,train]'
+	/tmp/s2h-lock/bin/pip install -q '.[dev,embree,postgres,train]' ./clients/python
 	/tmp/s2h-lock/bin/pip freeze --exclude-editable | grep -v '^s2h' > requirements.lock
+	/tmp/s2h-lock/bin/python tools/lock.py requirements.lock
 
 clean: ## remove the virtual environment and caches
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis build service/geometry/*.so

@@ -14,7 +14,7 @@ RUN apt-get update \
 COPY pyproject.toml setup.py requirements.lock README.md ./
 COPY service ./service
 COPY models/__init__.py ./models/__init__.py
-RUN /opt/s2h/bin/pip install --no-cache-dir -c requirements.lock . \
+RUN /opt/s2h/bin/pip install --no-cache-dir -c requirements.lock '.[postgres]' \
     && /opt/s2h/bin/python -c "import service.store.postgres, service.main"
 
 FROM python:3.11-slim-bookworm AS runtime

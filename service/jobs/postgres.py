@@ -26,9 +26,8 @@ import logging
 import procrastinate
 from starlette.concurrency import run_in_threadpool
 
-from service.jobs.runner import JobRunner, RunJob, Runner
+from service.jobs.runner import RunJob
 from service.settings import Settings
-from service.store import Store
 from service.store.postgres import QUEUE, TASK_NAME, PostgresStore
 
 log = logging.getLogger("s2h.jobs")
@@ -113,10 +112,3 @@ class ProcrastinateRunner:
                     await task
         with contextlib.suppress(Exception):
             await self.app.close_async()
-
-
-def job_runner_for(store: Store, run: RunJob, concurrency: int, settings: Settings) -> Runner:
-    """procrastinate on the PostgreSQL store; the in-process runner on the embedded SQLite store."""
-    if isinstance(store, PostgresStore):
-        return ProcrastinateRunner(store, run, concurrency, settings)
-    return JobRunner(store, run, concurrency)
