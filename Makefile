@@ -12,7 +12,7 @@ HOST    ?=
 PORT    ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help runtime venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-rigs bench-hinges bench-memory bench-suite train train-smoke evaluate quantize-study ceiling-study lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts fuzz load audit audit-report
+.PHONY: help runtime venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-rigs bench-hinges bench-memory bench-suite train train-smoke evaluate quantize-study ceiling-study lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts swagger-ui fuzz load audit audit-report
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-16s %s\n", $$1, $$2}'
@@ -116,6 +116,14 @@ client-ts: $(STAMP) clients/typescript/node_modules/.s2h-installed ## TypeScript
 clients/typescript/node_modules/.s2h-installed: clients/typescript/package.json clients/typescript/package-lock.json
 	cd clients/typescript && npm ci --no-audit --no-fund --loglevel=error
 	touch $@
+
+SWAGGER_UI ?= 5.36.0
+swagger-ui: ## re-vendor Swagger UI (npm swagger-ui-dist@$(SWAGGER_UI), npm pack: no install) into service/static/docs for /docs
+	rm -rf /tmp/s2h-swagger-ui && mkdir -p /tmp/s2h-swagger-ui
+	cd /tmp/s2h-swagger-ui && npm pack --silent swagger-ui-dist@$(SWAGGER_UI) >/dev/null && tar xzf swagger-ui-dist-$(SWAGGER_UI).tgz
+	cd /tmp/s2h-swagger-ui/package && cp swagger-ui-bundle.js swagger-ui-bundle.js.LICENSE.txt swagger-ui.css \
+	  favicon-32x32.png LICENSE NOTICE $(CURDIR)/service/static/docs/
+	@echo "now update the version and sha256 in service/static/docs/README.md:"; sha256sum /tmp/s2h-swagger-ui/*.tgz
 
 fuzz: $(STAMP) ## long reliability runs: upload fuzzing (1500 examples x 2 strategies), schemathesis (150 per operation), 10 SIGKILL rounds
 	REL_FUZZ_EXAMPLES=1500 REL_FUZZ_RANDOM=1 REL_SCHEMA_EXAMPLES=150 REL_KILL_ROUNDS=10 \

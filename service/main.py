@@ -24,7 +24,7 @@ from service.api.deps import get_tenant, key_digest
 from service.api.errors import install_error_handlers
 from service.api.metrics import Metrics
 from service.api.middleware import BodyLimitMiddleware, HeapTrimMiddleware, MetricsMiddleware
-from service.api.routes import health, jobs, preview, retarget, rigs
+from service.api.routes import health, home, jobs, preview, retarget, rigs
 from service.app.jobs import run_job
 from service.jobs.runner import job_concurrency, job_runner_for
 from service.runtime.pool import WorkerPool
@@ -96,6 +96,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 "ASRN model not loaded (%s): mode 'asrn' answers 503", pool.worker_info.get("model_error")
             )
         await runner.start()
+        base = getattr(app.state, "base_url", "")  # set by `s2h serve`
+        log.info("s2h %s ready%s", __version__, f" on {base}/" if base else "")
+        for path, what in home.LINKS[:4]:
+            log.info("  %-36s %s", f"{base}{path}", what)
         try:
             yield
         finally:
@@ -109,6 +113,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description=DESCRIPTION,
         lifespan=lifespan,
         generate_unique_id_function=_operation_id,
+        docs_url=None,  # served by routes/home.py from vendored files, not from a CDN
+        redoc_url=None,
+        swagger_ui_oauth2_redirect_url=None,
     )
     app.state.settings = settings
     app.state.metrics = metrics
@@ -117,6 +124,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     ]
     app.state.readiness = {"store": lambda: False, "pool": lambda: False, "model": lambda: False}
     install_error_handlers(app)
+    app.include_router(home.router)
     app.include_router(health.router)
     app.include_router(preview.router)
     v1: list[Any] = [Depends(get_tenant)]

@@ -4,8 +4,10 @@
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import sys
+from typing import Any
 
 from service.cli import retarget as cli_retarget
 from service.settings import LOOPBACK_HOSTS, Settings
@@ -38,7 +40,10 @@ def main(argv: list[str] | None = None) -> int:
                 f"s2h: refusing to serve on {host} without S2H_API_KEYS (open mode binds loopback only)\n"
             )
             return 2
-        uvicorn.run(create_app(settings), host=host, port=port, log_level="info")
+        app = create_app(settings)
+        shown = f"[{host}]" if ":" in host else host
+        app.state.base_url = f"http://{shown}:{port}"  # for the start-up line of links
+        uvicorn.run(app, host=host, port=port, log_level="info", log_config=log_config())
     elif args.command == "openapi":
         from service.main import create_app
 
@@ -55,6 +60,15 @@ def main(argv: list[str] | None = None) -> int:
     elif args.command == "retarget":
         return cli_retarget.run(args, retarget)
     return 0
+
+
+def log_config() -> dict[str, Any]:
+    """uvicorn's logging, with the service's own ``s2h.*`` loggers at INFO on the same handler."""
+    from uvicorn.config import LOGGING_CONFIG
+
+    config = copy.deepcopy(LOGGING_CONFIG)
+    config["loggers"]["s2h"] = {"handlers": ["default"], "level": "INFO", "propagate": False}
+    return config
 
 
 def openapi_text(schema: dict[str, object]) -> str:
