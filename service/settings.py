@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
 
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -21,12 +19,6 @@ LOOPBACK_HOSTS = frozenset({"127.0.0.1", "localhost", "::1"})
 def _default_workers() -> int:
     """One worker per two cores, at least one."""
     return max(1, (os.cpu_count() or 2) // 2)
-
-
-def semantic_refinement_on(request: Mapping[str, Any]) -> bool:
-    """Whether a retarget request (its validated fields) runs the semantic pass: asked for, in mode asrn.
-    Its clips have their own, lower limits (:meth:`Settings.max_frames`)."""
-    return bool(request.get("semantic_refinement")) and request.get("mode", "asrn") == "asrn"
 
 
 class Settings(BaseSettings):
@@ -49,12 +41,6 @@ class Settings(BaseSettings):
     )
     sync_max_frames: int = Field(default=3000, ge=1, description="longest clip POST /v1/retarget accepts")
     job_max_frames: int = Field(default=200_000, ge=1, description="longest clip POST /v1/jobs accepts")
-    sync_semantic_max_frames: int = Field(
-        default=600, ge=1, description="the same with semantic_refinement (≈ 2–4 ms per frame and hand)"
-    )
-    job_semantic_max_frames: int = Field(
-        default=60_000, ge=1, description="the same for jobs (≈ 10 min of one worker here, two hands)"
-    )
     max_nodes_per_motion: int = Field(default=2000, ge=1, description="most animated nodes in one motion")
     request_timeout_s: float = Field(
         default=120.0, gt=0, description="a synchronous task running longer is killed"
@@ -123,13 +109,9 @@ class Settings(BaseSettings):
             max_data_uri_bytes=int(self.max_rig_data_uri_mb * 2**20),
         )
 
-    def max_frames(self, request: Mapping[str, Any], *, sync: bool) -> int:
-        """The longest clip this retarget request (its validated fields) may have: the sync or job limit,
-        lower where :func:`semantic_refinement_on`."""
-        limit = self.sync_max_frames if sync else self.job_max_frames
-        if semantic_refinement_on(request):
-            return min(limit, self.sync_semantic_max_frames if sync else self.job_semantic_max_frames)
-        return limit
+    def max_frames(self, *, sync: bool) -> int:
+        """The longest clip a retarget may have: the sync or the job limit."""
+        return self.sync_max_frames if sync else self.job_max_frames
 
     @property
     def max_upload_bytes(self) -> int:

@@ -55,7 +55,7 @@ async def run_job(store: Store, pool: WorkerPool, settings: Settings, job: JobRo
     """Compute both representations (JSON and GLB) of a claimed job and store them, or store its problem.
     A job refused by a full pool waits and asks again; a job whose worker died is tried once more."""
     try:
-        max_frames = settings.max_frames(job.request, sync=False)
+        max_frames = settings.max_frames(sync=False)
 
         def arguments() -> tuple[Any, ...]:
             return task_arguments(

@@ -10,7 +10,7 @@ from service.core.errors import InvalidInput, NotFound, TooManyFrames
 from service.runtime.gcpause import gc_paused
 from service.runtime.pool import WorkerPool
 from service.runtime.shared import Shared
-from service.settings import Settings, semantic_refinement_on
+from service.settings import Settings
 from service.store import RigRow, Store
 from service.tasks.retarget import RetargetTask, RigRef
 
@@ -29,16 +29,15 @@ def get_rig(store: Store, tenant: str, rig_id: str, field: str) -> RigRow:
 def check_clip(
     frames: int | None, nodes: int | None, request: dict[str, Any], settings: Settings, *, sync: bool
 ) -> int:
-    """The clip limit for ``request`` (sync or job); raises when a wire motion's size is over it. An
-    ``{"animation": ...}`` motion (``frames`` None) is checked by the worker task against the same limit."""
-    max_frames = settings.max_frames(request, sync=sync)
+    """The clip limit (sync or job); raises when a wire motion's size is over it. An ``{"animation": ...}``
+    motion (``frames`` None) is checked by the worker task against the same limit."""
+    max_frames = settings.max_frames(sync=sync)
     if nodes is not None and nodes > settings.max_nodes_per_motion:
         raise InvalidInput(
             f"the motion animates {nodes} nodes; at most {settings.max_nodes_per_motion} are allowed"
         )
     if frames is not None and frames > max_frames:
-        semantic = semantic_refinement_on(request)
-        raise TooManyFrames.for_clip(frames, max_frames, sync=sync, semantic=semantic)
+        raise TooManyFrames.for_clip(frames, max_frames, sync=sync)
     return max_frames
 
 

@@ -77,8 +77,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "--no-clamp",
         dest="anatomical_clamp",
         action="store_false",
-        help="mode asrn: keep the network's raw angles (default: clamp them to the anatomical limits, "
-        "widened to wherever the source goes)",
+        help="mode asrn: let the solves go as far as the start's own angles (default: clamp to the "
+        "anatomical limits, widened to wherever the source goes)",
     )
     p.add_argument(
         "--no-contacts",
@@ -87,11 +87,11 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="mode asrn: skip the contact refinement (default: pinches and rings stay closed)",
     )
     p.add_argument(
-        "--semantic",
+        "--fast",
         dest="semantic_refinement",
-        action="store_true",
-        help="mode asrn: also refine every frame towards the source's semantic matrix (higher S_finger, "
-        "≈ 2–4 ms per frame and hand)",
+        action="store_false",
+        help="mode asrn: skip the choice of start and the semantic pass (default: the better of the "
+        "network, TBS Copy and direction copy per key frame, refined towards the source's semantic matrix)",
     )
     p.add_argument(
         "--hands",
@@ -312,7 +312,7 @@ def _offline(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, r
                 target=sides[1][0],
                 motion=motion,
                 outputs=("json", "glb") if fmt == "glb" else ("json",),
-                max_frames=settings.max_frames(options, sync=False),
+                max_frames=settings.max_frames(sync=False),
                 sync=False,
                 **RetargetTask.options(options),
             )

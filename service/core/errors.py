@@ -97,12 +97,9 @@ class TooManyFrames(S2HError):
     status, title, slug = 413, "Clip too long for a synchronous request", "too-many-frames"
 
     @classmethod
-    def for_clip(cls, frames: int, max_frames: int, *, sync: bool, semantic: bool = False) -> TooManyFrames:
-        """The problem for a clip of ``frames`` over ``max_frames``; a synchronous one points to /v1/jobs.
-        ``semantic``: the limit is the one for requests with ``semantic_refinement``."""
+    def for_clip(cls, frames: int, max_frames: int, *, sync: bool) -> TooManyFrames:
+        """The problem for a clip of ``frames`` over ``max_frames``; a synchronous one points to /v1/jobs."""
         what = "synchronous requests" if sync else "jobs"
-        if semantic:
-            what += " with semantic_refinement"
         detail = f"the clip has {frames} frames; {what} take at most {max_frames}"
         if not sync:
             return cls(detail, frames=frames, max_frames=max_frames)

@@ -9,9 +9,10 @@ the frames where such a pair exists and solves, per frame, by damped Gauss–New
 
 * a pair nearer than ``near`` σ in the source is pulled to the source's distance (fully below ``near``/2,
   fading out towards ``near``, so a contact that starts or ends does not make the pose jump); pairs with the
-  thumb use the wider ``near_thumb``: a real pinch touches skin to skin, its joint centres a finger's
-  thickness apart (0.13–0.19 σ in the godot-xr-hand fixture's Pinch and OK poses); the closer the pair, the
-  more its error counts (∝ 1 / (d + 0.15 σ));
+  thumb may use another ``near_thumb``. A real pinch touches skin to skin, its joint centres a finger's
+  thickness apart (0.13–0.19 σ in the godot-xr-hand fixture's Pinch and OK poses), and a start may hold such
+  a pair far apart: ``near`` reaches well beyond that. The closer the pair, the more its error counts
+  (∝ 1 / (d + 0.15 σ));
 * a pair nearer in the result than in the source (up to ``near``) is pushed back out: no invented contacts;
 * a weak prior (``prior``) keeps the other degrees of freedom at the starting pose;
 * every angle stays inside the given bounds (:func:`service.geometry.metrics.limit_bounds`);
@@ -26,8 +27,9 @@ own hand. On motion faster than ``key_fps``, :func:`constrain_hands` solves key 
 others from the keys' interpolated corrections (a warm start that keeps more contacts than the network's pose
 does).
 
-:func:`constrain_tbs` runs the decode-side steps in order: the limit clamp, the optional semantic pass
-(:mod:`service.geometry.semantic`) and this one; :func:`constrain_hands` does so for several hands.
+:func:`constrain_tbs` runs the decode-side steps in order: the choice of start (the network's pose or
+another, by the ASM cost), the limit clamp, the semantic pass (:mod:`service.geometry.semantic`) and this
+one; :func:`constrain_hands` does so for several hands.
 """
 
 from __future__ import annotations
@@ -70,9 +72,11 @@ class ContactRefinement:
     """Settings of :func:`refine_contacts`.
 
     Attributes:
-        near: σ units; source pairs nearer than this are kept (2 × the contact threshold of 0.05 σ).
+        near: σ units; source pairs nearer than this are kept: well past the skin-contact threshold
+            (:data:`~service.geometry.skin_contact.SKIN_CONTACT_THRESHOLD`), so that a result whose
+            start holds the pair apart is still pulled in, and a near-contact is not closed.
         near_thumb: the same for the thumb's pairs with the other fingers (pinches, the OK ring).
-        iterations: Levenberg–Marquardt iterations.
+        iterations: Levenberg–Marquardt iterations (the pull from ``near`` takes more than a few).
         key_fps: in :func:`constrain_hands`, key frames per second solved first (:func:`refine_hands`);
             clips at this rate or slower have every frame solved from the network's pose.
         prior: weight of ``Σ (θ − θ₀)²`` (radians²) against the squared distance errors (σ²).
@@ -82,9 +86,9 @@ class ContactRefinement:
         same_pose: radians of source motion between two frames at which they stop being smoothed together.
     """
 
-    near: float = 0.1
-    near_thumb: float = 0.25
-    iterations: int = 16
+    near: float = 0.6
+    near_thumb: float = 0.6
+    iterations: int = 32
     key_fps: float = 10.0
     prior: float = 1e-2
     damping: float = 1e-2
@@ -363,15 +367,20 @@ def constrain_hands(
     # the frame-by-frame steps on every hand's frames at once (a short clip's two hands: half the calls)
     split = np.cumsum([len(q) for q in qs])[:-1]
     src = limit_angles(_joined([np.asarray(h.source_tbs, dtype=np.float64) for h in hands]))
-    starts = [_best_start(h, q) for h, q in zip(hands, qs, strict=True)]
-    start = limit_angles(_joined(starts))
+    src_angles = np.split(src, split)
+    key_fps, same_pose = (semantics.key_fps, semantics.same_pose) if semantics else (np.inf, np.inf)
+    start = _joined(
+        [
+            _start_angles(h, q, key_frames(a, fps, key_fps, same_pose))
+            for h, q, a in zip(hands, qs, src_angles, strict=True)
+        ]
+    )
     if clamp:  # the anatomical limits, widened where the source goes
         low, high = limit_bounds(PLAUSIBLE_LIMITS, allow_angles=src)
         start = np.clip(start, low, high)
     else:  # the limits widened to wherever the source or the start go: the solves never make a joint worse
         low, high = limit_bounds(PLAUSIBLE_LIMITS, allow_angles=src)
         low, high = np.minimum(low, start), np.maximum(high, start)
-    src_angles = np.split(src, split)
     bounds = list(zip(np.split(low, split), np.split(high, split), strict=True))
     angles = np.split(start, split)
     if semantics is not None or contacts is not None:
@@ -398,17 +407,22 @@ def constrain_hands(
     return np.split(euler_to_tbs(final[..., 0], final[..., 1], final[..., 2]), split)
 
 
-def _best_start(hand: HandToConstrain, Q: FloatArray) -> FloatArray:
-    """``Q`` or one of ``hand.starts``, frame by frame: whichever is nearest the source's ASM (the cost the
-    semantic pass minimises, :func:`~service.geometry.semantic.asm_cost`)."""
+def _start_angles(hand: HandToConstrain, Q: FloatArray, keys: IntArray) -> FloatArray:
+    """The decode-side steps' starting angles ``(T, 5, 3, 3)``: at each key frame, whichever of ``Q`` and
+    ``hand.starts`` lies nearest the source's ASM (the cost the semantic pass minimises,
+    :func:`~service.geometry.semantic.asm_cost`); between keys, ``Q`` plus the keys' differences from it
+    interpolated, so that a clip never jumps from one start to another."""
+    angles = limit_angles(Q)
     if not hand.starts:
-        return Q
+        return angles
     if hand.source_asm is None:
         raise ValueError("choosing a start needs source_asm")
-    candidates = np.stack([Q, *(check_shape(q, "T 5 3 3 3", "start") for q in hand.starts)])
-    costs = np.stack([asm_cost(hand.model, c, hand.source_asm) for c in candidates])  # (S, T)
-    best = np.argmin(costs, axis=0)
-    out: FloatArray = candidates[best, np.arange(len(Q))]
+    candidates = np.stack([Q[keys], *(check_shape(q, "T 5 3 3 3", "start")[keys] for q in hand.starts)])
+    src_asm = np.asarray(hand.source_asm, dtype=np.float64)[keys]
+    best = np.argmin(np.stack([asm_cost(hand.model, c, src_asm) for c in candidates]), axis=0)
+    chosen = limit_angles(candidates[best, np.arange(len(keys))])
+    delta = np.remainder(chosen - angles[keys] + np.pi, 2 * np.pi) - np.pi  # the shorter way round
+    out: FloatArray = angles + interpolate_keys(keys, delta, len(angles))
     return out
 
 

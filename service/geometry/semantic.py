@@ -49,15 +49,14 @@ __all__ = [
 
 @dataclass(frozen=True)
 class SemanticRefinement:
-    """Settings of the service's semantic pass (:func:`optimise_asm` from the network's output).
+    """Settings of the service's semantic pass (:func:`optimise_asm` from the chosen start).
 
     Attributes:
-        iterations: Levenberg–Marquardt iterations, chosen on the validation rigs as the most that cost what
-            5 did before the block-sparse normal equations (S_finger 0.9680 / 0.9695 / 0.9702 / 0.9707 after
-            5 / 8 / 10 / 12, against 0.9623 without the pass; the cost is linear in the count).
-        key_fps: frames solved per second of clip (:func:`key_frames`); the frames between get their
-            corrections interpolated. On 30 fps validation clips S_finger was 0.9733 with every frame solved
-            and 0.9733 / 0.9733 / 0.9732 with 15 / 10 / 6 keys a second, at 1/2, 1/3 and 1/5 of the time.
+        iterations: Levenberg–Marquardt iterations. From the better of the network, TBS Copy and direction
+            copy (:func:`service.geometry.refine.constrain_hands`) 3 reach what 10 did from the network
+            alone on hand-authored poses (docs/api.md has the measurements); the cost is linear in the count.
+        key_fps: frames solved per second of clip (:func:`key_frames`), also where the start is chosen; the
+            frames between get their corrections interpolated.
         smooth_seconds, same_pose: the corrections' temporal smoothing, as
             :func:`service.geometry.refine.smooth_corrections`; a source joint turning by more than
             ``same_pose`` (radians) in one frame also makes both frames keys.
@@ -68,8 +67,8 @@ class SemanticRefinement:
             without, 0.854 / 0.908 with 30, 0.847 / 0.898 with 100; S_finger +0.0004 on both.
     """
 
-    iterations: int = 10
-    key_fps: float = 10.0
+    iterations: int = 3
+    key_fps: float = 5.0
     smooth_seconds: float = 0.05
     same_pose: float = 0.2
     contact_weight: float = 30.0

@@ -321,7 +321,7 @@ def retarget(
     scores: bool = True,
     anatomical_clamp: bool = True,
     keep_contacts: bool = True,
-    semantic_refinement: bool = False,
+    semantic_refinement: bool = True,
 ) -> RetargetResult:
     """Retarget ``motion`` (source node-local rotations) onto ``target``'s fingers.
 
@@ -355,6 +355,7 @@ def retarget(
             clamp=anatomical_clamp,
             contacts=decode_side,
             semantics=SemanticRefinement() if semantic_refinement else None,
+            starts=semantic_refinement,
         )
     else:
         strategy = _Baseline(_BASELINES[mode])

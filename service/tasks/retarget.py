@@ -49,7 +49,7 @@ class RetargetTask:
     frame_policy: FramePolicy = "native"
     anatomical_clamp: bool = True
     keep_contacts: bool = True
-    semantic_refinement: bool = False
+    semantic_refinement: bool = True
 
     @classmethod
     def options(cls, request: Mapping[str, Any]) -> dict[str, Any]:
@@ -143,8 +143,7 @@ def retarget(
     if (
         motion.frames > task.max_frames
     ):  # the server checked wire motions; an animation's length is known here
-        semantic = task.semantic_refinement and task.mode == "asrn"
-        raise TooManyFrames.for_clip(motion.frames, task.max_frames, sync=task.sync, semantic=semantic)
+        raise TooManyFrames.for_clip(motion.frames, task.max_frames, sync=task.sync)
     if task.mode == "asrn" and state.model is None:
         raise ModelUnavailable(
             "mode 'asrn' needs the ASRN model, which is not loaded"

@@ -18,7 +18,6 @@ from service.settings import Settings
 
 KEYS = {"alice": "alice-key-0123456789", "bob": "bob-key-9876543210"}
 SYNC_MAX_FRAMES = 40
-SYNC_SEMANTIC_MAX_FRAMES = 20  # < SYNC_MAX_FRAMES
 MAX_UPLOAD_MB = 4
 
 
@@ -124,7 +123,6 @@ def api_settings(data_dir: Path, model: Path, **overrides: object) -> Settings:
         "queue_size": 8,
         "api_keys": ",".join(f"{t}:{k}" for t, k in KEYS.items()),
         "sync_max_frames": SYNC_MAX_FRAMES,
-        "sync_semantic_max_frames": SYNC_SEMANTIC_MAX_FRAMES,
         "max_upload_mb": MAX_UPLOAD_MB,
     }
     values.update(overrides)

@@ -6,7 +6,7 @@ import json
 
 import httpx
 import pytest
-from api_support import MAX_UPLOAD_MB, SYNC_MAX_FRAMES, SYNC_SEMANTIC_MAX_FRAMES, assert_problem
+from api_support import MAX_UPLOAD_MB, SYNC_MAX_FRAMES, assert_problem
 
 pytestmark = pytest.mark.anyio
 
@@ -91,19 +91,6 @@ async def test_too_many_frames_points_to_jobs(alice: httpx.AsyncClient) -> None:
         slug="too-many-frames",
     )
     assert problem["jobs"] == "/v1/jobs" and "/v1/jobs" in str(problem["detail"])
-
-
-async def test_semantic_refinement_has_its_own_frame_limit_in_mode_asrn(alice: httpx.AsyncClient) -> None:
-    frames = [IDENTITY] * (SYNC_SEMANTIC_MAX_FRAMES + 1)
-    motion = {"fps": 30, "rotations": {"a": frames}}
-    response = await alice.post("/v1/retarget", json=body(motion, semantic_refinement=True))
-    problem = assert_problem(response, 413, slug="too-many-frames")
-    assert problem["max_frames"] == SYNC_SEMANTIC_MAX_FRAMES and problem["jobs"] == "/v1/jobs"
-    assert "with semantic_refinement" in str(problem["detail"])
-    # the limit is the semantic pass's: without it, or in another mode, the clip gets past the size check
-    for fields in ({"semantic_refinement": False}, {"semantic_refinement": True, "mode": "copy"}):
-        response = await alice.post("/v1/retarget", json=body(motion, **fields))
-        assert response.status_code != 413, response.text
 
 
 async def test_not_acceptable(alice: httpx.AsyncClient) -> None:

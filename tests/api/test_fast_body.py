@@ -284,7 +284,7 @@ def test_task_arguments_carry_the_request() -> None:
     )
     assert source.load() == {"r": 1} and target.key == ("record", "t", "e")
     assert source_file is None and target_file is None  # no animation motion, no GLB output
-    assert task.keep_contacts is False and task.anatomical_clamp is True  # sent, and defaulted
+    assert task.keep_contacts is False and task.semantic_refinement is True  # sent, and defaulted
     assert task.mode == "tbs_copy" and task.source.key == ("s", "e") and task.max_frames == 10
     rotations = task.motion["rotations"]
     assert isinstance(rotations["a"], np.ndarray) and rotations["a"].tolist() == [Q, Q]

@@ -137,10 +137,11 @@ async def test_asrn_keeps_semantics_at_least_as_well_as_copy_on_average(
     assert np.mean(totals["asrn"]) >= np.mean(totals["copy"]) - 0.01, totals
 
 
-async def test_semantic_refinement_raises_s_finger_on_the_real_poses(
+async def test_the_semantic_pass_raises_s_finger_on_the_real_poses(
     app: FastAPI, rig_ids: dict[str, str]
 ) -> None:
-    """Off by default; on, every real target rig's S_finger (the scores the service itself reports) rises."""
+    """On by default; off (the faster setting), every real target rig's S_finger (the scores the service
+    itself reports) is lower."""
     async with client_for(app, None) as client:
         for target in TARGETS[1:]:
             body = {"source_rig": rig_ids[SOURCE], "target_rig": rig_ids[target], "motion": godot_poses()}
@@ -148,18 +149,18 @@ async def test_semantic_refinement_raises_s_finger_on_the_real_poses(
                 name: (await client.post("/v1/retarget", json={**body, **fields})).json()
                 for name, fields in (
                     ("default", {}),
-                    ("off", {"semantic_refinement": False}),
                     ("on", {"semantic_refinement": True}),
+                    ("off", {"semantic_refinement": False}),
                 )
             }
-            assert runs["default"]["rotations"] == runs["off"]["rotations"]
-            (default,), (on,) = runs["default"]["scores"].values(), runs["on"]["scores"].values()
-            assert on["s_finger_offdiag"] > default["s_finger_offdiag"] + 0.005, (target, default, on)
+            assert runs["default"]["rotations"] == runs["on"]["rotations"]
+            (on,), (off,) = runs["on"]["scores"].values(), runs["off"]["scores"].values()
+            assert on["s_finger_offdiag"] > off["s_finger_offdiag"] + 0.005, (target, off, on)
 
 
-@pytest.mark.parametrize("field", ["anatomical_clamp", "keep_contacts"])
+@pytest.mark.parametrize(("field", "value"), [("anatomical_clamp", True), ("keep_contacts", True)])
 async def test_the_decode_side_switches_reach_the_network_output(
-    app: FastAPI, rig_ids: dict[str, str], field: str
+    app: FastAPI, rig_ids: dict[str, str], field: str, value: bool
 ) -> None:
     body = {
         "source_rig": rig_ids[SOURCE],
@@ -168,11 +169,11 @@ async def test_the_decode_side_switches_reach_the_network_output(
     }
     async with client_for(app, None) as client:
         default = (await client.post("/v1/retarget", json=body)).json()
-        explicit = (await client.post("/v1/retarget", json={**body, field: True})).json()
-        off = (await client.post("/v1/retarget", json={**body, field: False})).json()
+        explicit = (await client.post("/v1/retarget", json={**body, field: value})).json()  # the default
+        other = (await client.post("/v1/retarget", json={**body, field: not value})).json()
         tbs = (await client.post("/v1/retarget", json={**body, "mode": "tbs_copy", field: False})).json()
         plain_tbs = (await client.post("/v1/retarget", json={**body, "mode": "tbs_copy"})).json()
-    assert default["rotations"] == explicit["rotations"]  # on by default
-    assert default["rotations"].keys() == off["rotations"].keys()
-    assert any(not np.allclose(default["rotations"][n], off["rotations"][n]) for n in off["rotations"])
+    assert default["rotations"] == explicit["rotations"]
+    assert default["rotations"].keys() == other["rotations"].keys()
+    assert any(not np.allclose(default["rotations"][n], other["rotations"][n]) for n in other["rotations"])
     assert tbs["rotations"] == plain_tbs["rotations"]  # both are for the network's output only

@@ -99,9 +99,9 @@ def test_offline_json_every_mode(tmp_path: Path, motion_file: Path, tiny_model: 
 
 
 def test_offline_decode_switches(tmp_path: Path, motion_file: Path) -> None:
-    """--no-clamp / --no-contacts / --semantic reach the pipeline: each output differs from the default."""
+    """--no-clamp / --no-contacts / --fast reach the pipeline: each output differs from the default."""
     rotations = {}
-    variants = {"default": [], "raw": ["--no-clamp", "--no-contacts"], "semantic": ["--semantic"]}
+    variants = {"default": [], "raw": ["--no-clamp", "--no-contacts"], "semantic": ["--fast"]}
     for name, flags in variants.items():
         out = tmp_path / f"{name}.json"
         r = s2h(HAND_L, SUPERHERO, "--motion", motion_file, "-o", out, "-q", *flags)

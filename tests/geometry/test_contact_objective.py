@@ -16,7 +16,8 @@ from tests.geometry.hands import random_model
 from tests.geometry.test_refine import pinch_on
 
 PINCH = CONTACT_PAIRS.index("tip:index-tip:thumb")  # the pair pinch_on closes
-NEAR = ContactRefinement().pair_near()
+TIGHT = ContactRefinement(near=0.1, near_thumb=0.25, iterations=16)  # pulls only the pairs nearly touching
+NEAR = TIGHT.pair_near()
 BOUNDS = limit_bounds(PLAUSIBLE_LIMITS)
 
 
@@ -48,7 +49,7 @@ def test_the_semantic_pass_with_contact_terms_keeps_a_pinch_closed() -> None:
     pinch = pinch_on(source)
     _, G, p = pose_from_angles(source, pinch)
     src_asm, d_src = asm_features(G, p, source.M), pair_distances(p, source.sigma)
-    start = refine_contacts(target, pinch, d_src, BOUNDS)  # closed on the target too
+    start = refine_contacts(target, pinch, d_src, BOUNDS, TIGHT)  # closed on the target too
 
     def gap(ang: np.ndarray) -> np.ndarray:
         return pair_distances(pose_from_angles(target, ang)[2], target.sigma)[:, PINCH]

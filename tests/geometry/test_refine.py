@@ -24,6 +24,7 @@ PINCH = [
     for n in ("tip:index-tip:thumb", "tip:thumb-phalanx:index3", "tip:index-phalanx:thumb3")
 ]
 BOUNDS = limit_bounds(PLAUSIBLE_LIMITS)
+TIGHT = ContactRefinement(near=0.1, near_thumb=0.25, iterations=16)  # only the pairs nearly touching
 
 
 def positions(model, ang: np.ndarray) -> np.ndarray:
@@ -45,7 +46,7 @@ def pinch_on(model) -> np.ndarray:
     want = pair_distances(positions(model, ang), model.sigma)
     want[:, PINCH] = 0.0
     return refine_contacts(
-        model, ang, want, BOUNDS, ContactRefinement(iterations=30, near_thumb=0.1, prior=1e-3)
+        model, ang, want, BOUNDS, ContactRefinement(iterations=30, near=0.1, near_thumb=0.1, prior=1e-3)
     )
 
 
@@ -72,7 +73,7 @@ def test_a_pinch_stays_closed_on_a_hand_of_other_proportions(seed: int) -> None:
     assert np.all(d_src[:, PINCH[0]] < CONTACT_THRESHOLD / 2)
     copied = pair_distances(positions(target, pinch), target.sigma)[:, PINCH[0]]
     assert np.all(copied > CONTACT_THRESHOLD)  # the same angles open the pinch on the other hand ...
-    refined = refine_contacts(target, pinch, d_src, BOUNDS)
+    refined = refine_contacts(target, pinch, d_src, BOUNDS, TIGHT)
     kept = pair_distances(positions(target, refined), target.sigma)[:, PINCH[0]]
     assert np.all(kept < CONTACT_THRESHOLD / 2)  # ... the refinement closes it
     low, high = BOUNDS
@@ -97,9 +98,9 @@ def test_two_hands_solved_in_one_batch_keep_their_pinches_as_when_solved_apart()
     source, left, right = random_model(rng), random_model(rng), random_model(rng)
     pinch = pinch_on(source)
     d_src = pair_distances(positions(source, pinch), source.sigma)
-    together = refine_hands([(left, pinch, d_src, BOUNDS), (right, pinch, d_src, BOUNDS)])
+    together = refine_hands([(left, pinch, d_src, BOUNDS), (right, pinch, d_src, BOUNDS)], TIGHT)
     for model, joint in zip((left, right), together, strict=True):
-        apart = refine_contacts(model, pinch, d_src, BOUNDS)
+        apart = refine_contacts(model, pinch, d_src, BOUNDS, TIGHT)
         np.testing.assert_allclose(joint, apart, rtol=0.0, atol=1e-4)
         kept = pair_distances(positions(model, joint), model.sigma)[:, PINCH[0]]
         assert np.all(kept < CONTACT_THRESHOLD / 2)
@@ -112,9 +113,9 @@ def test_key_frames_first_then_warm_started_frames_keep_a_moving_pinch() -> None
     pinch[:, 0:3, :, 1] += np.linspace(0.0, 0.3, 10)[:, None, None]  # middle, ring, pinky curl meanwhile
     d_src = pair_distances(positions(source, pinch), source.sigma)
     hand = [(target, pinch, d_src, BOUNDS)]
-    every = refine_hands(hand)[0]
-    np.testing.assert_array_equal(refine_hands(hand, keys=[np.arange(10)])[0], every)  # all keys: the same
-    keyed = refine_hands(hand, keys=[np.array([0, 3, 6, 9])])[0]
+    every = refine_hands(hand, TIGHT)[0]
+    np.testing.assert_array_equal(refine_hands(hand, TIGHT, keys=[np.arange(10)])[0], every)  # all keys
+    keyed = refine_hands(hand, TIGHT, keys=[np.array([0, 3, 6, 9])])[0]
     kept = pair_distances(positions(target, keyed), target.sigma)[:, PINCH[0]]
     assert np.all(kept < CONTACT_THRESHOLD / 2)
     low, high = BOUNDS
@@ -126,12 +127,12 @@ def test_frames_without_near_pairs_are_untouched_and_invented_contacts_are_pushe
     source, target = random_model(rng), random_model(rng)
     far = open_pose(2)
     d_far = pair_distances(positions(source, far), source.sigma)
-    assert d_far.min() > ContactRefinement().near
-    np.testing.assert_array_equal(refine_contacts(target, far, d_far, BOUNDS), far)
+    assert d_far.min() > TIGHT.near
+    np.testing.assert_array_equal(refine_contacts(target, far, d_far, BOUNDS, TIGHT), far)
     # the target pinches where the source does not: the pinch opens to the `near` distance
-    refined = refine_contacts(target, pinch_on(target), d_far[:1].repeat(3, 0), BOUNDS)
+    refined = refine_contacts(target, pinch_on(target), d_far[:1].repeat(3, 0), BOUNDS, TIGHT)
     opened = pair_distances(positions(target, refined), target.sigma)[:, PINCH[0]]
-    assert np.all(opened > 0.8 * ContactRefinement().near)
+    assert np.all(opened > 0.8 * TIGHT.near)
 
 
 def test_constrain_tbs_clamps_only_as_far_as_the_source_goes() -> None:

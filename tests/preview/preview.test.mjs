@@ -61,9 +61,9 @@ async function runMode(mode, runsBefore) {
   return page.evaluate(() => window.__s2h.result);
 }
 
-async function setSemantic(on) {
+async function setFast(on) {
   const runs = await page.evaluate(() => window.__s2h.runs);
-  await (on ? page.check('#semantic') : page.uncheck('#semantic'));
+  await (on ? page.check('#fast') : page.uncheck('#fast'));
   await page.waitForFunction((n) => window.__s2h.runs > n || window.__s2h.state === 'error', runs);
   await waitState('ready');
   return page.evaluate(() => window.__s2h.result);
@@ -104,7 +104,7 @@ test('the preview retargets a fixture pose in every mode and renders both rigs',
   await page.selectOption('#motion', 'pose:left:OK');
 
   const results = {};
-  for (const mode of ['asrn', 'tbs_copy', 'copy']) {
+  for (const mode of ['asrn', 'tbs_copy', 'copy', 'direction_copy']) {
     const runs = await page.evaluate(() => window.__s2h.runs);
     const result = await runMode(mode, runs);
     assert.equal(result.mode, mode);
@@ -127,17 +127,17 @@ test('the preview retargets a fixture pose in every mode and renders both rigs',
   // the mode switch changes the result (copy keeps hand-local rotations, tbs_copy re-expresses them)
   assert.notDeepEqual(results.copy.jointErrors, results.tbs_copy.jointErrors);
 
-  // the semantic refinement checkbox: asrn again, then with it (the service's own S_finger rises)
+  // the fast checkbox: asrn again, then without the semantic pass (the service's own S_finger falls)
   const asrn = await runMode('asrn', await page.evaluate(() => window.__s2h.runs));
-  assert.equal(asrn.semantic, false);
-  const refined = await setSemantic(true);
-  assert.equal(refined.semantic, true);
-  assert.match(await page.textContent('#cap-result'), /semantic refinement/);
+  assert.equal(asrn.fast, false);
+  const quick = await setFast(true);
+  assert.equal(quick.fast, true);
+  assert.match(await page.textContent('#cap-result'), /\(fast\)/);
   assert.ok(
-    refined.scores.left.s_finger_offdiag > asrn.scores.left.s_finger_offdiag,
-    `S_finger ${refined.scores.left.s_finger_offdiag} vs ${asrn.scores.left.s_finger_offdiag}`,
+    asrn.scores.left.s_finger_offdiag > quick.scores.left.s_finger_offdiag,
+    `S_finger ${asrn.scores.left.s_finger_offdiag} vs ${quick.scores.left.s_finger_offdiag}`,
   );
-  assert.equal((await setSemantic(false)).semantic, false);
+  assert.equal((await setFast(false)).fast, false);
 
   // playback: both views follow one clock
   await page.click('#play');

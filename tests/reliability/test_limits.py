@@ -335,11 +335,6 @@ async def test_job_timeout_fails_the_job_cleanly(slow_app: FastAPI) -> None:
 
 
 def test_frame_limits_per_request() -> None:
-    """Sync and job limits; semantic_refinement (mode asrn only) lowers them, never raises them."""
-    s = Settings(sync_max_frames=3000, job_max_frames=200, sync_semantic_max_frames=600)
-    semantic = {"mode": "asrn", "semantic_refinement": True}
-    assert s.max_frames({}, sync=True) == 3000 and s.max_frames({}, sync=False) == 200
-    assert s.max_frames(semantic, sync=True) == 600
-    assert s.max_frames(semantic, sync=False) == 200  # the job limit is lower than job_semantic_max_frames
-    assert s.max_frames({**semantic, "mode": "tbs_copy"}, sync=True) == 3000
-    assert Settings().max_frames(semantic, sync=False) == Settings().job_semantic_max_frames
+    """The sync and the job limit, whatever the request's options."""
+    s = Settings(sync_max_frames=3000, job_max_frames=200)
+    assert s.max_frames(sync=True) == 3000 and s.max_frames(sync=False) == 200

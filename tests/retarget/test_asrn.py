@@ -96,9 +96,10 @@ def test_asrn_output_never_leaves_the_limits_further_than_the_source() -> None:
 
     source = limit_violations(mirror_tbs(q_src))
     assert source.any()  # the random source itself leaves the limits somewhere ...
-    clamped = violations(retarget(src, dst, motion, mode="asrn", model=model()))  # clamp on by default
+    clamped = violations(retarget(src, dst, motion, mode="asrn", model=model(), anatomical_clamp=True))
     assert not np.any(clamped & ~source)  # ... and the result only where the source does
-    raw = violations(retarget(src, dst, motion, mode="asrn", model=model(), anatomical_clamp=False))
+    alone = {"anatomical_clamp": False, "keep_contacts": False, "semantic_refinement": False}
+    raw = violations(retarget(src, dst, motion, mode="asrn", model=model(), **alone))
     assert np.any(raw & ~source)  # the network alone leaves some more (models/REPORT.md)
 
 
@@ -111,9 +112,8 @@ def test_asrn_output_never_leaves_the_limits_further_than_the_source() -> None:
 )
 @pytest.mark.parametrize("pose", ["Pinch Tight", "Pinch Flat"])
 def test_a_real_pinch_stays_closed_on_real_rigs(rel: str, pose: str) -> None:
-    """The godot-xr Pinch poses (thumb and index tips 0.13 σ apart, skin to skin) onto full-body rigs: the
-    network alone opens them to ≥ 0.45 σ; with the default contact refinement they stay closed (≤ 0.2 σ,
-    a finger's thickness)."""
+    """The godot-xr Pinch poses (thumb and index tips 0.13 σ apart, skin to skin) onto full-body rigs stay
+    closed by default (≤ 0.2 σ, a finger's thickness), and the response's scores say the pinch was kept."""
     from service.geometry.contact import CONTACT_PAIRS, pair_distances
     from service.retarget import rig_from_record
     from service.retarget.nodes import hand_local_rotations
@@ -130,8 +130,9 @@ def test_a_real_pinch_stays_closed_on_real_rigs(rel: str, pose: str) -> None:
 
     src, dst = record("godot-xr-hand/hand_l.gltf"), record(rel)
     source = thumb_index(src, motion.rotations)
-    raw = retarget(src, dst, motion, mode="asrn", model=model(), keep_contacts=False)
     kept = retarget(src, dst, motion, mode="asrn", model=model())
     assert 0.1 < source < 0.15
-    assert thumb_index(dst, raw.rotations) > 0.4
-    assert thumb_index(dst, kept.rotations) < 0.2
+    result = thumb_index(dst, kept.rotations)
+    assert result < 0.2
+    (pinch_kept,) = [c for c in kept.scores["left"]["contacts"] if c["pair"] == "index-thumb"]
+    assert pinch_kept["kept"] == 1.0 and pinch_kept["result"] == pytest.approx(result, abs=1e-9)

@@ -50,7 +50,7 @@ function setState(state, message = '', isError = false) {
   status.classList.toggle('error', isError);
   const busy = state === 'busy';
   $('run').disabled = busy;
-  for (const id of ['source-rig', 'target-rig', 'motion', 'source-file', 'target-file', 'semantic']) {
+  for (const id of ['source-rig', 'target-rig', 'motion', 'source-file', 'target-file', 'fast']) {
     $(id).disabled = busy;
   }
   document.querySelectorAll('input[name="mode"]').forEach((r) => (r.disabled = busy));
@@ -65,9 +65,9 @@ function mode() {
   return document.querySelector('input[name="mode"]:checked').value;
 }
 
-// the opt-in semantic refinement (mode asrn only): its label in captions and its request field
-function semantic(m) {
-  return m === 'asrn' && $('semantic').checked;
+// the faster setting (mode asrn only: no choice of start, no semantic pass): its label and request field
+function fast(m) {
+  return m === 'asrn' && $('fast').checked;
 }
 
 function rig(id) {
@@ -189,13 +189,13 @@ async function run() {
     throw new ApiError(0, `cannot map the source's hands (${sides(src)}) onto the target's (${sides(dst)})`);
   }
   const m = mode();
-  const sem = semantic(m);
-  const label = sem ? `${m} + semantic refinement` : m;
+  const quick = fast(m);
+  const label = quick ? `${m} (fast)` : m;
   setState('busy', `retargeting (${label})…`);
   const motion = await motionFor(motionValue, srcId);
   const motionKey = `${srcId}|${motionValue}`;
-  const body = { source_rig: srcId, target_rig: dstId, motion, mode: m, ...(sem ? { semantic_refinement: true } : {}) };
-  const key = `${motionKey}|${dstId}|${m}|${sem}`;
+  const body = { source_rig: srcId, target_rig: dstId, motion, mode: m, ...(quick ? { semantic_refinement: false } : {}) };
+  const key = `${motionKey}|${dstId}|${m}|${quick}`;
   const [json, glb, sourceGlb] = await Promise.all([
     cached(cache.json, key, () => api.retargetJson(body)),
     cached(cache.glb, key, () => api.retargetGlb(body)),
@@ -230,7 +230,7 @@ async function run() {
   hook.error = null;
   hook.result = {
     mode: m,
-    semantic: sem,
+    fast: quick,
     frames,
     fps: json.fps,
     scores: json.scores,
@@ -347,7 +347,7 @@ async function init() {
   if (q.get('motion')) $('motion').value = q.get('motion');
   const qm = q.get('mode');
   if (qm) document.querySelectorAll('input[name="mode"]').forEach((r) => (r.checked = r.value === qm));
-  $('semantic').checked = q.get('semantic') === '1';
+  $('fast').checked = q.get('fast') === '1';
   setState('idle', rigs.length ? '' : 'No rigs registered yet: upload a source and a target rig.');
   if (q.get('autorun')) await run();
 }
@@ -356,7 +356,7 @@ $('source-rig').addEventListener('change', guarded(refreshMotions));
 $('source-file').addEventListener('change', guarded(() => upload($('source-file'), 'source')));
 $('target-file').addEventListener('change', guarded(() => upload($('target-file'), 'target')));
 $('run').addEventListener('click', guarded(run));
-document.querySelectorAll('input[name="mode"], #semantic').forEach((r) =>
+document.querySelectorAll('input[name="mode"], #fast').forEach((r) =>
   r.addEventListener('change', guarded(() => (current ? run() : undefined))),
 );
 $('play').addEventListener('click', () => {

@@ -21,12 +21,12 @@ class RetargetOptions:
     """The options of a retarget request, reusable across calls: ``retarget(src, dst, clip, options=opts)``.
 
     ``mode``: ``"asrn"`` (the network), ``"tbs_copy"``, ``"copy"`` or ``"direction_copy"``. ``hands`` maps
-    source side → target
-    side. ``frame_policy`` (mode asrn): ``"native"`` runs the network on the clip's frames, ``"resample"`` at
-    its 5 fps training rate and slerps back. ``anatomical_clamp`` / ``keep_contacts`` (mode asrn): the
-    service's decode-side limit clamp and contact refinement (the service's default: on);
-    ``semantic_refinement`` (mode asrn): its semantic pass (default: off; ≈ 2–4 ms per frame and hand, and
-    shorter clips only). ``None`` leaves a field to the service's default (it is not sent).
+    source side → target side. ``frame_policy`` (mode asrn): ``"native"`` runs the network on the clip's
+    frames, ``"resample"`` at its 5 fps training rate and slerps back. ``anatomical_clamp`` /
+    ``keep_contacts`` / ``semantic_refinement`` (mode asrn): the service's decode-side limit clamp, contact
+    refinement and choice of start with its semantic pass (the service's default: all on;
+    ``semantic_refinement=False`` is the faster setting). ``None`` leaves a field to the service's default
+    (it is not sent).
     """
 
     mode: Mode = "asrn"

@@ -389,7 +389,7 @@ export type components = {
         RetargetRequest: {
             /**
              * Anatomical Clamp
-             * @description mode asrn only: clamp the network's twist/bend/splay angles to the anatomical limits (spec §6.3), widened per frame to wherever the source's own joint goes: the result never leaves them further than the source does (docs/api.md)
+             * @description mode asrn only: clamp the start's twist/bend/splay angles to the anatomical limits (spec §6.3), widened per frame to wherever the source's own joint goes, and keep the solves inside them: the result never leaves them further than the source does. false: the solves stay inside the limits widened to the start's own angles too (docs/api.md)
              * @default true
              */
             anatomical_clamp: boolean;
@@ -424,8 +424,8 @@ export type components = {
             motion: components["schemas"]["MotionTracks"] | components["schemas"]["MotionAnimation"];
             /**
              * Semantic Refinement
-             * @description mode asrn only: before the contact refinement, move the fingers towards the source's semantic matrix (ASM) directions, a few solver iterations per frame from the network's output: higher S_finger, most on real hand-authored poses; ≈ 2–4 ms per frame and hand, so clips are limited to S2H_SYNC_SEMANTIC_MAX_FRAMES (jobs: S2H_JOB_SEMANTIC_MAX_FRAMES) frames (docs/api.md)
-             * @default false
+             * @description mode asrn only: start from the better of the network, TBS Copy and direction copy (by the semantic matrix, per key frame) and move the fingers towards the source's semantic matrix (ASM) directions before the contact refinement. false: the network's output alone is refined, the faster setting (docs/api.md has both measured)
+             * @default true
              */
             semantic_refinement: boolean;
             /**
