@@ -59,6 +59,7 @@ from service.geometry.semantic import (
 __all__ = [
     "ContactRefinement",
     "HandToConstrain",
+    "best_starts",
     "constrain_hands",
     "constrain_tbs",
     "refine_contacts",
@@ -409,20 +410,28 @@ def constrain_hands(
 
 def _start_angles(hand: HandToConstrain, Q: FloatArray, keys: IntArray) -> FloatArray:
     """The decode-side steps' starting angles ``(T, 5, 3, 3)``: at each key frame, whichever of ``Q`` and
-    ``hand.starts`` lies nearest the source's ASM (the cost the semantic pass minimises,
-    :func:`~service.geometry.semantic.asm_cost`); between keys, ``Q`` plus the keys' differences from it
-    interpolated, so that a clip never jumps from one start to another."""
+    ``hand.starts`` lies nearest the source's ASM (:func:`best_starts`); between keys, ``Q`` plus the keys'
+    differences from it interpolated, so that a clip never jumps from one start to another."""
     angles = limit_angles(Q)
     if not hand.starts:
         return angles
-    if hand.source_asm is None:
-        raise ValueError("choosing a start needs source_asm")
     candidates = np.stack([Q[keys], *(check_shape(q, "T 5 3 3 3", "start")[keys] for q in hand.starts)])
-    src_asm = np.asarray(hand.source_asm, dtype=np.float64)[keys]
-    best = np.argmin(np.stack([asm_cost(hand.model, c, src_asm) for c in candidates]), axis=0)
+    best = best_starts(hand, candidates, keys)
     chosen = limit_angles(candidates[best, np.arange(len(keys))])
     delta = np.remainder(chosen - angles[keys] + np.pi, 2 * np.pi) - np.pi  # the shorter way round
     out: FloatArray = angles + interpolate_keys(keys, delta, len(angles))
+    return out
+
+
+def best_starts(hand: HandToConstrain, candidates: ArrayLike, keys: IntArray) -> IntArray:
+    """Which of the candidate starts ``(S, K, 5, 3, 3, 3)`` (TBS rotations at the key frames ``keys (K,)``)
+    lies nearest the source's ASM at each key (the cost the semantic pass minimises,
+    :func:`~service.geometry.semantic.asm_cost`): ``(K,)`` indices into the candidates."""
+    if hand.source_asm is None:
+        raise ValueError("choosing a start needs source_asm")
+    src_asm = np.asarray(hand.source_asm, dtype=np.float64)[keys]
+    costs = np.stack([asm_cost(hand.model, c, src_asm) for c in np.asarray(candidates)])
+    out: IntArray = np.argmin(costs, axis=0)
     return out
 
 

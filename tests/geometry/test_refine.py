@@ -11,6 +11,9 @@ from service.geometry.kinematics import hands_of, pose_from_angles
 from service.geometry.metrics import PLAUSIBLE_LIMITS, euler_to_tbs, limit_angles, limit_bounds
 from service.geometry.refine import (
     ContactRefinement,
+    HandToConstrain,
+    best_starts,
+    constrain_hands,
     constrain_tbs,
     refine_contacts,
     refine_hands,
@@ -188,3 +191,27 @@ def test_smooth_corrections_is_the_weighted_mean_over_each_frames_window() -> No
     got = smooth_corrections(delta, src, fps, seconds, same_pose)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15)
     assert np.all(got[12:15] == 0.0) and np.any(got[4] != 0.0)  # beyond every correction's reach: exactly 0
+
+
+def test_the_start_nearest_the_source_wins_and_the_clip_does_not_jump() -> None:
+    """Of the network's pose and the other starts, each key frame takes the one whose ASM is the source's;
+    the frames between keys blend the keys' choices instead of switching."""
+    from service.geometry.asm import asm_features
+
+    rng = np.random.default_rng(11)
+    model = random_model(rng)
+    frames = 12
+    src = rng.uniform(-0.2, 0.9, (frames, 5, 3, 3)) * np.array([0.0, 1.0, 0.3])  # no twist
+    other = src + rng.normal(0.0, 0.3, src.shape)
+    q_src, q_other = (euler_to_tbs(a[..., 0], a[..., 1], a[..., 2]) for a in (src, other))
+    _, G, p = pose_from_angles(model, src)
+    src_asm = asm_features(G, p, model.M)
+    d_src = pair_distances(p, model.sigma)
+    network = np.where(np.arange(frames)[:, None, None, None, None] < 6, q_other, q_src)  # wrong, then right
+    hand = HandToConstrain(network, model, q_src, d_src, src_asm, starts=(q_other, q_src))
+    keys = np.arange(frames)
+    candidates = np.stack([network, q_other, q_src])
+    assert np.all(best_starts(hand, candidates, keys)[:6] == 2)  # the source's own pose
+    assert np.all(np.isin(best_starts(hand, candidates, keys)[6:], [0, 2]))  # the network is the source there
+    (out,) = constrain_hands([hand], fps=5.0, clamp=False, contacts=None, semantics=None)
+    np.testing.assert_allclose(out, q_src, atol=1e-9)  # every frame a key at 5 fps: the source's pose
