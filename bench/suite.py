@@ -378,8 +378,15 @@ def alt_threads(shipped: int) -> int:
     return 2 if shipped < 2 else 1
 
 
-RAW: dict[str, Any] = {"mode": "asrn", "anatomical_clamp": False, "keep_contacts": False}
-"""The network's raw output: the decode-side clamp and contact refinement (on by default) off."""
+RAW: dict[str, Any] = {
+    "mode": "asrn",
+    "anatomical_clamp": False,
+    "keep_contacts": False,
+    "semantic_refinement": False,
+}
+"""The network's raw output: every decode-side step (on by default) off."""
+FAST: dict[str, Any] = {"mode": "asrn", "semantic_refinement": False}
+"""The faster setting: no choice of start and no semantic pass (the clamp and the contact pass on)."""
 
 ROWS = [
     ("ort", "1. bare onnxruntime forward (ceiling)"),
@@ -387,9 +394,11 @@ ROWS = [
     ("pipeline", "3. in-process pipeline (asrn), shipped PAIR_THREADS = {shipped}"),
     ("pipeline-alt", "3b. the same with PAIR_THREADS = {alt} (not shipped)"),
     ("pipeline-noscores", "3c. the same (shipped setting) with scores=False"),
-    ("pipeline-raw", "3d. the same with anatomical_clamp=False, keep_contacts=False (raw network output)"),
+    ("pipeline-raw", "3d. the same with every decode-side step off (raw network output)"),
+    ("pipeline-fast", "3e. the same with semantic_refinement=False (the faster setting)"),
     ("http-json", "4. HTTP POST /v1/retarget, JSON"),
-    ("http-json-raw", "4b. the same with anatomical_clamp=false, keep_contacts=false"),
+    ("http-json-raw", "4b. the same with every decode-side step off"),
+    ("http-json-fast", "4c. the same with semantic_refinement=false"),
     ("http-glb", "5. HTTP POST /v1/retarget, GLB"),
 ]
 
@@ -450,11 +459,14 @@ def run(frames: list[int], repeats: int, small_requests: int, http: bool) -> Res
                 repeats,
             ),
         )
-        res.put(
-            "pipeline-raw",
-            T,
-            median_time(lambda m=motion: retarget(source_rec, target_rec, m, model=model, **RAW), repeats),
-        )
+        for key, options in (("pipeline-raw", RAW), ("pipeline-fast", FAST)):
+            res.put(
+                key,
+                T,
+                median_time(
+                    lambda m=motion, o=options: retarget(source_rec, target_rec, m, model=model, **o), repeats
+                ),
+            )
     if not http:
         res.machine_end = machine_line()
         return res
@@ -470,12 +482,11 @@ def run(frames: list[int], repeats: int, small_requests: int, http: bool) -> Res
             res.put(
                 "http-json", T, median_time(lambda b=body: service.retarget(b, "application/json"), repeats)
             )
-            raw = orjson.dumps({**orjson.loads(body), "anatomical_clamp": False, "keep_contacts": False})
-            res.put(
-                "http-json-raw",
-                T,
-                median_time(lambda b=raw: service.retarget(b, "application/json"), repeats),
-            )
+            for key, options in (("http-json-raw", RAW), ("http-json-fast", FAST)):
+                changed = orjson.dumps({**orjson.loads(body), **options})
+                res.put(
+                    key, T, median_time(lambda b=changed: service.retarget(b, "application/json"), repeats)
+                )
             res.put(
                 "http-glb", T, median_time(lambda b=body: service.retarget(b, "model/gltf-binary"), repeats)
             )
@@ -590,11 +601,20 @@ def targets(res: Results) -> str:
     out.append("| target | measured | goal | |")
     out.append("|---|---:|---:|---|")
     fps = {k: {t: t / v for t, v in d.items()} for k, d in s.items()}
-    for key, what in (("pipeline", "pipeline"), ("pipeline-raw", "pipeline, clamp + contacts off")):
+    pipelines = (
+        ("pipeline", "pipeline"),
+        ("pipeline-fast", "pipeline, fast"),
+        ("pipeline-raw", "pipeline, raw"),
+    )
+    for key, what in pipelines:
         if key in fps:
             r = fps[key][T] / fps["ort"][T]
             check(f"{what} / bare, T = {T}", r, "≥ 0.8", r >= 0.8)
-    for key, what in (("http-json", "HTTP JSON"), ("http-json-raw", "HTTP JSON, clamp + contacts off")):
+    for key, what in (
+        ("http-json", "HTTP JSON"),
+        ("http-json-fast", "HTTP JSON, fast"),
+        ("http-json-raw", "HTTP JSON, raw"),
+    ):
         if key in fps:
             r = fps[key][T] / fps["ort"][T]
             check(f"{what} / bare, T = {T}", r, "≥ 0.6", r >= 0.6)
@@ -624,6 +644,24 @@ def targets(res: Results) -> str:
     return "\n".join(out)
 
 
+def solver_costs(res: Results) -> list[str]:
+    """The decode-side steps' cost per frame and hand, from the in-process rows: the choice of start with the
+    semantic pass (row 3 − row 3e) and the clamp with the contact pass (row 3e − row 3d)."""
+    s = res.seconds
+    if not all(k in s for k in ("pipeline", "pipeline-fast", "pipeline-raw")):
+        return []
+    parts = []
+    for T in res.frames:
+        semantic = (s["pipeline"][T] - s["pipeline-fast"][T]) / (2 * T) * 1e3
+        contacts = (s["pipeline-fast"][T] - s["pipeline-raw"][T]) / (2 * T) * 1e3
+        parts.append(f"T = {T}: {semantic:.3f} + {contacts:.3f}")
+    return [
+        "Decode-side cost per frame and hand, ms (start + semantic pass + clamp and contact pass; "
+        "rows 3 − 3e and 3e − 3d): " + "; ".join(parts) + ".",
+        "",
+    ]
+
+
 def report(res: Results) -> str:
     m = res.memory
     lines = [
@@ -638,6 +676,7 @@ def report(res: Results) -> str:
         "",
         targets(res),
         "",
+        *solver_costs(res),
     ]
     if m:
         lines += [
