@@ -94,7 +94,7 @@ async def retarget_body(request: Request) -> RetargetBody:
     return _from_model(model)
 
 
-def _is_json(content_type: str | None) -> bool:
+def is_json(content_type: str | None) -> bool:
     """FastAPI's test: ``application/json`` or ``application/*+json`` (no content type: not JSON)."""
     if not content_type:
         return False
@@ -108,7 +108,7 @@ def _is_json(content_type: str | None) -> bool:
 
 def parse_fast(raw: bytes, content_type: str | None) -> RetargetBody | None:
     """The validated body, or ``None`` when the body is not plainly valid (the reference path decides)."""
-    if not raw or not _is_json(content_type):
+    if not raw or not is_json(content_type):
         return None
     arrays: dict[str, np.ndarray] | None = None
     with gc_paused():
@@ -171,7 +171,7 @@ def reference_parse(raw: bytes, content_type: str | None) -> RetargetRequest:
     missing = not raw
     try:
         if not missing:
-            body = json.loads(raw) if _is_json(content_type) else raw
+            body = json.loads(raw) if is_json(content_type) else raw
     except json.JSONDecodeError as exc:
         raise RequestValidationError(
             [

@@ -12,12 +12,14 @@ from fastapi.exceptions import RequestValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.responses import Response
 
+from service.api.body import is_json
 from service.core.errors import (
     INTERNAL_ERROR,
     PROBLEM_JSON,
     TYPE_PREFIX,
     PayloadTooLarge,
     S2HError,
+    UnsupportedMediaType,
     problem_from_exception,
     slug,
 )
@@ -59,9 +61,72 @@ def internal_error_response(instance: str | None = None) -> Response:
     return problem_response(dict(INTERNAL_ERROR), instance=instance)
 
 
+#: the tags of the ``motion`` union (schemas.Motion) that pydantic puts into error locations, not sent
+_MOTION_TAGS = ("tracks", "animation")
+
+
 def _field_path(loc: tuple[Any, ...] | list[Any]) -> str:
-    parts = [str(p) for p in loc if p not in ("body",)]
-    return ".".join(parts) or "body"
+    """The location as the client sent it: ``motion.rotations``, not ``body.motion.tracks.rotations``."""
+    parts = [p for p in loc if p != "body"]
+    for i in range(len(parts) - 1):
+        if parts[i] == "motion" and parts[i + 1] in _MOTION_TAGS:
+            del parts[i + 1]
+            break
+    return ".".join(str(p) for p in parts) or "body"
+
+
+def _malformed_json(error: dict[str, Any], doc: Any) -> dict[str, Any]:
+    """400 for a body that is not JSON at all, with the line and column where the parser stopped."""
+    pos = next((p for p in error.get("loc", ())[1:] if isinstance(p, int)), None)
+    reason = str((error.get("ctx") or {}).get("error", "invalid JSON"))
+    body: dict[str, Any] = {"type": TYPE_PREFIX + "malformed-json", "title": "Malformed JSON", "status": 400}
+    if isinstance(pos, int) and isinstance(doc, str):
+        line = doc.count("\n", 0, pos) + 1
+        column = pos - (doc.rfind("\n", 0, pos) + 1) + 1
+        body["detail"] = f"the body is not valid JSON: {reason} at line {line}, column {column}"
+        body.update(line=line, column=column, position=pos)
+    else:
+        body["detail"] = f"the body is not valid JSON: {reason}"
+    return body
+
+
+def _not_json(request: Request, errors: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """415 for a JSON endpoint's body sent with another content type (curl ``-d`` without a header sends
+    ``application/x-www-form-urlencoded``): pydantic then reports the whole body as "not an object"."""
+    content_type = request.headers.get("content-type")
+    if is_json(content_type) or not any(tuple(e.get("loc", ())) == ("body",) for e in errors):
+        return None
+    if all(e.get("type") == "missing" for e in errors):
+        return None  # no body at all: a 422 "body: Field required"
+    media = content_type.split(";")[0].strip() if content_type else None
+    sent = f"sent as {media!r}" if media else "sent without a Content-Type"
+    return {
+        "type": TYPE_PREFIX + UnsupportedMediaType.slug,
+        "title": UnsupportedMediaType.title,
+        "status": 415,
+        "detail": f"this endpoint takes a JSON body, {sent}: send it with the header "
+        "Content-Type: application/json (curl: -H 'Content-Type: application/json')",
+    }
+
+
+def _unwrapped_pose(body: Any) -> str | None:
+    """The detail for a pose sent as ``{node: [x, y, z, w]}`` (the form of a pose file) instead of tracks."""
+    motion = body.get("motion") if isinstance(body, dict) else None
+    rotations = motion.get("rotations") if isinstance(motion, dict) else None
+    if not isinstance(rotations, dict):
+        return None
+    for node, track in rotations.items():
+        if isinstance(track, list) and track and all(_number(v) for v in track):
+            return (
+                f"motion.rotations[{node!r}] is one quaternion; each node takes a track, a list of frames "
+                "[[x, y, z, w], ...]: send a single pose as one frame per node, "
+                '{"fps": 30, "rotations": {node: [[x, y, z, w]], ...}}'
+            )
+    return None
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
 
 
 def install_error_handlers(app: FastAPI) -> None:
@@ -78,14 +143,22 @@ def install_error_handlers(app: FastAPI) -> None:
 
     async def on_validation_error(request: Request, exc: Exception) -> Response:
         assert isinstance(exc, RequestValidationError)
+        raw = list(exc.errors())
+        bad_json = next((e for e in raw if e.get("type") == "json_invalid"), None)
+        if bad_json is not None:
+            return problem_response(_malformed_json(bad_json, exc.body), instance=request.url.path)
+        wrong_type = _not_json(request, raw)
+        if wrong_type is not None:
+            return problem_response(wrong_type, instance=request.url.path)
         errors = []
-        for err in exc.errors()[:20]:
+        for err in raw[:20]:
             loc = err.get("loc", ())
             errors.append({"field": _field_path(loc), "message": str(err.get("msg", "invalid"))})
         first = errors[0] if errors else {"field": "body", "message": "invalid request"}
         detail = f"{first['field']}: {first['message']}"
         if len(errors) > 1:
-            detail += f" (and {len(exc.errors()) - 1} more)"
+            detail += f" (and {len(raw) - 1} more)"
+        detail = _unwrapped_pose(exc.body) or detail
         body = {
             "type": TYPE_PREFIX + "validation",
             "title": "Request validation failed",

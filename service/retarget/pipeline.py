@@ -44,6 +44,7 @@ from service.geometry.semantic import SemanticRefinement
 from service.geometry.skin_contact import skin_contact_report, skin_distances
 from service.geometry.tbs import local_from_tbs, tbs_from_local
 from service.retarget.errors import RetargetInputError
+from service.retarget.hints import check_motion
 from service.retarget.motion import Motion
 from service.retarget.nodes import (
     NodeTree,
@@ -346,6 +347,7 @@ def retarget(
     source = source if isinstance(source, Rig) else rig_from_record(source)
     target = target if isinstance(target, Rig) else rig_from_record(target)
     pairs = hand_pairs(source, target, hands)
+    idle = check_motion(source, motion.rotations, pairs)  # unknown nodes, fingers not moved (hints.py)
     if mode == "asrn":
         assert model is not None
         decode_side = ContactRefinement() if keep_contacts else None
@@ -375,6 +377,7 @@ def retarget(
             result.scores[d] = pair_scores
         if s != d:
             result.warnings.append(f"the source's {s} hand was mirrored onto the target's {d} hand")
+    result.warnings.extend(idle)
     return result
 
 

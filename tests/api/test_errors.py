@@ -76,7 +76,7 @@ async def test_malformed_json_and_wrong_content_type(alice: httpx.AsyncClient) -
     response = await alice.post(
         "/v1/retarget", content=b"{nope", headers={"Content-Type": "application/json"}
     )
-    assert_problem(response, 422)
+    assert_problem(response, 400, slug="malformed-json")
     assert_problem(await alice.post("/v1/rigs", content=b"abc", headers={"Content-Type": "text/plain"}), 415)
     assert_problem(
         await alice.post("/v1/rigs", content=b"", headers={"Content-Type": "model/gltf-binary"}), 400

@@ -168,7 +168,7 @@ async def test_invalid_bodies_give_the_same_problem(
 ) -> None:
     ref = await client.post("/ref", content=raw, headers=headers)
     fast = await client.post("/fast", content=raw, headers=headers)
-    assert ref.status_code in (400, 422), ref.text
+    assert ref.status_code in (400, 415, 422), ref.text
     assert fast.status_code == ref.status_code, (ref.text, fast.text)
     assert fast.headers["content-type"] == ref.headers["content-type"]
     problem, expected = fast.json(), ref.json()
@@ -202,7 +202,7 @@ async def test_a_bad_track_is_a_422_naming_the_field(alice: httpx.AsyncClient, p
     r = await alice.post(path, json={"source_rig": rig, "target_rig": rig, "mode": "copy", "motion": clip})
     problem = assert_problem(r, 422, slug="validation")
     assert problem["detail"] == (
-        f"motion.tracks.rotations: Value error, rotations[{names[1]!r}][3] is a zero-length quaternion"
+        f"motion.rotations: Value error, rotations[{names[1]!r}][3] is a zero-length quaternion"
     )
     clip = _clip(names, 5)
     clip["rotations"][names[0]][2] = [0.0, "x", 0.0, 1.0]
@@ -210,7 +210,7 @@ async def test_a_bad_track_is_a_422_naming_the_field(alice: httpx.AsyncClient, p
     problem = assert_problem(r, 422, slug="validation")
     assert problem["errors"] == [
         {
-            "field": f"motion.tracks.rotations.{names[0]}.2.1",
+            "field": f"motion.rotations.{names[0]}.2.1",
             "message": "Input should be a valid number, unable to parse string as a number",
         }
     ]
