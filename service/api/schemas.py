@@ -12,6 +12,8 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator
 
+from service.retarget.motion import MAX_FPS
+
 Side = Literal["left", "right"]
 Finger = Literal["thumb", "index", "middle", "ring", "pinky"]
 Mode = Literal["asrn", "tbs_copy", "copy", "direction_copy"]
@@ -103,7 +105,9 @@ class MotionTracks(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    fps: float = Field(gt=0, allow_inf_nan=False, description="frames per second (> 0)")
+    fps: float = Field(
+        gt=0, le=MAX_FPS, allow_inf_nan=False, description=f"frames per second (> 0, at most {MAX_FPS:g})"
+    )
     rotations: dict[str, list[list[float]]] = Field(
         min_length=1,
         description="source node name → T quaternions [x, y, z, w] (scalar last), glTF node-local, one per "

@@ -12,10 +12,17 @@ from service.retarget.errors import RetargetInputError
 
 Array = NDArray[np.float64]
 
+#: the highest frame rate a motion may have (1/s). The refinements' temporal windows are sized in frames,
+#: ``seconds × fps`` (``service.geometry.refine.smooth_corrections``): unbounded, an absurd rate on a short
+#: clip asks for gigabytes (fps 1e9 on 30 frames: 67 GiB) before a frame is solved. 1000 fps covers the
+#: fastest motion capture in use; a 3000-frame clip at that rate smooths in gathers of ≈ 55 MB.
+MAX_FPS = 1000.0
+
 
 @dataclass(frozen=True)
 class Motion:
-    """``rotations``: node name → (T, 4) float64 unit quaternions, xyzw, glTF node-local; ``fps`` > 0 (1/s).
+    """``rotations``: node name → (T, 4) float64 unit quaternions, xyzw, glTF node-local; 0 < ``fps`` ≤
+    :data:`MAX_FPS` (1/s).
 
     Nodes that are not listed stay at their rest rotation.
     """
@@ -37,6 +44,8 @@ class Motion:
         """
         if not np.isfinite(fps) or fps <= 0:
             raise RetargetInputError(f"fps must be a finite number > 0, got {fps!r}")
+        if fps > MAX_FPS:
+            raise RetargetInputError(f"fps must be at most {MAX_FPS:g}, got {fps:g}")
         try:
             block = np.stack([np.asarray(q, dtype=np.float64) for q in rotations.values()])
         except (TypeError, ValueError):  # no tracks, ragged or not numeric: named below

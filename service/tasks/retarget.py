@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -66,11 +66,19 @@ class RetargetTask:
         return {k: v for k, v in request.items() if k in names and v is not None}
 
 
-def motion_from_animation(scene: Scene, selector: str | int, fps: float | None = None) -> Motion:
+def motion_from_animation(
+    scene: Scene,
+    selector: str | int,
+    fps: float | None = None,
+    *,
+    check_frames: Callable[[int], None] | None = None,
+) -> Motion:
     """Sample the rotation tracks of one stored animation uniformly (slerp) into a ``Motion``.
 
     The rate is the animation's own key rate (median key spacing) rounded to a whole fps, clamped to
-    [1, 120]; a single-key animation gives one frame.
+    [1, 120]; a single-key animation gives one frame. ``check_frames(T)`` is called with the frame count
+    before anything of that size is allocated (an animation whose keys span 10⁹ s is refused there, not
+    sampled).
     """
     names = list(scene.animations)
     if isinstance(selector, int):
@@ -96,7 +104,10 @@ def motion_from_animation(scene: Scene, selector: str | int, fps: float | None =
         fps = float(np.clip(np.round(1.0 / np.median(spacings)), 1, 120)) if spacings.size else 30.0
     start = min(float(t.times[0]) for t in animation.rotations.values())
     end = max(float(t.times[-1]) for t in animation.rotations.values())
-    frames = max(1, round((end - start) * fps) + 1)
+    span = (end - start) * fps
+    frames = max(1, round(span) + 1) if np.isfinite(span) else 2**62
+    if check_frames is not None:
+        check_frames(frames)
     times = start + np.arange(frames) / fps
     rotations: dict[str, np.ndarray] = {}
     for node, track in animation.rotations.items():
@@ -115,12 +126,19 @@ def motion_from_animation(scene: Scene, selector: str | int, fps: float | None =
     return Motion.parse(fps, rotations)
 
 
+def _check_frames(frames: int, task: RetargetTask) -> None:
+    if frames > task.max_frames:
+        raise TooManyFrames.for_clip(frames, task.max_frames, sync=task.sync)
+
+
 def _motion(state: WorkerState, task: RetargetTask, source_file: bytes | None, source: Rig) -> Motion:
     if "animation" in task.motion:
         if source_file is None:  # pragma: no cover - the server always sends it for animation motions
             raise InvalidInput("the source rig's file is needed for an animation motion")
         scene = state.scene(task.source.key, source_file, task.source.filename)
-        return motion_from_animation(scene, task.motion["animation"])  # the scene's tracks: on its tree
+        return motion_from_animation(  # the scene's tracks: on its tree
+            scene, task.motion["animation"], check_frames=lambda frames: _check_frames(frames, task)
+        )
     return motion_on_tree(source, Motion.parse(task.motion["fps"], task.motion["rotations"]))
 
 
@@ -140,10 +158,7 @@ def retarget(
     """
     source, target = state.rig(task.source.key, source_record), state.rig(task.target.key, target_record)
     motion = _motion(state, task, source_file, source)
-    if (
-        motion.frames > task.max_frames
-    ):  # the server checked wire motions; an animation's length is known here
-        raise TooManyFrames.for_clip(motion.frames, task.max_frames, sync=task.sync)
+    _check_frames(motion.frames, task)  # the server checked wire motions; an animation's was checked above
     if task.mode == "asrn" and state.model is None:
         raise ModelUnavailable(
             "mode 'asrn' needs the ASRN model, which is not loaded"

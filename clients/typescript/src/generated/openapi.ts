@@ -321,7 +321,7 @@ export type components = {
         MotionTracks: {
             /**
              * Fps
-             * @description frames per second (> 0)
+             * @description frames per second (> 0, at most 1000)
              */
             fps: number;
             /**
