@@ -32,11 +32,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from service.geometry import native
-from service.geometry.asm import hand_features
+from service.geometry.asm import ASM_CHANNELS, hand_features
 from service.geometry.baselines import copy_retarget, direction_copy, tbs_copy
 from service.geometry.canonical import CANONICAL_MIRROR, canonical_frame
 from service.geometry.contact import pair_distances
-from service.geometry.hand import FINGERS, HandModel
+from service.geometry.hand import FINGERS, N_FINGER_JOINTS, HandModel
 from service.geometry.mirror import mirror_asm_flat, mirror_tbs
 from service.geometry.quat import sixd_to_matrix
 from service.geometry.refine import ContactRefinement, HandToConstrain, constrain_hands
@@ -66,6 +66,10 @@ if TYPE_CHECKING:
     from service.rigs.register import RigRecord
 
 Array = NDArray[np.float64]
+FINGER_PAIRS = N_FINGER_JOINTS**2
+"""D^F entries (§4.2): every finger joint's vector to every finger joint, 400 (the diagonal 0)."""
+PALM_PAIRS = N_FINGER_JOINTS * 9
+"""D^P entries: every finger joint's vector to each of the 9 palm anchors (§4.1), 180."""
 Mode = Literal["asrn", "tbs_copy", "copy", "direction_copy"]
 MODES: tuple[Mode, ...] = ("asrn", "tbs_copy", "copy", "direction_copy")
 
@@ -186,7 +190,7 @@ class _NetworkCall:
         frames = feat.flat.shape[0]
         times = network_times(frames, fps) if frame_policy == "resample" and fps > NETWORK_FPS else None
         steps = frames if times is None else len(times)
-        asm_in = np.zeros((1, 1740, steps), dtype=np.float32)  # written once, in the network's layout
+        asm_in = np.zeros((1, ASM_CHANNELS, steps), dtype=np.float32)  # written once, in the network's layout
         _transpose_into(asm_in[0], feat.flat if times is None else to_times(feat.flat, fps, times))
         if src.model.side == "left":  # §10.3 as mirror_asm_flat: negate every channel with c = 1 (exact)
             np.negative(asm_in[0, 1::3], out=asm_in[0, 1::3])
@@ -256,7 +260,7 @@ def _cosine_sums(a: Array, b: Array) -> tuple[Array, float]:
     giving 0), frame by frame in the compiled kernel (:func:`service.geometry.native.cosine_sums`; equal to
     the metrics to 1e-12, tested)."""
     by_pair, palm = native.cosine_sums(a, b)
-    return by_pair.reshape(20, 20), palm
+    return by_pair.reshape(N_FINGER_JOINTS, N_FINGER_JOINTS), palm
 
 
 def _scores(src: HandModel, feat_a: _Features, dst: HandModel, feat_b: _Features) -> dict[str, Any]:
@@ -271,11 +275,11 @@ def _scores(src: HandModel, feat_a: _Features, dst: HandModel, feat_b: _Features
     skin = skin_contact_report(skin_distances(feat_a.contacts), skin_distances(feat_b.contacts))
     # per finger: the off-diagonal mean over the rows k of its 4 joints (its relations to every other joint)
     rows = c_f.sum(axis=1) - np.diag(c_f)  # (20,)
-    by_finger = rows.reshape(5, 4).sum(axis=1) / (frames * 4 * 19)
+    by_finger = rows.reshape(5, 4).sum(axis=1) / (frames * 4 * (N_FINGER_JOINTS - 1))
     return {
-        "s_palm": palm / (frames * 180),
-        "s_finger": total / (frames * 400),
-        "s_finger_offdiag": (total - diagonal) / (frames * 380),
+        "s_palm": palm / (frames * PALM_PAIRS),
+        "s_finger": total / (frames * FINGER_PAIRS),
+        "s_finger_offdiag": (total - diagonal) / (frames * (FINGER_PAIRS - N_FINGER_JOINTS)),
         **{f"s_finger_{name}": float(v) for name, v in zip(FINGERS, by_finger, strict=True)},
         "contact_precision": skin.precision,
         "contact_recall": skin.recall,

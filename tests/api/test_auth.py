@@ -6,6 +6,8 @@ import httpx
 import pytest
 from api_support import assert_problem
 
+from tests.conftest import FIXTURES
+
 pytestmark = pytest.mark.anyio
 
 
@@ -23,5 +25,11 @@ async def test_v1_needs_a_key(anonymous: httpx.AsyncClient) -> None:
 
 
 async def test_keys_map_to_tenants(alice: httpx.AsyncClient, bob: httpx.AsyncClient) -> None:
-    assert (await alice.get("/v1/rigs")).status_code == 200
-    assert (await bob.get("/v1/rigs")).json()["count"] >= 0
+    """Each key is its own tenant: a rig alice registers is listed and readable for her, not for bob."""
+    rig = FIXTURES / "rigs" / "godot-xr-hand" / "hand_l.gltf"
+    response = await alice.post("/v1/rigs", files={"file": (rig.name, rig.read_bytes())})
+    assert response.status_code in (200, 201), response.text
+    rig_id = response.json()["id"]
+    assert rig_id in {r["id"] for r in (await alice.get("/v1/rigs")).json()["data"]}
+    assert rig_id not in {r["id"] for r in (await bob.get("/v1/rigs")).json()["data"]}
+    assert_problem(await bob.get(f"/v1/rigs/{rig_id}"), 404)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from collections.abc import AsyncIterator
 
+import httpx
 import numpy as np
 import pytest
 from api_support import client_for
@@ -64,16 +65,10 @@ async def rig_ids(app: FastAPI) -> dict[str, str]:
         return ids
 
 
-@pytest.fixture(scope="module")
-def glbs() -> dict[str, bytes]:
-    return {}
-
-
-@pytest.mark.parametrize("mode", MODES)
-@pytest.mark.parametrize("target", TARGETS)
-async def test_retarget_json_and_glb(
-    app: FastAPI, rig_ids: dict[str, str], glbs: dict[str, bytes], target: str, mode: str
-) -> None:
+async def _answers(
+    app: FastAPI, rig_ids: dict[str, str], target: str, mode: str
+) -> tuple[dict, dict, httpx.Response]:
+    """The rig record, the JSON answer and the GLB answer of the godot poses onto ``target`` in ``mode``."""
     body = {
         "source_rig": rig_ids[SOURCE],
         "target_rig": rig_ids[target],
@@ -84,9 +79,15 @@ async def test_retarget_json_and_glb(
         rig = (await client.get(f"/v1/rigs/{rig_ids[target]}")).json()
         response = await client.post("/v1/retarget", json=body)
         assert response.status_code == 200, response.text
-        result = response.json()
         glb = await client.post("/v1/retarget", json=body, headers={"Accept": "model/gltf-binary"})
     assert glb.status_code == 200, glb.text
+    return rig, response.json(), glb
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("target", TARGETS)
+async def test_retarget_json_and_glb(app: FastAPI, rig_ids: dict[str, str], target: str, mode: str) -> None:
+    rig, result, glb = await _answers(app, rig_ids, target, mode)
 
     (side,) = result["scores"]
     finger_nodes = {n for chain in rig["hands"][side]["fingers"].values() for n in chain[:3]}
@@ -112,11 +113,14 @@ async def test_retarget_json_and_glb(
         np.testing.assert_allclose(np.abs(np.sum(values * expected, axis=-1)), 1.0, atol=1e-5)
     for name, track in result.get("translations", {}).items():
         np.testing.assert_allclose(animation.translations[scene.node_index(name)].values, track, atol=1e-5)
-    glbs[f"{target} {mode}"] = glb.content
 
 
-async def test_every_glb_passes_the_khronos_validator(glbs: dict[str, bytes]) -> None:
-    assert len(glbs) == len(TARGETS) * len(MODES), "run with the retarget tests above"
+async def test_every_glb_passes_the_khronos_validator(app: FastAPI, rig_ids: dict[str, str]) -> None:
+    glbs = {
+        f"{target} {mode}": (await _answers(app, rig_ids, target, mode))[2].content
+        for target in TARGETS
+        for mode in MODES
+    }
     reports = validate_many(glbs)
     failures = {name: errors_of(r) for name, r in reports.items() if r["issues"]["numErrors"]}
     assert not failures, failures

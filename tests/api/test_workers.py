@@ -144,7 +144,11 @@ async def test_crash_fails_that_task_and_worker_is_replaced(pool: WorkerPool) ->
 async def test_killed_mid_task_and_idle(pool: WorkerPool) -> None:
     (pid,) = pool.pids()
     task = asyncio.ensure_future(pool.run("sleep", 10.0))
-    await asyncio.sleep(0.5)
+    for _ in range(1000):  # killed once the worker has the task, however slow the machine
+        if pool.busy:
+            break
+        await asyncio.sleep(0.01)
+    await asyncio.sleep(0.05)  # the task message is in the worker's pipe
     os.kill(pid, signal.SIGKILL)
     with pytest.raises(WorkerCrashed):
         await task

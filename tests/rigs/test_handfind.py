@@ -296,14 +296,10 @@ def test_no_hand_at_all() -> None:
 
 # --------------------------------------------------------------------------------------------------- fixtures
 def _read(rel: str):  # type: ignore[no-untyped-def]
-    from service.rigs.errors import UnsupportedFormatError
     from service.rigs.readers import read_rig
 
     path = FIXTURES / rel
-    try:
-        return read_rig(path.read_bytes(), path.name)
-    except UnsupportedFormatError as exc:  # FBX before its reader lands
-        pytest.skip(f"{path.name}: {exc}")
+    return read_rig(path.read_bytes(), path.name)
 
 
 FIXTURE_HANDS = {

@@ -11,7 +11,7 @@ import pytest
 from models.procedural import generate_hand
 from service.geometry.tbs import palm_normal
 from service.rigs.annotate import dorsal_reference
-from service.rigs.errors import HandNotFoundError, RigError, UnsupportedFormatError
+from service.rigs.errors import HandNotFoundError, RigError
 from service.rigs.register import SCHEMA_VERSION, RigRecord, apply_override, register_rig, register_scene
 
 FIXTURES = Path(__file__).resolve().parents[2] / "fixtures" / "rigs"
@@ -36,10 +36,7 @@ _CACHE: dict[str, RigRecord] = {}
 def _record(rel: str) -> RigRecord:
     if rel not in _CACHE:
         path = FIXTURES / rel
-        try:
-            _CACHE[rel] = register_rig(path.read_bytes(), path.name)
-        except UnsupportedFormatError as exc:  # FBX before its reader lands
-            pytest.skip(f"{path.name}: {exc}")
+        _CACHE[rel] = register_rig(path.read_bytes(), path.name)
     return _CACHE[rel]
 
 
@@ -122,7 +119,7 @@ def test_override() -> None:
     np.testing.assert_allclose(nh.tbs_frames[:4], h.tbs_frames[:4])
     assert rec.hands["right"].annotation == h.annotation  # the input record is unchanged
     again = apply_override(new, "right", "thumb", 30.0)  # absolute, not cumulative
-    np.testing.assert_allclose(again.hands["right"].tbs_frames, nh.tbs_frames)
+    np.testing.assert_allclose(again.hands["right"].tbs_frames, nh.tbs_frames, atol=1e-12)
     back = apply_override(new, "right", 4, 0.0)
     np.testing.assert_allclose(back.hands["right"].tbs_frames, h.tbs_frames, atol=1e-12)
     assert back.hands["right"].annotation == h.annotation
