@@ -124,7 +124,7 @@ def test_features_equal_flat_and_per_frame_m_broadcasts() -> None:
     np.testing.assert_array_equal(feats, asm_flat(*asm(g, p, model.M)))
     # per-frame M (MANO-like, §2.3) broadcasts against the frames
     d_f, _ = asm(g, p, np.broadcast_to(model.M, (3, 20, 3, 3)))
-    np.testing.assert_allclose(d_f, asm(g, p, model.M)[0], atol=0)
+    np.testing.assert_allclose(d_f, asm(g, p, model.M)[0], rtol=1e-12, atol=1e-15)  # entries near 0: atol
     single = asm(g[0, 0], p[0, 0], model.M)[0]
     assert single.shape == (20, 20, 3)
     np.testing.assert_allclose(single, asm(g, p, model.M)[0][0, 0], atol=1e-15)

@@ -61,9 +61,12 @@ def test_layout() -> None:
     s = static_input(model)
     c = canonical_frame(model.rest_pos, "right")
     off = s[:63].reshape(21, 3)
-    np.testing.assert_allclose(off[0], 0.0)
+    np.testing.assert_allclose(off[0], 0.0, atol=1e-15)
     np.testing.assert_allclose(np.linalg.norm(off[1]), 1.0)
     assert abs(off[1, 2]) < 1e-14  # the middle MCP lies in the (u, n) plane
     np.testing.assert_allclose(off[13], c.T @ model.rest_offsets[13] / model.sigma, rtol=0, atol=1e-13)
     k, row, col = 13, 2, 1
-    assert s[63 + 9 * k + 3 * row + col] == (c.T @ model.M[k])[row, col]
+    # another product order may round differently: near zero, only an absolute tolerance holds
+    np.testing.assert_allclose(
+        s[63 + 9 * k + 3 * row + col], (c.T @ model.M[k])[row, col], rtol=1e-12, atol=1e-15
+    )

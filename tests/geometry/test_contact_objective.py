@@ -40,7 +40,7 @@ def test_normal_equations_are_gauss_newton_of_the_cost() -> None:
         grad[:, q] = (terms.cost(model, pose_from_angles(model, bumped.reshape(ang.shape))[2]) - cost) / eps
     np.testing.assert_allclose(2.0 * Jtr[..., 0], grad, atol=1e-4 * np.abs(grad).max())  # ∇ w Σ r² = 2 w Jᵀr
     assert np.all(np.linalg.eigvalsh(JtJ) > -1e-9)  # JᵀJ: symmetric positive semi-definite
-    np.testing.assert_allclose(JtJ, np.swapaxes(JtJ, 1, 2))
+    np.testing.assert_allclose(JtJ, np.swapaxes(JtJ, 1, 2), rtol=1e-12, atol=1e-12 * np.abs(JtJ).max())
 
 
 def test_the_semantic_pass_with_contact_terms_keeps_a_pinch_closed() -> None:
