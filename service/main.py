@@ -26,7 +26,8 @@ from service.api.metrics import Metrics
 from service.api.middleware import BodyLimitMiddleware, HeapTrimMiddleware, MetricsMiddleware
 from service.api.routes import health, home, jobs, preview, retarget, rigs
 from service.app.jobs import run_job
-from service.jobs.runner import job_concurrency, job_runner_for
+from service.jobs.choice import job_runner_for
+from service.jobs.runner import job_concurrency
 from service.runtime.pool import WorkerPool
 from service.settings import Settings
 from service.store import open_store

@@ -11,16 +11,12 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import sys
 from collections.abc import Callable, Coroutine
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import Any, Protocol
 
 from starlette.concurrency import run_in_threadpool
 
 from service.store import JobRow, Store
-
-if TYPE_CHECKING:
-    from service.settings import Settings
 
 log = logging.getLogger("s2h.jobs")
 
@@ -91,16 +87,3 @@ class JobRunner:
             self._inflight.add(task)
             task.add_done_callback(self._inflight.discard)
             task.add_done_callback(lambda _: slots.release())
-
-
-def job_runner_for(store: Store, run: RunJob, concurrency: int, settings: Settings) -> Runner:
-    """procrastinate on the PostgreSQL store; the in-process runner on the embedded SQLite store.
-
-    ``service.jobs.postgres`` (procrastinate, psycopg: the ``[postgres]`` extra) is imported only for a
-    PostgreSQL store, whose module is loaded already when the store is one."""
-    pg = sys.modules.get("service.store.postgres")
-    if pg is not None and isinstance(store, pg.PostgresStore):
-        from service.jobs.postgres import ProcrastinateRunner
-
-        return ProcrastinateRunner(store, run, concurrency, settings)
-    return JobRunner(store, run, concurrency)
