@@ -1,4 +1,4 @@
-"""Shared by every test: a clean S2H_* environment and the path of the in-repo fixtures (fixtures/)."""
+"""Shared by every test: a clean S2H_* environment, the in-repo fixtures (fixtures/), the tiny model."""
 
 from __future__ import annotations
 
@@ -17,6 +17,19 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 REPO = Path(__file__).resolve().parents[1]
 FIXTURES = REPO / "fixtures"
+
+
+@pytest.fixture(scope="session")
+def anyio_backend() -> str:
+    return "asyncio"
+
+
+@pytest.fixture(scope="session")
+def tiny_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny ONNX model with the ASRN's contract (inputs, outputs, shapes), built once per session."""
+    from tests.api.api_support import build_tiny_model
+
+    return build_tiny_model(tmp_path_factory.mktemp("model"))
 
 
 @pytest.fixture(autouse=True)

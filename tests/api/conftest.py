@@ -7,20 +7,10 @@ from pathlib import Path
 
 import httpx
 import pytest
-from api_support import api_settings, build_tiny_model, client_for
 from fastapi import FastAPI
 
 from service.main import create_app
-
-
-@pytest.fixture(scope="session")
-def anyio_backend() -> str:
-    return "asyncio"
-
-
-@pytest.fixture(scope="session")
-def tiny_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return build_tiny_model(tmp_path_factory.mktemp("model"))
+from tests.api.api_support import api_settings, client_for
 
 
 @pytest.fixture(scope="session")

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import httpx
 import pytest
-from api_support import assert_problem
 
+from tests.api.api_support import assert_problem
 from tests.conftest import FIXTURES
 
 pytestmark = pytest.mark.anyio

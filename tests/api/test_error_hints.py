@@ -6,8 +6,8 @@ import json
 
 import httpx
 import pytest
-from api_support import assert_problem
 
+from tests.api.api_support import assert_problem
 from tests.conftest import FIXTURES
 
 pytestmark = pytest.mark.anyio

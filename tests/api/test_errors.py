@@ -6,7 +6,8 @@ import json
 
 import httpx
 import pytest
-from api_support import MAX_UPLOAD_MB, SYNC_MAX_FRAMES, assert_problem
+
+from tests.api.api_support import MAX_UPLOAD_MB, SYNC_MAX_FRAMES, assert_problem
 
 pytestmark = pytest.mark.anyio
 

@@ -18,7 +18,6 @@ from typing import Any
 import httpx
 import numpy as np
 import pytest
-from api_support import SYNC_MAX_FRAMES, assert_problem
 from fastapi import FastAPI, Request
 
 from service.api.body import RetargetBody, parse_fast, retarget_body
@@ -27,6 +26,7 @@ from service.api.schemas import RetargetRequest
 from service.app.retarget import task_arguments
 from service.store import RigRow
 from service.tasks.retarget import RetargetTask
+from tests.api.api_support import SYNC_MAX_FRAMES, assert_problem
 
 pytestmark = pytest.mark.anyio
 

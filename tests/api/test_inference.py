@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from api_support import IDENTITY_6D, build_tiny_model
 
 from service.inference import AsrnModel, ModelContractError
+from tests.api.api_support import IDENTITY_6D, build_tiny_model
 
 
 def test_tiny_model_runs_batched(tmp_path: Path) -> None:

@@ -9,12 +9,12 @@ from collections.abc import AsyncIterator
 import httpx
 import numpy as np
 import pytest
-from api_support import client_for
 from fastapi import FastAPI
 
 from service.main import create_app
 from service.rigs.gltf_reader import read_gltf
 from service.settings import Settings
+from tests.api.api_support import client_for
 from tests.conftest import FIXTURES, REPO
 from tests.rigs.gltf_validator import errors_of, validate_many
 

@@ -12,11 +12,11 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from api_support import api_settings, assert_problem, build_tiny_model, client_for
 from fastapi import FastAPI
 
 from service.api.schemas import Job, RetargetResponse
 from service.main import create_app
+from tests.api.api_support import api_settings, assert_problem, build_tiny_model, client_for
 
 pytestmark = pytest.mark.anyio
 

@@ -14,7 +14,6 @@ from pathlib import Path
 import pytest
 
 from service.rigs.readers import read_rig
-from tests.api.api_support import build_tiny_model
 from tests.conftest import FIXTURES, REPO
 from tests.servers import free_port, service_env, spawn_service, wait_ready
 
@@ -32,11 +31,6 @@ def clip(*names: str, fps: float = 10) -> dict[str, object]:
     nodes = sorted({n for name in names for n in POSES[name]})
     rest = [0.0, 0.0, 0.0, 1.0]
     return {"fps": fps, "rotations": {n: [POSES[name].get(n, rest) for name in names] for n in nodes}}
-
-
-@pytest.fixture(scope="module")
-def tiny_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return build_tiny_model(tmp_path_factory.mktemp("model"))
 
 
 @pytest.fixture(scope="module")

@@ -44,7 +44,6 @@ from starlette.exceptions import StarletteDeprecationWarning
 
 from service.main import create_app
 from service.settings import Settings
-from tests.api.api_support import build_tiny_model
 from tests.conftest import FIXTURES, REPO
 from tests.servers import free_port, service_env, spawn_service, wait_ready
 
@@ -85,11 +84,6 @@ def assert_unit_quats(result: RetargetResult) -> None:
         assert len(track) == result.frames, node
         for q in track:
             assert len(q) == 4 and math.isclose(math.fsum(c * c for c in q), 1.0, abs_tol=1e-5), (node, q)
-
-
-@pytest.fixture(scope="module")
-def tiny_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return build_tiny_model(tmp_path_factory.mktemp("model"))
 
 
 @pytest.fixture(scope="module")
@@ -411,11 +405,6 @@ def test_rig_upload_is_retried_because_it_is_content_addressed() -> None:
 
 
 # -- async client over ASGI --------------------------------------------------------------------------------
-@pytest.fixture
-def anyio_backend() -> str:
-    return "asyncio"
-
-
 @pytest.fixture
 async def async_alice(tmp_path: Path, tiny_model: Path) -> AsyncIterator[AsyncS2HClient]:
     app = create_app(Settings(data_dir=tmp_path, model=tiny_model, workers=1, api_keys=API_KEYS))  # type: ignore[arg-type]

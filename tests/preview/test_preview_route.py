@@ -14,11 +14,6 @@ pytestmark = pytest.mark.anyio
 
 
 @pytest.fixture
-def anyio_backend() -> str:
-    return "asyncio"
-
-
-@pytest.fixture
 async def client(tmp_path: Path) -> httpx.AsyncClient:
     app = create_app(Settings(data_dir=tmp_path))  # no lifespan needed: the page touches no store or pool
     transport = httpx.ASGITransport(app=app, raise_app_exceptions=False)

@@ -13,7 +13,6 @@ from fastapi import FastAPI
 
 from service.main import create_app
 from service.settings import Settings
-from tests.api.api_support import build_tiny_model
 from tests.reliability.support import API_KEYS, asgi_client
 
 MAX_UPLOAD_MB = 2
@@ -34,16 +33,6 @@ def rel_settings(data_dir: Path, model: Path, **overrides: Any) -> Settings:
     }
     values.update(overrides)
     return Settings(**values)
-
-
-@pytest.fixture(scope="session")
-def anyio_backend() -> str:
-    return "asyncio"
-
-
-@pytest.fixture(scope="session")
-def tiny_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return build_tiny_model(tmp_path_factory.mktemp("rel-model"))
 
 
 @pytest.fixture(scope="session")

@@ -9,13 +9,13 @@ import signal
 import threading
 from collections.abc import Iterator
 
-import api_support
 import pytest
 
 from service.core.errors import NotFound, Overloaded, TaskTimeout, WorkerCrashed
 from service.runtime import shared as shared_args
 from service.runtime.pool import TaskError, WorkerPool
 from service.runtime.shared import Shared
+from tests.api import api_support
 
 pytestmark = pytest.mark.anyio
 
