@@ -54,11 +54,26 @@ class Hand(BaseModel):
     )
     hand_size: float = Field(description="wrist to middle knuckle, rig units")
     shape: list[float] = Field(description="shape parameters of the hand (the network's static input)")
+    overrides: dict[Finger, FingerOverride] = Field(
+        default_factory=dict,
+        description="the PATCH overrides in force, by finger (0° puts a finger back to automatic)",
+    )
 
 
 class Hands(BaseModel):
     left: Hand | None
     right: Hand | None
+
+
+class RigAnimation(BaseModel):
+    """One animation stored in the rig file (retarget it with ``"motion": {"animation": name}``)."""
+
+    name: str
+    frames: int = Field(description="key frames of its longest track")
+    duration_s: float = Field(description="seconds, from 0 to its last key")
+    fps: float | None = Field(description="the keys' rate when they are evenly spaced, else null")
+    nodes: list[str] = Field(description="the nodes it animates (rotation, translation or scale)")
+    hands: list[Side] = Field(description="the registered hands whose fingers it rotates")
 
 
 class Rig(BaseModel):
@@ -69,7 +84,12 @@ class Rig(BaseModel):
     format: Literal["glb", "gltf", "vrm", "fbx"]
     created_at: str = Field(description="RFC 3339 UTC timestamp")
     hands: Hands
-    warnings: list[str] = Field(description="what registration repaired, guessed or could not use")
+    animations: list[RigAnimation] = Field(
+        default_factory=list, description="the animations stored in the file (none: an empty list)"
+    )
+    warnings: list[str] = Field(
+        description="what registration repaired, guessed or could not use, and the overrides in force"
+    )
 
 
 class RigList(BaseModel):

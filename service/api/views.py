@@ -31,6 +31,11 @@ def _hand(value: Any) -> dict[str, Any] | None:
         "tbs_frames": {n: by_name[n][1] for n in FINGERS if n in by_name},
         "hand_size": value.get("hand_size"),
         "shape": value.get("shape"),
+        "overrides": {
+            n: {"splay_rotation_deg": by_name[n][0]["annotation"]["splay_rotation_deg"]}
+            for n in FINGERS
+            if n in by_name and (by_name[n][0].get("annotation") or {}).get("mode") == "override"
+        },
     }
 
 
@@ -43,6 +48,7 @@ def rig_view(row: RigRow) -> dict[str, Any]:
         "format": record.get("format", row.format),
         "created_at": row.created_at,
         "hands": {"left": _hand(hands.get("left")), "right": _hand(hands.get("right"))},
+        "animations": list(record.get("animations", [])),
         "warnings": [str(w) for w in record.get("warnings", [])],
     }
 

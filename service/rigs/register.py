@@ -230,6 +230,8 @@ class RigRecord:
     up_axis: str = "y"
     filename: str | None = None
     warnings: list[str] = field(default_factory=list)
+    #: the file's animations (:func:`animation_summaries`): name, frames, fps, duration, the nodes they move
+    animations: list[dict[str, Any]] = field(default_factory=list)
     #: how long each stage took where the rig was registered: stored, but not part of the rig's ETag
     #: (service.store.base.UNHASHED_RECORD_KEYS); a new member like it belongs there too
     timings_ms: dict[str, float] = field(default_factory=dict)
@@ -254,6 +256,7 @@ class RigRecord:
             "hands": {s: h.to_dict() for s, h in sorted(self.hands.items())},
             "nodes": self.nodes.to_dict(),
             "warnings": list(self.warnings),
+            "animations": [dict(a) for a in self.animations],
             "timings_ms": {k: round(float(v), 3) for k, v in self.timings_ms.items()},
         }
 
@@ -280,6 +283,7 @@ class RigRecord:
             up_axis=d["up_axis"],
             filename=d.get("filename"),
             warnings=list(d.get("warnings", [])),
+            animations=[dict(a) for a in d.get("animations", [])],  # none in records stored before them
             timings_ms=dict(d.get("timings_ms", {})),
             schema_version=int(version),
         )
@@ -344,8 +348,42 @@ def register_scene(scene: Any, filename: str | None = None) -> RigRecord:
         up_axis=str(getattr(scene, "up_axis", "y")),
         filename=filename,
         warnings=warnings,
+        animations=animation_summaries(scene, hands),
         timings_ms=timings,
     )
+
+
+def animation_summaries(scene: Any, hands: dict[str, HandRecord]) -> list[dict[str, Any]]:
+    """What each of the file's animations is: ``name``, ``frames`` (the most keys of a track), ``duration_s``,
+    ``fps`` (of the keys, when they are evenly spaced; else None), ``nodes`` (the names of the nodes it
+    animates) and ``hands`` (the registered sides whose fingers it rotates)."""
+    names = [str(n) for n in scene.names]
+    finger_nodes = {
+        side: {n for f in h.fingers for n in [*f.joints, f.metacarpal] if n} for side, h in hands.items()
+    }
+    out: list[dict[str, Any]] = []
+    for name, anim in getattr(scene, "animations", {}).items():
+        tracks = [t for d in (anim.rotations, anim.translations, anim.scales) for t in d.values()]
+        frames = max((len(t.times) for t in tracks), default=0)
+        longest = max(tracks, key=lambda t: len(t.times), default=None)
+        fps = None
+        if longest is not None and len(longest.times) > 1:
+            steps = np.diff(np.asarray(longest.times, dtype=np.float64))
+            if steps.min() > 0 and steps.max() - steps.min() <= 1e-3 * steps.mean():
+                fps = round(float(1.0 / steps.mean()), 3)
+        moved = sorted({names[i] for d in (anim.rotations, anim.translations, anim.scales) for i in d})
+        rotated = {names[i] for i in anim.rotations}
+        out.append(
+            {
+                "name": str(name),
+                "frames": int(frames),
+                "duration_s": round(float(anim.duration), 6),
+                "fps": fps,
+                "nodes": moved,
+                "hands": sorted(side for side, nodes in finger_nodes.items() if nodes & rotated),
+            }
+        )
+    return out
 
 
 def _register_hand(
@@ -481,7 +519,18 @@ def apply_override(record: RigRecord, side: str, finger: str | int, splay_rotati
     new_hand.annotation = mode
     hands = dict(record.hands)
     hands[side] = new_hand
-    return replace(record, hands=hands)
+    return replace(record, hands=hands, warnings=_override_warnings(record.warnings, h, FINGER_NAMES[f], deg))
+
+
+def _override_warnings(warnings: list[str], hand: HandRecord, finger: str, deg: float) -> list[str]:
+    """The record's warnings after an override of ``finger``: its annotation warnings (the splay axis is
+    uncertain, consider an override, ...) give way to one saying which override is in force; 0° brings
+    them back from the hand's notes."""
+    prefix = f"{hand.side} hand: {finger}: "
+    kept = [w for w in warnings if not w.startswith(prefix)]
+    if deg != 0.0:
+        return [*kept, f"{prefix}override in force: splay/bend axes rotated {deg:g}° about the twist axis"]
+    return [*kept, *(f"{hand.side} hand: {n}" for n in hand.notes if n.startswith(f"{finger}: "))]
 
 
 def rig_inspect(path: str) -> int:

@@ -36,7 +36,7 @@ def test_contract_names_are_in_the_schema() -> None:
     }.items():
         assert methods <= set(paths[path]), path
     rig = schema["components"]["schemas"]["Rig"]["properties"]
-    assert set(rig) == {"id", "name", "format", "created_at", "hands", "warnings"}
+    assert set(rig) == {"id", "name", "format", "created_at", "hands", "animations", "warnings"}
     tracks = schema["components"]["schemas"]["MotionTracks"]["properties"]
     assert "x, y, z, w" in tracks["rotations"]["description"]
     assert "glTF node-local" in tracks["rotations"]["description"]

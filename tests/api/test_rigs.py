@@ -37,7 +37,7 @@ async def test_register_every_fixture_rig(alice: httpx.AsyncClient, path: Path) 
     assert first.headers["location"] == f"/v1/rigs/{rig['id']}"
     assert first.headers["etag"].startswith('"')
     assert rig["format"] == FORMATS[path.suffix] and rig["name"] == path.stem
-    assert set(rig) == {"id", "name", "format", "created_at", "hands", "warnings"}
+    assert set(rig) == {"id", "name", "format", "created_at", "hands", "animations", "warnings"}
     Rig.model_validate(rig)  # the body matches the published schema
     hands = [h for h in rig["hands"].values() if h is not None]
     assert hands, rig["hands"]

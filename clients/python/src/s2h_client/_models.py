@@ -87,11 +87,25 @@ class Hand(_Response):
     )
     hand_size: float = Field(description="wrist to middle knuckle, rig units")
     shape: list[float] = Field(description="shape parameters (the network's static input)")
+    overrides: dict[Finger, dict[str, float]] = Field(
+        default_factory=dict, description="the PATCH overrides in force: {finger: {'splay_rotation_deg': x}}"
+    )
 
 
 class Hands(_Response):
     left: Hand | None = None
     right: Hand | None = None
+
+
+class RigAnimation(_Response):
+    """An animation stored in the rig file (retarget it with ``MotionAnimation(animation=name)``)."""
+
+    name: str
+    frames: int
+    duration_s: float
+    fps: float | None = None
+    nodes: list[str] = Field(default_factory=list, description="the nodes it animates")
+    hands: list[Side] = Field(default_factory=list, description="the hands whose fingers it rotates")
 
 
 class Rig(_Response):
@@ -102,6 +116,7 @@ class Rig(_Response):
     format: Literal["glb", "gltf", "vrm", "fbx"]
     created_at: datetime
     hands: Hands
+    animations: list[RigAnimation] = Field(default_factory=list)
     warnings: list[str] = Field(default_factory=list)
 
 

@@ -248,6 +248,13 @@ export type components = {
              */
             hand_size: number;
             /**
+             * Overrides
+             * @description the PATCH overrides in force, by finger (0° puts a finger back to automatic)
+             */
+            overrides?: {
+                [key: string]: components["schemas"]["FingerOverride"];
+            };
+            /**
              * Shape
              * @description shape parameters of the hand (the network's static input)
              */
@@ -486,6 +493,11 @@ export type components = {
          */
         Rig: {
             /**
+             * Animations
+             * @description the animations stored in the file (none: an empty list)
+             */
+            animations?: components["schemas"]["RigAnimation"][];
+            /**
              * Created At
              * @description RFC 3339 UTC timestamp
              */
@@ -505,9 +517,42 @@ export type components = {
             name: string;
             /**
              * Warnings
-             * @description what registration repaired, guessed or could not use
+             * @description what registration repaired, guessed or could not use, and the overrides in force
              */
             warnings: string[];
+        };
+        /**
+         * RigAnimation
+         * @description One animation stored in the rig file (retarget it with ``"motion": {"animation": name}``).
+         */
+        RigAnimation: {
+            /**
+             * Duration S
+             * @description seconds, from 0 to its last key
+             */
+            duration_s: number;
+            /**
+             * Fps
+             * @description the keys' rate when they are evenly spaced, else null
+             */
+            fps: number | null;
+            /**
+             * Frames
+             * @description key frames of its longest track
+             */
+            frames: number;
+            /**
+             * Hands
+             * @description the registered hands whose fingers it rotates
+             */
+            hands: ("left" | "right")[];
+            /** Name */
+            name: string;
+            /**
+             * Nodes
+             * @description the nodes it animates (rotation, translation or scale)
+             */
+            nodes: string[];
         };
         /** RigList */
         RigList: {
@@ -736,6 +781,16 @@ export interface operations {
                     "application/json": components["schemas"]["Job"];
                 };
             };
+            /** @description Bad Request */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["Problem"];
+                    "application/problem+json": unknown;
+                };
+            };
             /** @description Unauthorized */
             401: {
                 headers: {
@@ -768,6 +823,16 @@ export interface operations {
             };
             /** @description Request Entity Too Large */
             413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["Problem"];
+                    "application/problem+json": unknown;
+                };
+            };
+            /** @description Unsupported Media Type */
+            415: {
                 headers: {
                     [name: string]: unknown;
                 };
@@ -828,6 +893,16 @@ export interface operations {
                     "application/json": components["schemas"]["Job"];
                 };
             };
+            /** @description Bad Request */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["Problem"];
+                    "application/problem+json": unknown;
+                };
+            };
             /** @description Unauthorized */
             401: {
                 headers: {
@@ -860,6 +935,16 @@ export interface operations {
             };
             /** @description Request Entity Too Large */
             413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["Problem"];
+                    "application/problem+json": unknown;
+                };
+            };
+            /** @description Unsupported Media Type */
+            415: {
                 headers: {
                     [name: string]: unknown;
                 };
@@ -925,6 +1010,16 @@ export interface operations {
                     "model/gltf-binary": string;
                 };
             };
+            /** @description Bad Request */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["Problem"];
+                    "application/problem+json": unknown;
+                };
+            };
             /** @description Unauthorized */
             401: {
                 headers: {
@@ -967,6 +1062,16 @@ export interface operations {
             };
             /** @description Request Entity Too Large */
             413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["Problem"];
+                    "application/problem+json": unknown;
+                };
+            };
+            /** @description Unsupported Media Type */
+            415: {
                 headers: {
                     [name: string]: unknown;
                 };
@@ -1034,6 +1139,16 @@ export interface operations {
                     "model/gltf-binary": string;
                 };
             };
+            /** @description Bad Request */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["Problem"];
+                    "application/problem+json": unknown;
+                };
+            };
             /** @description Unauthorized */
             401: {
                 headers: {
@@ -1066,6 +1181,16 @@ export interface operations {
             };
             /** @description Request Entity Too Large */
             413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["Problem"];
+                    "application/problem+json": unknown;
+                };
+            };
+            /** @description Unsupported Media Type */
+            415: {
                 headers: {
                     [name: string]: unknown;
                 };
