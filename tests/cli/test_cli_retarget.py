@@ -106,6 +106,14 @@ def test_offline_decode_switches(tmp_path: Path, motion_file: Path) -> None:
     assert rotations["default"] != rotations["semantic"]
 
 
+def test_offline_direction_copy(tmp_path: Path, motion_file: Path) -> None:
+    out = tmp_path / "out.json"
+    r = s2h(HAND_L, SUPERHERO, "--motion", motion_file, "-o", out, "--mode", "direction_copy", "-q")
+    assert r.returncode == 0, r.stderr
+    body = json.loads(out.read_text())
+    assert body["mode"] == "direction_copy" and {"index_01_l", "thumb_03_l"} <= set(body["rotations"])
+
+
 def test_offline_mirrored_hands_and_stdout(tmp_path: Path, motion_file: Path) -> None:
     r = s2h(HAND_L, SUPERHERO, "--motion", motion_file, "-o", "-", "--format", "json", "--mode", "copy",
             "--hands", "left:right")  # fmt: skip

@@ -168,13 +168,15 @@ def test_patch_rig_changes_frames_and_result(alice: S2HClient, rigs: dict[str, R
 
 
 # -- retarget ----------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("mode", ["asrn", "tbs_copy", "copy"])
+@pytest.mark.parametrize("mode", ["asrn", "tbs_copy", "copy", "direction_copy"])
 def test_retarget_pose_left_to_right_json(alice: S2HClient, rigs: dict[str, Rig], mode: str) -> None:
     result = alice.retarget(rigs["godot_l"], rigs["godot_r"], left_pose(), mode=mode)  # type: ignore[arg-type]
     assert result.mode == mode and result.frames == 1 and result.fps == 30
     assert set(result.rotations) == finger_nodes(rigs["godot_r"], "right")  # one-hand rigs map mirrored
     assert set(result.scores) == {"right"}
-    assert 0.0 <= result.scores["right"].contact_recall <= 1.0
+    scores = result.scores["right"]
+    assert 0.0 <= scores.contact_recall <= 1.0 and scores.contact_threshold == 0.25
+    assert all(0.0 <= c.kept <= 1.0 and c.frames == 1 for c in scores.contacts)
     assert_unit_quats(result)
 
 

@@ -81,7 +81,7 @@ describe("S2HClient against a real server", () => {
     assert.deepEqual(Buffer.from(original), await readFile(join(GODOT, "hand_r.gltf")));
   });
 
-  for (const mode of ["asrn", "tbs_copy", "copy"]) {
+  for (const mode of ["asrn", "tbs_copy", "copy", "direction_copy"]) {
     test(`retargets a godot pose left → right (${mode}, JSON)`, async () => {
       const result = await alice.retarget(source, target, leftPose(), { mode });
       assert.equal(result.mode, mode);
