@@ -18,6 +18,7 @@ from s2h_client._errors import (
     ServerError,
     Unauthorized,
     Unprocessable,
+    Unreachable,
 )
 from s2h_client._models import (
     Finger,
@@ -82,6 +83,7 @@ __all__ = [
     "SkinContact",
     "Unauthorized",
     "Unprocessable",
+    "Unreachable",
     "Vec3",
     "__version__",
 ]

@@ -13,7 +13,7 @@ import httpx
 from s2h_client import _calls
 from s2h_client._calls import Accept, Call, FileSource, JobRef, MotionLike, RigRef
 from s2h_client._config import DEFAULT_BASE_URL, DEFAULT_TIMEOUT, Retry
-from s2h_client._errors import JobFailed, JobTimeout, error_from_response, parse_retry_after
+from s2h_client._errors import JobFailed, JobTimeout, Unreachable, error_from_response, parse_retry_after
 from s2h_client._models import FingerOverride, Job, RetargetResult, Rig, Side
 from s2h_client._options import RetargetFields, RetargetOptions
 from s2h_client._version import __version__
@@ -110,10 +110,10 @@ class S2HClient(_Base):
             response: httpx.Response | None = None
             try:
                 response = self._http.request(call.method, call.path, **self._kwargs(call))
-            except httpx.TransportError:
+            except httpx.TransportError as exc:
                 delay, _ = self._next_delay(call, attempt, None)
                 if delay is None:
-                    raise
+                    raise Unreachable(str(self._http.base_url.join(call.path)), exc) from exc
             else:
                 if response.status_code in call.ok:
                     return response
@@ -292,10 +292,10 @@ class AsyncS2HClient(_Base):
         while True:
             try:
                 response = await self._http.request(call.method, call.path, **self._kwargs(call))
-            except httpx.TransportError:
+            except httpx.TransportError as exc:
                 delay, _ = self._next_delay(call, attempt, None)
                 if delay is None:
-                    raise
+                    raise Unreachable(str(self._http.base_url.join(call.path)), exc) from exc
             else:
                 if response.status_code in call.ok:
                     return response

@@ -12,9 +12,11 @@ Our exception hierarchy::
     ├── Overloaded              503: queue full, worker replaced, model not loaded; ``retry_after`` seconds
     ├── ServerError             500 and any other 5xx
     ├── JobFailed               a job ended ``failed``; the job's own problem is the error
-    └── JobTimeout              ``wait_job`` gave up (also a ``TimeoutError``)
+    ├── JobTimeout              ``wait_job`` gave up (also a ``TimeoutError``)
+    └── Unreachable             no answer: connection refused, DNS, TLS, timeout (``status`` 0)
 
-Network failures are not wrapped: ``httpx.TransportError`` propagates once retries are spent.
+Network failures are wrapped once retries are spent: :class:`Unreachable`, whose ``__cause__`` is the
+``httpx.TransportError``.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ __all__ = [
     "ServerError",
     "Unauthorized",
     "Unprocessable",
+    "Unreachable",
 ]
 
 
@@ -133,6 +136,20 @@ class JobTimeout(S2HError, TimeoutError):
             detail=f"job {job.id} is still {job.status} after {timeout:g} s",
         )
         self.job = job
+
+
+class Unreachable(S2HError, ConnectionError):
+    """The service did not answer (``httpx.TransportError``: refused, DNS, TLS, timeout), retries spent."""
+
+    def __init__(self, url: str, error: Exception) -> None:
+        kind = type(error).__name__
+        reason = str(error) or kind
+        super().__init__(
+            status=0,
+            title="Service unreachable",
+            detail=f"no answer from {url} ({kind}: {reason}); is the service running there (make serve)?",
+        )
+        self.url = url
 
 
 _BY_STATUS: dict[int, type[S2HError]] = {
