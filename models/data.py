@@ -99,12 +99,23 @@ def real_rigs(which: dict[str, str]) -> list[Rig]:
     return rigs
 
 
-def real_pose_keyframes(max_twist_deg: float = 35.0) -> dict[str, np.ndarray]:
-    """The godot-xr-hand fixture poses (right hand) as TBS Euler keyframes (5, 3, 3), clipped to §6.3.
+GODOT_TRAIN_POSES = ("Grip", "OK", "Pinch Flat", "Pistol", "Ring", "Straight")
+"""The godot-xr-hand fixture poses that training may use (right-hand versions, as gesture keyframes); the
+others (Default pose, Middle, Peace, Pinch Tight, Sign_Point, Thumb), left and right, stay held out for
+``make evaluate``. The shipped model predates this list: it was trained on OK, Pinch Flat, Pistol and
+Straight (its manifest lists them; models/evaluate.py holds out whatever a model's manifest does not)."""
+
+
+def real_pose_keyframes(names: tuple[str, ...] | None = GODOT_TRAIN_POSES) -> dict[str, np.ndarray]:
+    """The godot-xr-hand fixture poses (right hand) ``names`` (``None``: all 11) as TBS Euler keyframes
+    (5, 3, 3) inside :func:`models.motion.clip_to_limits`.
 
     Node-local rotations → hand-local L (service.retarget.nodes) → Q_tbs (§2.7) on the godot rig's own
-    registered frames → Euler XYZ. Poses whose decomposition needs a large twist (> ``max_twist_deg``; the
-    deeply curled ones, whose MCPs flex beyond the §6.3 range in this rig's frames) are left out.
+    registered frames → Euler XYZ in the solution nearer the anatomical limits
+    (:func:`service.geometry.metrics.limit_angles` with :data:`~service.geometry.metrics.ANATOMICAL_LIMITS`:
+    a curled finger past 90° reads as a flexion, not as a twist), clipped to the limits, then fitted
+    (:func:`fit_inside_limits`) so that the clipped pose's joints lie where the real pose's do. No pose is
+    left out for how far it flexes.
     """
     from service.geometry import metrics as gmetrics
     from service.retarget.nodes import hand_local_rotations
@@ -116,18 +127,49 @@ def real_pose_keyframes(max_twist_deg: float = 35.0) -> dict[str, np.ndarray]:
     hand = rig.hands["right"]
     index = {n: i for i, n in enumerate(rig.tree.names)}
     poses = json.loads((FIXTURES / "motions" / "godot-xr-hand-poses" / "poses.json").read_text())["poses"]
-    out = {}
-    for name, pose in poses["right"].items():
+    chosen = [n for n in poses["right"] if names is None or n in names]
+    Q = []
+    for name in chosen:
+        pose = poses["right"][name]
         node_rot = {index[n]: np.asarray(q, dtype=np.float64)[None] for n, q in pose.items() if n in index}
         L = hand_local_rotations(rig.tree, hand.nodes, node_rot, 1)
-        Q = gtbs.tbs_from_local(L, hand.model.R, hand.model.M)
-        e = np.stack(gmetrics.tbs_euler(Q), axis=-1)[0]  # (5, 3, 3)
-        if np.rad2deg(np.abs(e[..., 0]).max()) <= max_twist_deg:
-            out[f"godot:{name}"] = motion.clip_to_limits(e)
+        Q.append(gtbs.tbs_from_local(L, hand.model.R, hand.model.M)[0])
+    start = motion.clip_to_limits(gmetrics.limit_angles(np.stack(Q), gmetrics.ANATOMICAL_LIMITS))
+    fitted = fit_inside_limits(hand.model, np.stack(Q), start)
+    return {f"godot:{name}": fitted[i] for i, name in enumerate(chosen)}
+
+
+def fit_inside_limits(model: HandModel, Q: np.ndarray, start: np.ndarray, iters: int = 300) -> np.ndarray:
+    """The TBS Euler angles inside :func:`models.motion.clip_to_limits` whose joints lie nearest those of the
+    rotations ``Q`` (N, 5, 3, 3, 3) on ``model`` (mean squared distance of the 20 finger joints, σ units), by
+    projected Adam from ``start`` (N, 5, 3, 3) -> (N, 5, 3, 3).
+
+    Clipping the Euler angles alone moves a joint near the gimbal lock (bend ≈ 90°, where twist and splay
+    nearly cancel) by its whole twist: up to 0.2 σ of keypoint error on the curled godot poses."""
+    import torch
+
+    from models import torch_kinematics as tk
+
+    off = torch.from_numpy(np.array(model.rest_offsets / model.sigma))
+    R, M = torch.from_numpy(np.array(model.R)), torch.from_numpy(np.array(model.M))
+    low, high = torch.from_numpy(motion.CLIP_LOW), torch.from_numpy(motion.CLIP_HIGH)
+    _, goal = tk.forward_kinematics(off, tk.local_from_tbs(torch.from_numpy(Q), R, M))
+    theta = torch.from_numpy(np.array(start, dtype=np.float64)).requires_grad_(True)
+    opt = torch.optim.Adam([theta], lr=0.01)
+    for _ in range(iters):
+        opt.zero_grad()
+        _, p = tk.forward_kinematics(off, tk.local_from_tbs(tk.euler_to_matrix(theta), R, M))
+        loss = (p[..., 1:, :] - goal[..., 1:, :]).square().sum(-1).mean()
+        loss.backward()
+        opt.step()
+        with torch.no_grad():
+            theta.copy_(torch.maximum(torch.minimum(theta, high), low))
+    out: np.ndarray = theta.detach().numpy()
     return out
 
 
 def gesture_library(real_poses: bool) -> dict[str, np.ndarray]:
+    """:data:`models.motion.GESTURES`, plus the :data:`GODOT_TRAIN_POSES` keyframes with ``real_poses``."""
     return {**motion.GESTURES, **(real_pose_keyframes() if real_poses else {})}
 
 

@@ -18,7 +18,10 @@ Generators (all 30 fps native, seeded with ``numpy.random.Generator``):
    fingertips to the palm) solved per rig by a small batched IK, giving true cross-rig semantic targets
    (§11.3.4).
 
-Every pose stays inside the code limits of §6.3, so the ground truth never violates the anatomical loss.
+Every pose stays inside the §6.3 limits with anatomical per-joint flexion maxima
+(:data:`service.geometry.metrics.ANATOMICAL_LIMITS`: MCP 100°, PIP 115°, DIP 90°, thumb 90°), so the ground
+truth never violates the anatomical loss, and fingers flex as far as real ones do (fists included): no joint
+is capped at 90°.
 """
 
 from __future__ import annotations
@@ -30,15 +33,16 @@ import numpy as np
 import torch
 
 from models import torch_kinematics as tk
+from service.geometry.metrics import ANATOMICAL_LIMITS
 
 FPS = 30
 D = math.pi / 180  # degrees → radians
 
-# Bounds of the random poses, degrees (§11.3.1; inside the §6.3 code limits).
-MCP_BEND = (-10.0, 90.0)
+# Bounds of the random poses, degrees (§11.3.1; inside ANATOMICAL_LIMITS).
+MCP_BEND = (-10.0, 100.0)
 MCP_SPLAY = (-20.0, 20.0)
 PIP_BEND = (0.0, 110.0)
-DIP_RATIO = (0.5, 0.8)
+DIP_RATIO = (0.5, 0.85)
 THUMB_CMC_BEND = (-30.0, 50.0)
 THUMB_CMC_SPLAY = (-45.0, 45.0)
 THUMB_MCP_BEND = (0.0, 60.0)
@@ -93,18 +97,29 @@ def smooth_noise(
     return sigma * out
 
 
+_MARGIN = 1e-3  # radians inside every limit
+TWIST_CLIP = 4 * D  # the twist noise may reach this (the loss penalises any twist a little)
+DISTAL_SPLAY_CLIP = 2 * D
+
+
+def _clip_bounds() -> tuple[np.ndarray, np.ndarray]:
+    """``(low, high) (5, 3, 3)``: :data:`ANATOMICAL_LIMITS` with a small margin, twist within ±4° and distal
+    splay within ±2° (the small noise of imperfect rigs, §11.3.1)."""
+    low, high = ANATOMICAL_LIMITS.bounds()
+    low, high = low + _MARGIN, high - _MARGIN
+    low[..., 0], high[..., 0] = -TWIST_CLIP, TWIST_CLIP
+    low[:, 1:, 2], high[:, 1:, 2] = -DISTAL_SPLAY_CLIP, DISTAL_SPLAY_CLIP
+    return low, high
+
+
+CLIP_LOW, CLIP_HIGH = _clip_bounds()
+
+
 def clip_to_limits(p: np.ndarray) -> np.ndarray:
-    """Clamp a pose (..., 5, 3, 3) to the §6.3 code limits (with a small margin)."""
-    p = p.copy()
-    m = 1e-3
-    p[..., 1:, 1] = np.clip(p[..., 1:, 1], m, math.pi / 2 - m)  # distal bend ∈ [0, π/2]
-    p[..., 1:, 2] = np.clip(p[..., 1:, 2], -2 * D, 2 * D)  # distal splay ≈ 0
-    p[..., :4, 0, 1] = np.clip(p[..., :4, 0, 1], -math.pi / 18 + m, math.pi / 2 - m)  # MCP bend
-    p[..., :4, 0, 2] = np.clip(p[..., :4, 0, 2], -math.pi / 6 + m, math.pi / 6 - m)  # MCP splay
-    p[..., 4, 0, 1] = np.clip(p[..., 4, 0, 1], -math.pi / 3 + m, math.pi / 2 - m)  # thumb CMC bend
-    p[..., 4, 0, 2] = np.clip(p[..., 4, 0, 2], -math.pi / 3 + m, math.pi / 3 - m)  # thumb CMC splay
-    p[..., 0] = np.clip(p[..., 0], -4 * D, 4 * D)  # twist: small noise only
-    return p
+    """Clamp a pose (..., 5, 3, 3) into :data:`CLIP_LOW`, :data:`CLIP_HIGH` (the §6.3 limits with anatomical
+    per-joint flexion maxima: MCP 100°, PIP 115°, DIP 90°, thumb 90°; twist ±4°, distal splay ±2°)."""
+    out: np.ndarray = np.clip(p, CLIP_LOW, CLIP_HIGH)
+    return out
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -194,7 +209,8 @@ def _hand(
 
 
 STRAIGHT = (0.0, 5.0, 3.0, 0.0)
-CURLED = (85.0, 100.0, 60.0, 0.0)
+CURLED = (90.0, 105.0, 70.0, 0.0)
+FIST = (100.0, 110.0, 88.0, 0.0)  # a tight fist: every long-finger joint near its anatomical maximum
 
 GESTURES: dict[str, np.ndarray] = {
     "flat": _hand([STRAIGHT] * 4, (0, 0, 0, 0)),
@@ -202,6 +218,8 @@ GESTURES: dict[str, np.ndarray] = {
     "spread": _hand([(0, 3, 2, 0), (0, 3, 2, -10), (0, 3, 2, -18), (0, 3, 2, 15)], (-10, 35, 0, 0)),
     "fist_thumb_out": _hand([CURLED] * 4, (20, -20, 25, 20)),
     "fist_thumb_in": _hand([CURLED] * 4, (45, 25, 45, 50)),
+    "fist_tight": _hand([FIST] * 4, (30, -15, 45, 60)),
+    "fist_tight_thumb_in": _hand([FIST] * 4, (50, 25, 50, 55)),
     "point": _hand([CURLED, CURLED, CURLED, STRAIGHT], (35, 20, 35, 40)),
     "thumbs_up": _hand([CURLED] * 4, (-20, -30, 0, 0)),
     "v_sign": _hand([(0, 3, 2, -5), CURLED, CURLED, (0, 3, 2, 10)], (40, 25, 40, 45)),

@@ -11,14 +11,20 @@ The numpy implementations in :mod:`service.geometry` are the reference; ``tests/
 * :func:`sixd_to_matrix` / :func:`matrix_to_sixd` — §0.2 (pytorch3d rows convention).
 * :func:`tbs_euler` — §0.2 / §6.3 intrinsic XYZ with the *correct* asin clamp (``compat_asin_bug`` reproduces
   the released code's [−π/2, 2/π] clamp).
-* :func:`semantic_weights`, :func:`cosine`, :func:`anatomical_loss` — §4.3, §6.2, §6.3.
+* :func:`limit_angles` — of the two Euler solutions of each joint, the one nearer the limits
+  (:func:`service.geometry.metrics.limit_angles`): a flexion past 90° stays a flexion.
+* :func:`semantic_weights`, :func:`cosine`, :func:`anatomical_loss` — §4.3, §6.2, §6.3 (per-joint bend
+  maxima, :data:`service.geometry.metrics.ANATOMICAL_LIMITS`).
 """
 
 from __future__ import annotations
 
 import math
+from functools import cache
 
 import torch
+
+from service.geometry.metrics import ANATOMICAL_LIMITS, AnatomicalLimits
 
 HAND_PARENTS: tuple[int, ...] = (-1, 0, 1, 2, 3, 0, 5, 6, 7, 0, 9, 10, 11, 0, 13, 14, 15, 0, 17, 18, 19)
 ROTATED: tuple[int, ...] = tuple(1 + 4 * f + j for f in range(5) for j in range(3))  # 15 hand indices
@@ -151,19 +157,57 @@ def tbs_euler(
     return twist, bend, splay
 
 
-def anatomical_loss(Q: torch.Tensor, compat_asin_bug: bool = False) -> torch.Tensor:
-    """§6.3, code limits. Q (B, T, 5, 3, 3, 3) -> scalar: sum over fingers and joints, mean over (B, T)."""
-    tw, be, sp = tbs_euler(Q, compat_asin_bug)  # each (B, T, 5, 3)
-    relu = torch.relu
-    loss = tw.square().sum((-1, -2))
-    loss = loss + sp[..., 1:].square().sum((-1, -2))  # distal splay, all fingers
-    loss = loss + relu(sp[..., :4, 0].abs() - math.pi / 6).square().sum(-1)  # MCP splay ±π/6
-    loss = loss + relu(sp[..., 4, 0].abs() - math.pi / 3).square()  # thumb CMC splay ±π/3
-    loss = loss + relu(-be[..., 1:]).square().sum((-1, -2))  # distal bend ≥ 0
-    loss = loss + relu(be - math.pi / 2).square().sum((-1, -2))  # bend ≤ π/2
-    loss = loss + relu(-(be[..., :4, 0] + math.pi / 18)).square().sum(-1)  # MCP bend ≥ −π/18
-    loss = loss + relu(-(be[..., 4, 0] + math.pi / 3)).square()  # thumb CMC bend ≥ −π/3
-    return loss.mean()
+def limit_angles(Q: torch.Tensor, low: torch.Tensor, high: torch.Tensor) -> torch.Tensor:
+    """TBS Euler angles (twist, bend, splay) of each joint in the Euler solution nearer the limits (§6.3).
+
+    Q (..., 5, 3, 3, 3); low, high (5, 3, 3) -> (..., 5, 3, 3). Every rotation has two XYZ solutions,
+    (t, b, s) from :func:`tbs_euler` and (t ∓ π, ±π − b, s ∓ π); a 95° flexion comes out of the first as an
+    85° bend with twist and splay near ±π. Per joint, the one whose summed excess over [low, high] is
+    smaller is taken (the first on a tie), exactly as :func:`service.geometry.metrics.limit_angles`.
+    """
+    tw, be, sp = tbs_euler(Q)
+    ang = torch.stack([tw, be, sp], dim=-1)  # (..., 5, 3, 3)
+    alt = torch.stack(
+        [
+            tw - math.pi * torch.sign(tw),
+            math.pi * torch.where(be < 0, -1.0, 1.0).to(be.dtype) - be,
+            sp - math.pi * torch.sign(sp),
+        ],
+        dim=-1,
+    )
+
+    def excess(a: torch.Tensor) -> torch.Tensor:
+        return (torch.relu(a - high) + torch.relu(low - a)).sum(-1)
+
+    return torch.where((excess(alt) < excess(ang))[..., None], alt, ang)
+
+
+@cache
+def _bounds(limits: AnatomicalLimits) -> tuple[torch.Tensor, torch.Tensor]:
+    low, high = limits.bounds()
+    return torch.from_numpy(low), torch.from_numpy(high)
+
+
+def anatomical_loss(
+    Q: torch.Tensor, compat_asin_bug: bool = False, limits: AnatomicalLimits = ANATOMICAL_LIMITS
+) -> torch.Tensor:
+    """§6.3. Q (B, T, 5, 3, 3, 3) -> scalar: squared excess over ``limits`` summed over fingers, joints and
+    terms, mean over (B, T).
+
+    The angles are :func:`limit_angles` (the Euler solution nearer the limits), and the upper bends are
+    per joint (:data:`~service.geometry.metrics.ANATOMICAL_LIMITS`: MCP 100°, PIP 115°, DIP 90°, thumb 90°),
+    so a fist is neither capped at 90° nor read as a twist. With :data:`CODE_LIMITS
+    <service.geometry.metrics.CODE_LIMITS>` the terms are the code's table. ``compat_asin_bug``: the released
+    code's decomposition (plain solution, saturating asin). Equal to
+    :func:`service.geometry.metrics.anatomical_loss` (tests/models).
+    """
+    low, high = (b.to(Q.dtype) for b in _bounds(limits))
+    if compat_asin_bug:
+        ang = torch.stack(tbs_euler(Q, compat_asin_bug), dim=-1)
+    else:
+        ang = limit_angles(Q, low, high)
+    excess = torch.relu(ang - high) + torch.relu(low - ang)  # (..., 5, 3, 3)
+    return excess.square().sum((-3, -2, -1)).mean()
 
 
 def semantic_weights(D_F: torch.Tensor, unweighted: float = 0.05) -> torch.Tensor:

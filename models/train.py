@@ -57,7 +57,7 @@ class TrainConfig:
     clip_seconds: float = 8.0
     n_plans: int = 24
     real_rigs: bool = True  # add the REAL_TRAIN fixture rigs (models.data) to the training rigs
-    real_poses: bool = True  # add the godot-xr-hand fixture poses to the gesture library
+    real_poses: bool = True  # add the godot-xr-hand poses of models.data.GODOT_TRAIN_POSES to the gestures
     # optimisation (§6.5)
     batch_size: int = 32
     steps: int = 2400
@@ -355,7 +355,8 @@ def data_licence(cfg: TrainConfig) -> str:
     if cfg.real_rigs:
         parts.append("fixture rigs godot-xr-hand (CC0-1.0) and webxr-generic-hand (MIT), right hands")
     if cfg.real_poses:
-        parts.append("godot-xr-hand-poses (CC0-1.0): 4 right-hand poses as gesture keyframes")
+        n = len(mdata.GODOT_TRAIN_POSES)
+        parts.append(f"godot-xr-hand-poses (CC0-1.0): {n} right-hand poses as gesture keyframes")
     return "; ".join(parts)
 
 

@@ -6,8 +6,10 @@
 * :func:`mse_positions` — §7.2, mean over all 21 joints (wrist included) of the squared position error.
 * :func:`tbs_euler` — Euler XYZ ``Q = Rx(twist) Ry(bend) Rz(splay)`` (§0.2, §6.3), correct asin clamp by
   default, ``compat_asin_bug=True`` reproduces the released clamp (bend saturates at 0.690 rad).
-* :func:`limit_excess`, :func:`anatomical_loss`, :func:`limit_violations`, :func:`violation_rate` — the code's
-  limits (§6.3, §10.1 #8), configurable through :class:`AnatomicalLimits`.
+* :func:`limit_excess`, :func:`anatomical_loss`, :func:`limit_violations`, :func:`violation_rate` — the §6.3
+  limits with anatomical per-joint bend maxima (:data:`ANATOMICAL_LIMITS`), configurable through
+  :class:`AnatomicalLimits`, judged in whichever of the two Euler solutions lies nearer them
+  (:func:`limit_angles`), so that a fist flexed past 90° reads as a flexion, not as a twist.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from service.geometry import native
 from service.geometry.conventions import TOL, BoolArray, FloatArray, ShapeError, check_shape
 
 __all__ = [
+    "ANATOMICAL_LIMITS",
     "CODE_LIMITS",
     "COMPAT_ASIN_HIGH",
     "COMPAT_ASIN_LOW",
@@ -153,6 +156,10 @@ class AnatomicalLimits:
     j 1, 2 of every finger (thumb MCP and IP included). Twist is allowed in ``[−twist_max, twist_max]`` for
     all 15 joints (the code penalises any twist: 0).
 
+    Flexion: ``bend_max`` for every joint (the code: π/2), unless the long fingers' MCP, PIP or DIP have
+    their own maximum (``mcp_bend_max``, ``pip_bend_max``, ``dip_bend_max``; ``None``: ``bend_max``). Real
+    fingers flex past π/2 (§6.3: MCP about 90–100°, PIP 100–115°, DIP 80–90°), see :data:`ANATOMICAL_LIMITS`.
+
     The paper's eq. (5) is stricter: ``mcp_splay_max = π/18`` and every bend minimum 0.
     """
 
@@ -164,6 +171,9 @@ class AnatomicalLimits:
     mcp_bend_min: float = -np.pi / 18
     thumb_cmc_bend_min: float = -np.pi / 3
     bend_max: float = np.pi / 2
+    mcp_bend_max: float | None = None
+    pip_bend_max: float | None = None
+    dip_bend_max: float | None = None
 
     def bounds(self) -> tuple[FloatArray, FloatArray]:
         """``(low, high)``, each ``(5, 3, 3) float64`` indexed (finger, joint, component twist/bend/splay)."""
@@ -171,6 +181,9 @@ class AnatomicalLimits:
         low = np.zeros((5, 3, 3))
         high[..., 0], low[..., 0] = self.twist_max, -self.twist_max
         high[..., 1] = self.bend_max
+        for j, own in enumerate((self.mcp_bend_max, self.pip_bend_max, self.dip_bend_max)):
+            if own is not None:
+                high[:4, j, 1] = own
         low[:, 1:, 1] = self.distal_bend_min
         low[:4, 0, 1] = self.mcp_bend_min
         low[4, 0, 1] = self.thumb_cmc_bend_min
@@ -181,7 +194,16 @@ class AnatomicalLimits:
 
 
 CODE_LIMITS = AnatomicalLimits()
-"""The limits of the released code (§6.3)."""
+"""The limits of the released code (§6.3): every bend at most π/2."""
+
+ANATOMICAL_LIMITS = AnatomicalLimits(
+    mcp_bend_max=float(np.deg2rad(100.0)),
+    pip_bend_max=float(np.deg2rad(115.0)),
+    dip_bend_max=float(np.deg2rad(90.0)),
+)
+"""The code limits with the long fingers' flexion maxima from anatomy (§6.3: MCP 90–100°, PIP 100–115°, DIP
+80–90°, the upper ends): what the violation metric and the anatomical loss use by default. The thumb keeps
+π/2 (CMC, MCP and IP flex less than that)."""
 
 PLAUSIBLE_LIMITS = AnatomicalLimits(
     twist_max=float(np.deg2rad(4.0)),
@@ -276,34 +298,41 @@ def clamp_to_limits(
 
 
 def limit_excess(
-    Q: ArrayLike, limits: AnatomicalLimits = CODE_LIMITS, compat_asin_bug: bool = False
+    Q: ArrayLike, limits: AnatomicalLimits = ANATOMICAL_LIMITS, compat_asin_bug: bool = False
 ) -> FloatArray:
     """How far each TBS Euler angle lies outside its allowed range (§6.3).
+
+    The angles are :func:`limit_angles` (of the two Euler solutions, the one nearer ``limits``): a 100°
+    flexion is a 100° bend, not an 80° bend with twist and splay near ±π.
 
     Args:
         Q: ``(..., 5, 3, 3, 3) float64`` TBS rotations (finger, joint j = 0..2).
         limits: the allowed ranges.
-        compat_asin_bug: see :func:`tbs_euler`.
+        compat_asin_bug: the released code's decomposition instead (:func:`tbs_euler` with its clamp, plain
+            solution only).
 
     Returns:
         ``(..., 5, 3, 3) float64`` radians ≥ 0, last axis (twist, bend, splay); 0 inside the range.
     """
     q = check_shape(Q, "... 5 3 3 3", "Q")
-    ang = np.stack(tbs_euler(q, compat_asin_bug), axis=-1)  # (..., 5, 3, 3)
+    if compat_asin_bug:
+        ang = np.stack(tbs_euler(q, compat_asin_bug), axis=-1)  # (..., 5, 3, 3)
+    else:
+        ang = limit_angles(q, limits)
     low, high = limits.bounds()
     out: FloatArray = np.maximum(ang - high, 0.0) + np.maximum(low - ang, 0.0)
     return out
 
 
 def anatomical_loss(
-    Q: ArrayLike, limits: AnatomicalLimits = CODE_LIMITS, compat_asin_bug: bool = False
+    Q: ArrayLike, limits: AnatomicalLimits = ANATOMICAL_LIMITS, compat_asin_bug: bool = False
 ) -> float:
     """L_ana (§6.3): squared excess summed over fingers, joints and terms, then averaged over leading dims.
 
     Args:
         Q: ``(..., 5, 3, 3, 3) float64``.
-        limits: allowed ranges (code defaults).
-        compat_asin_bug: see :func:`tbs_euler`.
+        limits: allowed ranges (:data:`ANATOMICAL_LIMITS`; :data:`CODE_LIMITS` for the code's π/2 cap).
+        compat_asin_bug: see :func:`limit_excess`.
 
     Returns:
         the loss (radians²).
@@ -314,17 +343,19 @@ def anatomical_loss(
 
 def limit_violations(
     Q: ArrayLike,
-    limits: AnatomicalLimits = CODE_LIMITS,
+    limits: AnatomicalLimits = ANATOMICAL_LIMITS,
     tolerance: float = float(np.deg2rad(5.0)),
     compat_asin_bug: bool = False,
 ) -> BoolArray:
-    """Which joints leave their allowed ranges by more than ``tolerance`` (§6.3).
+    """Which joints leave their allowed ranges by more than ``tolerance`` (§6.3), judged in the Euler
+    solution nearer the limits (:func:`limit_excess`): a fist is a flexion.
 
     Args:
         Q: ``(..., 5, 3, 3, 3) float64``.
-        limits: allowed ranges (code defaults: twist and distal splay allowed only at 0, hence the tolerance).
+        limits: allowed ranges (default :data:`ANATOMICAL_LIMITS`: twist and distal splay allowed only at 0,
+            hence the tolerance; flexion up to the per-joint maxima).
         tolerance: radians of excess ignored (default 5°).
-        compat_asin_bug: see :func:`tbs_euler`.
+        compat_asin_bug: see :func:`limit_excess`.
 
     Returns:
         ``(..., 5, 3) bool``: any of twist, bend, splay exceeds its range by more than ``tolerance``.
@@ -335,7 +366,7 @@ def limit_violations(
 
 def violation_rate(
     Q: ArrayLike,
-    limits: AnatomicalLimits = CODE_LIMITS,
+    limits: AnatomicalLimits = ANATOMICAL_LIMITS,
     tolerance: float = float(np.deg2rad(5.0)),
     compat_asin_bug: bool = False,
 ) -> float:

@@ -8,6 +8,7 @@ from hypothesis import given
 
 from service.geometry.asm import asm_from_local
 from service.geometry.metrics import (
+    ANATOMICAL_LIMITS,
     CODE_LIMITS,
     PLAUSIBLE_LIMITS,
     AnatomicalLimits,
@@ -90,6 +91,8 @@ def test_anatomical_loss_matches_spec_table(seed: int) -> None:
     q = euler_xyz(
         rng.uniform(-0.5, 0.5, shape), rng.uniform(-1.2, 1.55, shape), rng.uniform(-1.3, 1.3, shape)
     )
+    assert anatomical_loss(q, CODE_LIMITS) == pytest.approx(_loss_reference(q), rel=1e-12, abs=1e-15)
+    # no bend reaches 90° here, where the per-joint maxima differ from the code's: the same loss
     assert anatomical_loss(q) == pytest.approx(_loss_reference(q), rel=1e-12, abs=1e-15)
 
 
@@ -181,3 +184,48 @@ def test_clamp_keeps_a_fist_beyond_ninety_degrees_a_flexion() -> None:
         euler_xyz(np.zeros(()), np.full((), PLAUSIBLE_LIMITS.bend_max), np.zeros(())) + 0 * fist,
         atol=1e-9,
     )
+
+
+def _flexed(mcp: float, pip: float, dip: float, twist: float = 0.0) -> np.ndarray:
+    """``(5, 3, 3, 3)``: every long finger's MCP, PIP and DIP bent by the given degrees (with ``twist``
+    degrees of twist everywhere), the thumb at rest."""
+    bend = np.zeros((5, 3))
+    bend[:4] = np.deg2rad([mcp, pip, dip])
+    return euler_xyz(np.full((5, 3), np.deg2rad(twist)), bend, np.zeros((5, 3)))
+
+
+def test_a_fist_past_ninety_degrees_is_a_flexion_not_a_violation() -> None:
+    """A 100° MCP, 110° PIP and 90° DIP (a fist, §6.3's human ranges) reads as 100° / 110° / 90° bends in
+    the Euler solution nearer the limits, not as bends below 90° with twist and splay near ±π, and
+    violates nothing; the plain decomposition would call every MCP and PIP a twist violation."""
+    fist = _flexed(100.0, 110.0, 90.0, twist=2.0)
+    tw, _, sp = tbs_euler(fist)
+    assert np.all(np.abs(tw[:4, :2]) > 3.0) and np.all(np.abs(sp[:4, :2]) > 3.0)  # the plain reading
+    assert not limit_violations(fist).any()
+    assert violation_rate(fist[None]) == 0.0
+    excess = limit_excess(fist)
+    np.testing.assert_allclose(excess[..., 1:], 0.0, atol=1e-12)  # bends and splays inside the limits
+    np.testing.assert_allclose(excess[..., 0], np.deg2rad(2.0), atol=1e-12)  # only the 2° of twist
+    assert anatomical_loss(fist) == pytest.approx(15 * np.deg2rad(2.0) ** 2)
+    # the code's π/2 cap calls the 100° MCPs and 110° PIPs bend violations (not twist ones) ...
+    code = limit_excess(fist, CODE_LIMITS)
+    np.testing.assert_allclose(code[:4, :2, 1], np.deg2rad([[10.0, 20.0]] * 4), atol=1e-9)
+    np.testing.assert_allclose(code[:4, :2, 0], np.deg2rad(2.0), atol=1e-12)
+    assert limit_violations(fist, CODE_LIMITS)[:4, :2].all()
+    # ... and past the anatomical maxima a flexion is a violation again, of the bend
+    too_far = limit_excess(_flexed(110.0, 125.0, 100.0))
+    np.testing.assert_allclose(too_far[:4, :, 1], np.deg2rad([[10.0, 10.0, 10.0]] * 4), atol=1e-9)
+    assert np.all(too_far[..., 0] < 1e-9) and np.all(too_far[..., 2] < 1e-9)
+
+
+def test_per_joint_bend_maxima() -> None:
+    low, high = ANATOMICAL_LIMITS.bounds()
+    np.testing.assert_allclose(np.rad2deg(high[:4, :, 1]), [[100.0, 115.0, 90.0]] * 4)
+    np.testing.assert_allclose(high[4, :, 1], np.pi / 2)  # the thumb keeps the code's cap
+    code_low, code_high = CODE_LIMITS.bounds()
+    np.testing.assert_array_equal(low, code_low)
+    np.testing.assert_array_equal(np.delete(high, 1, axis=-1), np.delete(code_high, 1, axis=-1))
+    assert np.all(code_high[..., 1] == np.pi / 2)
+    own = AnatomicalLimits(bend_max=1.0, pip_bend_max=2.0)
+    high = own.bounds()[1]
+    assert high[0, 1, 1] == 2.0 and high[0, 2, 1] == 1.0 and high[4, 1, 1] == 1.0

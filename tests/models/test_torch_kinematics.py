@@ -85,14 +85,91 @@ def test_generated_poses_respect_the_anatomical_limits(poses: np.ndarray) -> Non
         assert float(tk.anatomical_loss(Q)) < 15 * ((4 * motion.D) ** 2 + (2 * motion.D) ** 2)
 
 
+def _rotations(rng: np.random.Generator) -> np.ndarray:
+    """(3, 6, 5, 3, 3, 3): rotations far outside the limits, fists flexed past 90° (where the other Euler
+    solution is nearer the limits) and the generated motion's poses."""
+    wild = rng.normal(0, 0.8, size=(6, 5, 3, 3))
+    fists = rng.uniform([-0.1, 1.2, -0.2], [0.1, 2.3, 0.2], size=(6, 5, 3, 3))
+    generated = np.stack([motion.random_pose(rng) for _ in range(6)])
+    return motion.euler_to_matrix(np.stack([wild, fists, generated]))
+
+
 def test_anatomical_loss_matches_geometry() -> None:
     gmetrics = pytest.importorskip("service.geometry.metrics")
 
-    rng = np.random.default_rng(3)
-    e = rng.normal(0, 0.8, size=(4, 7, 5, 3, 3))  # far outside the limits too
-    Q = motion.euler_to_matrix(e)
-    want = gmetrics.anatomical_loss(Q)
-    got = float(tk.anatomical_loss(_t(Q)))
-    assert got == pytest.approx(want, rel=1e-9)
+    Q = _rotations(np.random.default_rng(3))
+    for limits in (gmetrics.ANATOMICAL_LIMITS, gmetrics.CODE_LIMITS):
+        want = gmetrics.anatomical_loss(Q, limits)
+        got = float(tk.anatomical_loss(_t(Q), limits=limits))
+        assert got == pytest.approx(want, rel=1e-9)
+    want = gmetrics.anatomical_loss(Q, gmetrics.CODE_LIMITS, compat_asin_bug=True)
+    assert float(tk.anatomical_loss(_t(Q), True, gmetrics.CODE_LIMITS)) == pytest.approx(want, rel=1e-6)
     tw, be, sp = tk.tbs_euler(_t(Q))
     np.testing.assert_allclose(np.stack([tw, be, sp], -1), np.stack(gmetrics.tbs_euler(Q), -1), atol=ATOL)
+
+
+def test_limit_angles_match_geometry() -> None:
+    """The torch decomposition picks the same Euler solution as service.geometry.metrics.limit_angles, joint
+    by joint, and both solutions occur."""
+    gmetrics = pytest.importorskip("service.geometry.metrics")
+
+    Q = _rotations(np.random.default_rng(4))
+    for limits in (gmetrics.ANATOMICAL_LIMITS, gmetrics.CODE_LIMITS, gmetrics.PLAUSIBLE_LIMITS):
+        low, high = (_t(b) for b in limits.bounds())
+        got = tk.limit_angles(_t(Q), low, high).numpy()
+        np.testing.assert_allclose(got, gmetrics.limit_angles(Q, limits), atol=ATOL)
+    flexed = np.abs(got[..., 1]) > np.pi / 2
+    assert 0.1 < flexed.mean() < 0.9
+    np.testing.assert_allclose(motion.euler_to_matrix(got), Q, atol=ATOL)
+
+
+def test_a_fist_past_ninety_degrees_costs_no_anatomical_loss() -> None:
+    """A 100° MCP, 110° PIP, 90° DIP fist: no loss (plain asin reads it as an 80° / 70° bend with twist and
+    splay near ±π, a loss of about 2π² per joint); past the per-joint maxima the bend is punished, not a
+    twist."""
+    e = np.zeros((1, 1, 5, 3, 3))
+    e[..., :4, :, 1] = np.deg2rad([100.0, 110.0, 90.0])
+    Q = _t(motion.euler_to_matrix(e))
+    loss = tk.anatomical_loss(Q)
+    assert float(loss) < 1e-20
+    tw, _, _ = tk.tbs_euler(Q)
+    assert float(tw[..., :4, :2].abs().min()) > 3.0
+    e[..., :4, :, 1] = np.deg2rad([105.0, 115.0, 95.0])
+    past = float(tk.anatomical_loss(_t(motion.euler_to_matrix(e))))
+    assert past == pytest.approx(4 * (2 * np.deg2rad(5.0) ** 2), rel=1e-6)  # MCP and DIP 5° past, PIP at 115°
+
+
+def test_generated_motion_reaches_real_flexion() -> None:
+    """MCP ≈ 100°, PIP ≈ 110°, DIP ≈ 90° and tight fists (§6.3: real fingers flex past π/2) occur in the
+    generated motion, all inside the limits."""
+    gmetrics = pytest.importorskip("service.geometry.metrics")
+
+    rng = np.random.default_rng(2)
+    random = np.stack([motion.random_pose(rng) for _ in range(300)])
+    bends = np.rad2deg(random[:, :4, :, 1]).reshape(-1, 3).max(axis=0)
+    assert bends[0] > 97.0 and bends[1] > 107.0 and bends[2] > 87.0
+    fist = np.rad2deg(motion.GESTURES["fist_tight"][:4, :, 1])
+    assert np.all(fist[:, 0] >= 99.0) and np.all(fist[:, 1] >= 109.0) and np.all(fist[:, 2] >= 87.0)
+    clips = [motion.random_clip(rng, 20.0), motion.synergy_clip(rng, 20.0), motion.gesture_clip(rng, 20.0)]
+    reached = np.rad2deg(np.concatenate(clips)[:, :4, :, 1]).reshape(-1, 3).max(axis=0)
+    assert reached[0] > 95.0 and reached[1] > 105.0 and reached[2] > 85.0
+    for clip in [random, *clips]:
+        Q = motion.euler_to_matrix(clip)
+        assert not gmetrics.limit_violations(Q).any()
+        np.testing.assert_allclose(gmetrics.limit_angles(Q, gmetrics.ANATOMICAL_LIMITS), clip, atol=1e-9)
+
+
+def test_real_curled_poses_are_kept_and_fitted_inside_the_limits() -> None:
+    """Every godot-xr-hand pose, the deeply curled ones included, becomes a keyframe inside the limits whose
+    joints lie within a few hundredths of σ of the real pose's; training takes GODOT_TRAIN_POSES only."""
+    from models import data as mdata
+
+    everything = mdata.real_pose_keyframes(None)
+    assert len(everything) == 11
+    grip = np.rad2deg(everything["godot:Grip"][:4, :, 1])
+    assert grip[:, 0].max() > 90.0 and np.all(grip[:, 2] > 85.0)  # a fist, not a twisted open hand
+    for pose in everything.values():
+        assert np.all(pose >= motion.CLIP_LOW - 1e-12) and np.all(pose <= motion.CLIP_HIGH + 1e-12)
+    assert set(mdata.gesture_library(True)) - set(motion.GESTURES) == {
+        f"godot:{n}" for n in mdata.GODOT_TRAIN_POSES
+    }
