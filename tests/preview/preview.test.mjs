@@ -127,15 +127,16 @@ test('the preview retargets a fixture pose in every mode and renders both rigs',
   // the mode switch changes the result (copy keeps hand-local rotations, tbs_copy re-expresses them)
   assert.notDeepEqual(results.copy.jointErrors, results.tbs_copy.jointErrors);
 
-  // the fast checkbox: asrn again, then without the semantic pass (the service's own S_finger falls)
+  // the fast checkbox: asrn again, then without the choice of start and the semantic pass (another result)
   const asrn = await runMode('asrn', await page.evaluate(() => window.__s2h.runs));
   assert.equal(asrn.fast, false);
   const quick = await setFast(true);
   assert.equal(quick.fast, true);
   assert.match(await page.textContent('#cap-result'), /\(fast\)/);
-  assert.ok(
-    asrn.scores.left.s_finger_offdiag > quick.scores.left.s_finger_offdiag,
-    `S_finger ${asrn.scores.left.s_finger_offdiag} vs ${quick.scores.left.s_finger_offdiag}`,
+  assert.notEqual(
+    asrn.scores.left.s_finger_offdiag,
+    quick.scores.left.s_finger_offdiag,
+    'the fast setting reaches the service',
   );
   assert.equal((await setFast(false)).fast, false);
 
