@@ -56,8 +56,7 @@ async def create_job(
         ),
     ] = None,
 ) -> Response:
-    """Same body as ``POST /v1/retarget``; clips up to ``S2H_JOB_MAX_FRAMES`` frames
-    (``S2H_JOB_SEMANTIC_MAX_FRAMES`` with ``semantic_refinement``).
+    """Same body as ``POST /v1/retarget``; clips up to ``S2H_JOB_MAX_FRAMES`` frames.
 
     With ``Idempotency-Key``, a retried submission (same key, same body, same tenant) answers the job it
     created the first time instead of starting another one, on any replica."""

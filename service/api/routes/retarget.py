@@ -36,9 +36,9 @@ async def retarget(
 
     ``Accept: application/json`` (default) gives node-local rotations (x, y, z, w) for every mapped finger
     joint of the target plus scores; ``Accept: model/gltf-binary`` gives the target rig with one animation.
-    Clips over ``S2H_SYNC_MAX_FRAMES`` frames (``S2H_SYNC_SEMANTIC_MAX_FRAMES`` with
-    ``semantic_refinement``) get 413: POST them to ``/v1/jobs``.
+    Clips over ``S2H_SYNC_MAX_FRAMES`` frames get 413: POST them to ``/v1/jobs``.
     """
+    pool.ensure_capacity(tenant)  # a tenant over its share (429) or a full pool (503): before the body
     body = await retarget_body(request)  # the RetargetRequest schema, without pydantic on every float
     representation = choose(request.headers.get("accept"))
     out = await app_retarget.retarget(
@@ -54,7 +54,7 @@ async def retarget(
     metrics.frames.labels(body.mode).inc(int(out["frames"]))
     if representation == "glb":
         headers = {"Content-Disposition": 'attachment; filename="retarget.glb"'}
-        warnings = out.get("glb_warnings") or []
+        warnings = [*out.get("warnings", []), *(out.get("glb_warnings") or [])]  # the JSON's, then the GLB's
         if warnings:
             headers[WARNINGS_HEADER] = warnings_header(warnings)
         headers[SCORES_HEADER] = json.dumps(out["scores"], separators=(",", ":"))
