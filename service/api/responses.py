@@ -18,12 +18,13 @@ RESULT_CONTENT: dict[int | str, dict[str, Any]] = {
         "content": {GLB: {"schema": {"type": "string", "format": "binary"}}},
         "headers": {
             "S2H-Scores": {
-                "description": "GLB answers of POST /v1/retarget: per target side, s_palm, s_finger_offdiag, "
-                "contact_precision, contact_recall and contact_f1, as compact JSON",
+                "description": "GLB answers of POST /v1/retarget: per target side, s_palm, s_finger, "
+                "s_finger_offdiag, contact_precision, contact_recall and contact_f1, as compact JSON",
                 "schema": {"type": "string"},
             },
             "S2H-Warnings": {
-                "description": "GLB answers: what was repaired or dropped, a JSON list of strings",
+                "description": "GLB answers: the JSON answer's warnings, then what the GLB writer "
+                "repaired or dropped, a JSON list of strings",
                 "schema": {"type": "string"},
             },
         },

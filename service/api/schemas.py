@@ -255,9 +255,18 @@ class SkinContact(BaseModel):
 
 
 class Scores(BaseModel):
-    s_palm: float = Field(description="S_palm between source and result (paper §6)")
-    s_finger: float = Field(description="S_finger between source and result (paper §6)")
-    s_finger_offdiag: float = Field(description="S_finger over finger pairs only")
+    s_palm: float = Field(
+        description="S_palm between source and result (paper §6): the mean cosine of the finger-to-palm "
+        "directions, -1 to 1; 1 = the source's"
+    )
+    s_finger: float = Field(
+        description="S_finger between source and result (paper §6), as the paper's code counts it: the mean "
+        "cosine over all 20 x 20 joint pairs, the 20 zero-length diagonal pairs counting 0, so its ceiling "
+        "is 0.95 (a pose copied onto its own rig)"
+    )
+    s_finger_offdiag: float = Field(
+        description="S_finger over the 380 pairs of distinct joints only: -1 to 1, ceiling 1"
+    )
     s_finger_middle: float = Field(description="s_finger_offdiag over the rows of the middle finger's joints")
     s_finger_ring: float = Field(description="the same for the ring finger")
     s_finger_pinky: float = Field(description="the same for the pinky")

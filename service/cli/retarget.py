@@ -12,12 +12,13 @@ unavailable.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import json
 import logging
 import os
+import struct
 import sys
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -168,6 +169,12 @@ def _motion(args: argparse.Namespace) -> dict[str, Any]:
 def _pose(poses: dict[str, Any], wanted: str | None, path: Path) -> dict[str, Any]:
     """One pose of a pose file (``{"poses": {side: {name: {node: [x, y, z, w]}}}}``, as the godot-xr fixture
     poses) as a one-frame motion. ``wanted`` is ``NAME`` or ``SIDE/NAME``."""
+    if _joint_matrices(poses):
+        raise CliError(
+            f"--motion {path} holds WebXR joint poses (4x4 joint matrices, as the iwer fixture), not node "
+            "rotations: s2h retarget takes node-local quaternions [x, y, z, w] per node, as in "
+            "fixtures/motions/godot-xr-hand-poses/poses.json ({side: {name: {node: [x, y, z, w]}}})"
+        )
     names = [f"{side}/{name}" for side, group in poses.items() if isinstance(group, dict) for name in group]
     if not wanted:
         raise CliError(f"--motion {path} holds poses: pick one with --pose ({', '.join(names[:12])}, ...)")
@@ -177,6 +184,16 @@ def _pose(poses: dict[str, Any], wanted: str | None, path: Path) -> dict[str, An
         if isinstance(group, dict) and isinstance(group.get(name), dict):
             return {"fps": 30, "rotations": {node: [q] for node, q in group[name].items()}}
     raise CliError(f"--pose {wanted}: not in {path} (it has {', '.join(names[:12])}, ...)")
+
+
+def _joint_matrices(poses: dict[str, Any]) -> bool:
+    """A pose file of joint matrices (``{name: {joint: {"matrix": [16 numbers], ...}}}``, WebXR style)."""
+    for group in poses.values():
+        if isinstance(group, dict):
+            for joint in group.values():
+                if isinstance(joint, dict) and "matrix" in joint:
+                    return True
+    return False
 
 
 def _read(path_text: str, what: str) -> tuple[bytes, str]:
@@ -227,20 +244,27 @@ class Reporter:
             self.console.print(text, markup=False, soft_wrap=True)
 
 
-def _summary(report: Reporter, output: Path, fmt: str, body: dict[str, Any] | None, size: int) -> None:
-    if body is None:
-        report.say(f"wrote {output} ({size} bytes)")
-        return
-    report.say(
-        f"wrote {output} ({size} bytes): {body.get('frames')} frames at {body.get('fps')} fps, "
-        f"mode {body.get('mode')}"
-    )
-    for side, s in (body.get("scores") or {}).items():
+def _summary(report: Reporter, output: Path, info: dict[str, Any], size: int) -> None:
+    """The same lines offline and online: frames, fps and mode, the scores per target hand, warnings."""
+    head = f"wrote {output} ({size} bytes)"
+    if info.get("frames") is not None:
+        head += f": {info['frames']} frames at {info.get('fps')} fps"
+    if info.get("mode"):
+        head += f", mode {info['mode']}"
+    report.say(head)
+    scores = info.get("scores") or {}
+    for side, s in scores.items():
+        finger = s.get("s_finger", s.get("s_finger_offdiag"))
         report.say(
-            f"  {side}: S_palm {s['s_palm']:.3f}  S_finger {s['s_finger']:.3f}  "
+            f"  {side}: S_palm {s['s_palm']:.3f}  S_finger {finger:.3f}  "
             f"contact precision {s['contact_precision']:.2f} recall {s['contact_recall']:.2f}"
         )
-    for w in body.get("warnings") or []:
+    if scores:
+        report.say(
+            "  (mean cosines of the semantic matrices, 1 = the source's; S_finger counts the zero diagonal "
+            "as the paper's code does, so 0.95 is its ceiling)"
+        )
+    for w in info.get("warnings") or []:
         report.say(f"  warning: {w}")
 
 
@@ -327,107 +351,119 @@ def _offline(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, r
         if err is None:
             raise
         raise err from None
-    _summary(report, Path(args.output), fmt, json.loads(out["json"]), len(data))
+    info = json.loads(out["json"])
+    glb_warnings: list[str] = out.get("glb_warnings") or [] if fmt == "glb" else []
+    info["warnings"] = [*info.get("warnings", []), *glb_warnings]
+    _summary(report, Path(args.output), info, len(data))
     return EXIT_OK
 
 
 # -- remote ------------------------------------------------------------------------------------------------
-def _http_error(response: Any) -> CliError:
-    code = EXIT_INPUT if response.status_code < 500 else EXIT_SERVER
-    try:
-        problem = response.json()
-        detail = f"{problem.get('title') or response.status_code}: {problem['detail']}"
-    except (ValueError, KeyError, TypeError, AttributeError):
-        detail = f"HTTP {response.status_code} {response.reason_phrase}"
-    return CliError(f"{detail} ({response.request.method} {response.request.url.path})", code)
-
-
 def _remote(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, report: Reporter) -> int:
+    """The same request on a running service, through the Python client (``clients/python``): both files
+    registered (``POST /v1/rigs``), then ``POST /v1/retarget``, or ``/v1/jobs`` for a clip over the server's
+    synchronous limit."""
     import httpx
+    from s2h_client import JobFailed, JobTimeout, PayloadTooLarge, S2HClient, S2HError, Unreachable
 
     motion = _motion(args)
     files = [_read(args.source, "SOURCE_RIG"), _read(args.target, "TARGET_RIG")]
     key = args.api_key if args.api_key is not None else os.environ.get("S2H_API_KEY", "")
-    headers = {"Authorization": f"Bearer {key}"} if key else {}
-    accept = "model/gltf-binary" if fmt == "glb" else "application/json"
-    base = args.server.rstrip("/") + "/"
+    accept = "glb" if fmt == "glb" else "json"
+    fields: dict[str, Any] = {
+        "mode": args.mode,
+        "anatomical_clamp": args.anatomical_clamp,
+        "keep_contacts": args.keep_contacts,
+        "semantic_refinement": args.semantic_refinement,
+    }
+    if hands:
+        fields["hands"] = hands
+    if args.frame_policy:
+        fields["frame_policy"] = args.frame_policy
+    last: list[httpx.Response] = []  # the latest answer: its headers carry a GLB's scores and warnings
+    http = httpx.Client(
+        base_url=args.server.rstrip("/") + "/",
+        timeout=args.timeout,
+        event_hooks={"response": [last.append]},
+    )
     try:
-        with (
-            report.running(),
-            httpx.Client(base_url=base, headers=headers, timeout=args.timeout) as client,
-        ):
+        with report.running(), http, S2HClient(http=http, api_key=key or None) as client:
             ids = []
             for what, (data, name) in zip(("source", "target"), files, strict=True):
                 report.step(f"uploading the {what} rig ({name})")
-                r = client.post("v1/rigs", files={"file": (name, data, "application/octet-stream")})
-                if r.status_code not in (200, 201):
-                    err = _http_error(r)
-                    raise CliError(f"{what} rig {name}: {err}", err.code)
-                ids.append(r.json()["id"])
-            body: dict[str, Any] = {
-                "source_rig": ids[0],
-                "target_rig": ids[1],
-                "motion": motion,
-                "mode": args.mode,
-                "anatomical_clamp": args.anatomical_clamp,
-                "keep_contacts": args.keep_contacts,
-                "semantic_refinement": args.semantic_refinement,
-            }
-            if hands:
-                body["hands"] = hands
-            if args.frame_policy:
-                body["frame_policy"] = args.frame_policy
+                try:
+                    ids.append(client.register_rig(data, filename=name).id)
+                except Unreachable:
+                    raise
+                except S2HError as exc:
+                    raise CliError(f"{what} rig {name}: {_problem_text(exc)}", _code(exc)) from None
             report.step(f"retargeting ({args.mode})")
-            r = client.post("v1/retarget", json=body, headers={"Accept": accept})
-            if r.status_code == 413 and _points_to_jobs(r):
-                r = _via_job(client, body, accept, report, args.timeout)
-            if r.status_code != 200:
-                raise _http_error(r)
-            data = r.content
+            try:
+                out = client.retarget(ids[0], ids[1], motion, accept=accept, **fields)  # type: ignore[call-overload]
+                info = _answer_info(last[-1], out)
+                if isinstance(out, bytes):  # what the GLB does not say: the request's mode and rate
+                    info["mode"] = args.mode
+                    info["fps"] = motion.get("fps") or info.get("fps")
+            except PayloadTooLarge as exc:
+                if not exc.problem.get("jobs"):
+                    raise
+                job = client.submit_job(ids[0], ids[1], motion, **fields)
+                report.step(f"job {job.id[:8]}… {job.status}")
+                client.wait_job(job, timeout=args.timeout)
+                result = client.job_result(job)  # the stored JSON: the summary for a GLB too
+                info = _answer_info(last[-1], result)
+                out = client.job_result(job, accept="glb") if accept == "glb" else result
+            data = out if isinstance(out, bytes) else last[-1].content
             _write(Path(args.output), data)
-    except httpx.HTTPError as exc:
-        raise CliError(f"cannot reach {args.server}: {exc}", EXIT_SERVER) from None
-    _summary(report, Path(args.output), fmt, r.json() if fmt == "json" else None, len(data))
+    except CliError:
+        raise
+    except Unreachable as exc:
+        raise CliError(f"cannot reach {args.server}: {exc.detail}", EXIT_SERVER) from None
+    except (JobFailed, JobTimeout) as exc:
+        raise CliError(f"job failed: {_problem_text(exc)}", _code(exc)) from None
+    except S2HError as exc:
+        raise CliError(_problem_text(exc), _code(exc)) from None
+    _summary(report, Path(args.output), info, len(data))
     return EXIT_OK
 
 
-def _points_to_jobs(response: Any) -> bool:
+def _problem_text(exc: Any) -> str:
+    return f"{exc.title}: {exc.detail}"
+
+
+def _code(exc: Any) -> int:
+    return EXIT_SERVER if not 400 <= int(exc.status) < 500 else EXIT_INPUT
+
+
+def _answer_info(response: Any, out: Any) -> dict[str, Any]:
+    """What the summary prints, from a JSON result or from a GLB answer (its headers and animation)."""
+    if not isinstance(out, bytes):
+        return {
+            "frames": out.frames,
+            "fps": out.fps,
+            "mode": out.mode,
+            "scores": {side: s.model_dump() for side, s in out.scores.items()},
+            "warnings": list(out.warnings),
+        }
+    info: dict[str, Any] = {"scores": {}, "warnings": []}
+    with contextlib.suppress(ValueError, TypeError):
+        info["scores"] = json.loads(response.headers.get("s2h-scores") or "{}")
+    with contextlib.suppress(ValueError, TypeError):
+        info["warnings"] = json.loads(response.headers.get("s2h-warnings") or "[]")
+    info.update(_glb_timing(out))
+    return info
+
+
+def _glb_timing(glb: bytes) -> dict[str, Any]:
+    """``frames`` and ``fps`` of a GLB's first animation (its first sampler's input accessor)."""
     try:
-        return bool(response.json().get("jobs"))
-    except ValueError:
-        return False
-
-
-def _via_job(client: Any, body: dict[str, Any], accept: str, report: Reporter, timeout: float) -> Any:
-    """The clip is over the synchronous limit: submit it as a job and poll (``Retry-After``) to the end."""
-    r = client.post("v1/jobs", json=body)
-    if r.status_code != 202:
-        raise _http_error(r)
-    location = r.headers.get("location") or f"/v1/jobs/{r.json()['id']}"
-    deadline = time.monotonic() + timeout
-    while True:
-        wait = _retry_after(r.headers.get("retry-after"))
-        r = client.get(location.lstrip("/"))
-        if r.status_code != 200:
-            raise _http_error(r)
-        job = r.json()
-        report.step(f"job {job['id'][:8]}… {job['status']}")
-        if job["status"] == "succeeded":
-            return client.get(location.lstrip("/") + "/result", headers={"Accept": accept})
-        if job["status"] == "failed":
-            err = job.get("error") or {}
-            code = EXIT_INPUT if int(err.get("status", 500)) < 500 else EXIT_SERVER
-            raise CliError(f"job failed: {err.get('title', 'error')}: {err.get('detail', '')}", code)
-        if time.monotonic() > deadline:
-            raise CliError(f"job {job['id']} still {job['status']} after {timeout:.0f} s", EXIT_SERVER)
-        time.sleep(wait)
-
-
-def _retry_after(value: str | None) -> float:
-    try:
-        return min(max(float(value or 1), 0.2), 10.0)
-    except ValueError:
-        return 1.0
+        (length,) = struct.unpack_from("<I", glb, 12)
+        gltf = json.loads(glb[20 : 20 + length])
+        accessor = gltf["accessors"][gltf["animations"][0]["samplers"][0]["input"]]
+        frames, end = int(accessor["count"]), float(accessor["max"][0])
+    except (struct.error, ValueError, KeyError, IndexError, TypeError):
+        return {}
+    return {"frames": frames, "fps": round((frames - 1) / end, 3) if frames > 1 and end > 0 else None}
 
 
 # -- entry -------------------------------------------------------------------------------------------------

@@ -183,6 +183,7 @@ def retarget(
         "glb": None,
         "glb_warnings": [],
         "scores": score_summary(result.scores),
+        "warnings": list(result.warnings),  # a GLB answer's S2H-Warnings header has them first
     }
     if "glb" in task.outputs:
         try:
@@ -197,7 +198,9 @@ def retarget(
 
 
 #: the scores a GLB answer carries in its ``S2H-Scores`` header, per side (the JSON answer has them all)
-SUMMARY_SCORES = ("s_palm", "s_finger_offdiag", "contact_precision", "contact_recall", "contact_f1")
+SUMMARY_SCORES = (
+    "s_palm", "s_finger", "s_finger_offdiag", "contact_precision", "contact_recall", "contact_f1"
+)  # fmt: skip
 
 
 def score_summary(scores: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:

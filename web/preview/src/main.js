@@ -285,7 +285,9 @@ function renderScores(result, src, dst) {
   const note = document.createElement('p');
   note.className = 'warn';
   note.textContent =
-    `Scores from the service (cosine similarities, 1 = same semantics) between ${src.name} and ${dst.name}; ` +
+    `Scores from the service between ${src.name} and ${dst.name}: mean cosines, \u22121 to 1, where S_palm and ` +
+    'S_finger (off-diag.) reach 1 for the source\u2019s own semantics and S_finger, counted as the paper\u2019s code ' +
+    'does (zero diagonal), tops out at 0.95; ' +
     'finger/hand errors are the page\u2019s per-joint measure averaged over the clip, in hand sizes.' +
     (result.json.warnings?.length ? ` Warnings: ${result.json.warnings.join(' · ')}` : '');
   el.replaceChildren(table, note);

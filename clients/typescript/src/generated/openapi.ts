@@ -73,8 +73,7 @@ export type paths = {
         put?: never;
         /**
          * Start a retarget job
-         * @description Same body as ``POST /v1/retarget``; clips up to ``S2H_JOB_MAX_FRAMES`` frames
-         *     (``S2H_JOB_SEMANTIC_MAX_FRAMES`` with ``semantic_refinement``).
+         * @description Same body as ``POST /v1/retarget``; clips up to ``S2H_JOB_MAX_FRAMES`` frames.
          *
          *     With ``Idempotency-Key``, a retried submission (same key, same body, same tenant) answers the job it
          *     created the first time instead of starting another one, on any replica.
@@ -138,8 +137,7 @@ export type paths = {
          *
          *     ``Accept: application/json`` (default) gives node-local rotations (x, y, z, w) for every mapped finger
          *     joint of the target plus scores; ``Accept: model/gltf-binary`` gives the target rig with one animation.
-         *     Clips over ``S2H_SYNC_MAX_FRAMES`` frames (``S2H_SYNC_SEMANTIC_MAX_FRAMES`` with
-         *     ``semantic_refinement``) get 413: POST them to ``/v1/jobs``.
+         *     Clips over ``S2H_SYNC_MAX_FRAMES`` frames get 413: POST them to ``/v1/jobs``.
          */
         post: operations["retarget-retarget"];
         delete?: never;
@@ -611,7 +609,7 @@ export type components = {
             contacts: components["schemas"]["SkinContact"][];
             /**
              * S Finger
-             * @description S_finger between source and result (paper §6)
+             * @description S_finger between source and result (paper §6), as the paper's code counts it: the mean cosine over all 20 x 20 joint pairs, the 20 zero-length diagonal pairs counting 0, so its ceiling is 0.95 (a pose copied onto its own rig)
              */
             s_finger: number;
             /**
@@ -626,7 +624,7 @@ export type components = {
             s_finger_middle: number;
             /**
              * S Finger Offdiag
-             * @description S_finger over finger pairs only
+             * @description S_finger over the 380 pairs of distinct joints only: -1 to 1, ceiling 1
              */
             s_finger_offdiag: number;
             /**
@@ -646,7 +644,7 @@ export type components = {
             s_finger_thumb: number;
             /**
              * S Palm
-             * @description S_palm between source and result (paper §6)
+             * @description S_palm between source and result (paper §6): the mean cosine of the finger-to-palm directions, -1 to 1; 1 = the source's
              */
             s_palm: number;
         };
@@ -999,9 +997,9 @@ export interface operations {
             /** @description the retargeted finger rotations (JSON) or the target rig animated with them (GLB) */
             200: {
                 headers: {
-                    /** @description GLB answers of POST /v1/retarget: per target side, s_palm, s_finger_offdiag, contact_precision, contact_recall and contact_f1, as compact JSON */
+                    /** @description GLB answers of POST /v1/retarget: per target side, s_palm, s_finger, s_finger_offdiag, contact_precision, contact_recall and contact_f1, as compact JSON */
                     "S2H-Scores"?: string;
-                    /** @description GLB answers: what was repaired or dropped, a JSON list of strings */
+                    /** @description GLB answers: the JSON answer's warnings, then what the GLB writer repaired or dropped, a JSON list of strings */
                     "S2H-Warnings"?: string;
                     [name: string]: unknown;
                 };
@@ -1128,9 +1126,9 @@ export interface operations {
             /** @description the retargeted finger rotations (JSON) or the target rig animated with them (GLB) */
             200: {
                 headers: {
-                    /** @description GLB answers of POST /v1/retarget: per target side, s_palm, s_finger_offdiag, contact_precision, contact_recall and contact_f1, as compact JSON */
+                    /** @description GLB answers of POST /v1/retarget: per target side, s_palm, s_finger, s_finger_offdiag, contact_precision, contact_recall and contact_f1, as compact JSON */
                     "S2H-Scores"?: string;
-                    /** @description GLB answers: what was repaired or dropped, a JSON list of strings */
+                    /** @description GLB answers: the JSON answer's warnings, then what the GLB writer repaired or dropped, a JSON list of strings */
                     "S2H-Warnings"?: string;
                     [name: string]: unknown;
                 };
