@@ -118,6 +118,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         redoc_url=None,
         swagger_ui_oauth2_redirect_url=None,
     )
+    app.router.redirect_slashes = False  # "/v1/rigs/" is a 404 naming the path without the slash, not a 307
     app.state.settings = settings
     app.state.metrics = metrics
     app.state.api_keys = [

@@ -181,6 +181,12 @@ def install_error_handlers(app: FastAPI) -> None:
         body = {"type": TYPE_PREFIX + slug(phrase), "title": phrase, "status": status, "detail": detail}
         if status == 405:
             body["detail"] = f"method {request.method} is not allowed on {request.url.path}"
+        elif status == 404 and detail == phrase:  # no route at all
+            path = request.url.path
+            body["detail"] = f"no route {request.method} {path}"
+            if len(path) > 1 and path.endswith("/"):
+                body["detail"] += f": paths take no trailing slash ({path.rstrip('/')})"
+            body["detail"] += "; GET / lists the ways in"
         return problem_response(body, dict(exc.headers or {}), request.url.path)
 
     async def on_unexpected(request: Request, exc: Exception) -> Response:

@@ -49,3 +49,14 @@ def test_the_vendored_swagger_ui_keeps_its_licence_and_version() -> None:
     version = re.search(r"\*\*(\d+\.\d+\.\d+)\*\*", readme)
     assert version is not None
     assert f'PACKAGE_VERSION:"{version.group(1)}"' in (STATIC / "swagger-ui-bundle.js").read_text()
+
+
+async def test_a_trailing_slash_or_an_unknown_path_is_a_404_naming_it(alice: httpx.AsyncClient) -> None:
+    for method in ("GET", "DELETE"):
+        r = await alice.request(method, "/v1/rigs/")
+        assert r.status_code == 404 and r.headers["content-type"].startswith("application/problem+json")
+        assert "no trailing slash (/v1/rigs)" in r.json()["detail"], r.text
+    r = await alice.get("/v2/rigs")
+    assert r.status_code == 404 and "GET / lists the ways in" in r.json()["detail"]
+    missing = await alice.get("/v1/rigs/" + "0" * 64)  # a route, an unknown rig: its own detail
+    assert missing.status_code == 404 and "trailing slash" not in missing.json()["detail"]
