@@ -139,6 +139,18 @@ def test_a_fist_past_ninety_degrees_costs_no_anatomical_loss() -> None:
     assert past == pytest.approx(4 * (2 * np.deg2rad(5.0) ** 2), rel=1e-6)  # MCP and DIP 5° past, PIP at 115°
 
 
+def test_gesture_keyframes_survive_a_rig_round_trip(hand: HandModel) -> None:
+    """Every gesture and contact-IK start keyframe is still inside the limits after §2.7 and back on a rig:
+    no bend sits on the gimbal lock (exactly 90°), where rounding alone splits the angle into large twist
+    and splay."""
+    gmetrics = pytest.importorskip("service.geometry.metrics")
+
+    keys = np.stack([*motion.GESTURES.values(), *motion.CONTACT_INIT.values()])
+    Q = gtbs.tbs_from_local(gtbs.local_from_tbs(motion.euler_to_matrix(keys), hand.R, hand.M), hand.R, hand.M)
+    assert not gmetrics.limit_violations(Q).any()
+    np.testing.assert_allclose(gmetrics.limit_angles(Q, gmetrics.ANATOMICAL_LIMITS), keys, atol=1e-6)
+
+
 def test_generated_motion_reaches_real_flexion() -> None:
     """MCP ≈ 100°, PIP ≈ 110°, DIP ≈ 90° and tight fists (§6.3: real fingers flex past π/2) occur in the
     generated motion, all inside the limits."""
