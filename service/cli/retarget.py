@@ -352,8 +352,8 @@ def _offline(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, r
             raise
         raise err from None
     info = json.loads(out["json"])
-    glb_warnings: list[str] = out.get("glb_warnings") or [] if fmt == "glb" else []
-    info["warnings"] = [*info.get("warnings", []), *glb_warnings]
+    if fmt == "glb":  # the result's warnings, then the GLB writer's repairs: what S2H-Warnings holds
+        info["warnings"] = list(out.get("glb_warnings") or info.get("warnings", []))
     _summary(report, Path(args.output), info, len(data))
     return EXIT_OK
 

@@ -183,7 +183,6 @@ def retarget(
         "glb": None,
         "glb_warnings": [],
         "scores": score_summary(result.scores),
-        "warnings": list(result.warnings),  # a GLB answer's S2H-Warnings header has them first
     }
     if "glb" in task.outputs:
         try:

@@ -65,6 +65,7 @@ def test_glb_and_json_print_the_same_summary_offline_and_online(server: str, tmp
     assert runs["online", "glb"] == glb
     assert glb[: len(first)] == first  # and what the GLB writer repaired
     assert all(line.startswith("  warning: ") for line in glb[len(first) :]), glb
+    assert len(set(glb)) == len(glb), glb  # no warning twice
 
 
 def test_a_joint_matrix_pose_file_is_named_as_such(tmp_path: Path) -> None:

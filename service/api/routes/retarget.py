@@ -54,7 +54,7 @@ async def retarget(
     metrics.frames.labels(body.mode).inc(int(out["frames"]))
     if representation == "glb":
         headers = {"Content-Disposition": 'attachment; filename="retarget.glb"'}
-        warnings = [*out.get("warnings", []), *(out.get("glb_warnings") or [])]  # the JSON's, then the GLB's
+        warnings = out.get("glb_warnings") or []  # the result's warnings, then the GLB writer's repairs
         if warnings:
             headers[WARNINGS_HEADER] = warnings_header(warnings)
         headers[SCORES_HEADER] = json.dumps(out["scores"], separators=(",", ":"))
