@@ -3,7 +3,9 @@ are not what ``--pose`` takes are named as such."""
 
 from __future__ import annotations
 
+import json
 import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -80,3 +82,15 @@ def test_the_other_hands_pose_is_named_as_such(tmp_path: Path) -> None:
     )
     assert r.returncode == 1
     assert "other hand" in r.stderr and "left hand" in r.stderr, r.stderr
+
+
+def test_rig_inspect_lists_the_files_animations() -> None:
+    path = FIXTURES / "examples/hand_l_ok_pinch.glb"
+    out = subprocess.run(
+        [sys.executable, "-m", "service", "rig", "inspect", str(path)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    (anim,) = json.loads(out.stdout)["animations"]
+    assert (anim["name"], anim["frames"], anim["fps"], anim["hands"]) == ("OkPinch", 60, 30.0, ["left"])
