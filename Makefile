@@ -39,8 +39,9 @@ $(RUNTIME):
 	  "apt-get install assimp-utils (Debian), brew install assimp (macOS)"
 
 # everything make test needs on top: the dev tools, [embree], [postgres]; Debian packages through system-deps
-$(STAMP): $(RUNTIME)
+$(STAMP):
 	$(MAKE) --no-print-directory system-deps
+	$(MAKE) --no-print-directory $(RUNTIME)
 	@echo "s2h: installing the dev tools, [embree] and [postgres] into $(VENV)..."
 	$(BIN)/pip install -q -c requirements.lock -e '.[dev,embree,postgres]'
 	rm -f $(VENV)/.installed-*; touch $(STAMP)
