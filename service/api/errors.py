@@ -183,10 +183,10 @@ def install_error_handlers(app: FastAPI) -> None:
             body["detail"] = f"method {request.method} is not allowed on {request.url.path}"
         elif status == 404 and detail == phrase:  # no route at all
             path = request.url.path
-            body["detail"] = f"no route {request.method} {path}"
+            text = f"no route {request.method} {path}"
             if len(path) > 1 and path.endswith("/"):
-                body["detail"] += f": paths take no trailing slash ({path.rstrip('/')})"
-            body["detail"] += "; GET / lists the ways in"
+                text += f": paths take no trailing slash ({path.rstrip('/')})"
+            body["detail"] = text + "; GET / lists the ways in"
         return problem_response(body, dict(exc.headers or {}), request.url.path)
 
     async def on_unexpected(request: Request, exc: Exception) -> Response:
