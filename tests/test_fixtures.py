@@ -41,7 +41,8 @@ def test_examples_are_what_tools_make_examples_writes() -> None:
 
 
 def test_nothing_in_the_project_reads_the_shared_folder_beside_it() -> None:
-    """A clone has no ``../shared``: paths into it (``../shared/...``, ``parent / "shared"``) are bugs."""
+    """A clone has no ``../shared``: paths into it (``../shared/...``, ``parent / "shared"``) are bugs, except
+    in notes on the optional referee, which lives there (``../shared/referee``)."""
     pattern = re.compile(r"""\.\./shared\b|["']\.\.["'],\s*["']shared["']|/ ["']shared["']""")
     this = Path(__file__).resolve()
     hits = []
@@ -64,6 +65,6 @@ def test_nothing_in_the_project_reads_the_shared_folder_beside_it() -> None:
         hits += [
             f"{path.relative_to(REPO)}:{i}"
             for i, line in enumerate(text.splitlines(), 1)
-            if pattern.search(line)
+            if pattern.search(line) and "referee" not in line
         ]
     assert not hits, hits
