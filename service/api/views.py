@@ -15,16 +15,21 @@ def _hand(value: Any) -> dict[str, Any] | None:
     The record keeps fingers in hand order (middle, ring, pinky, index, thumb) with ``tbs_frames``
     (5, 4, 3, 3) in the same order; the wire keys them by finger name. A hand annotated partly from the mesh
     and partly from the skeleton (record ``"mixed"``) is reported as ``"mesh"``; each finger's own mode is in
-    the record.
+    the record. Fingers the hand lacks are left out of ``fingers`` and named in ``missing_fingers``.
     """
     if not isinstance(value, dict):
         return None
     fingers = value.get("fingers") or []
     frames = value.get("tbs_frames") or []
-    by_name = {f["name"]: (f, frames[i] if i < len(frames) else None) for i, f in enumerate(fingers)}
+    by_name = {
+        f["name"]: (f, frames[i] if i < len(frames) else None)
+        for i, f in enumerate(fingers)
+        if not f.get("absent")  # a finger the hand lacks (service.rigs.partial): listed as missing
+    }
     annotation = value.get("annotation")
     return {
         "wrist": value.get("wrist"),
+        "missing_fingers": [n for n in FINGERS if any(f["name"] == n and f.get("absent") for f in fingers)],
         "fingers": {n: [*by_name[n][0]["joints"], by_name[n][0]["tip"]] for n in FINGERS if n in by_name},
         "tip_source": {n: by_name[n][0]["tip_source"] for n in FINGERS if n in by_name},
         "annotation": annotation if annotation in ("mesh", "skeleton", "override") else "mesh",

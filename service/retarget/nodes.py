@@ -70,18 +70,63 @@ class NodeTree:
 class HandNodes:
     """Where the 21 hand-order joints (spec §1.1) of one hand live in the node tree.
 
-    ``joint_nodes``: (21,) int node index per hand joint, −1 for a tip with no node (synthesised);
-    ``flat``: the finger joints are not parented along the finger (WebXR-style), so poses need translations.
+    ``joint_nodes``: (21,) int node index per hand joint, −1 for a tip with no node (synthesised), a virtual
+    joint and every joint of an absent finger (neither is ever rotated: hand-local identity on a source, no
+    output on a target); ``flat``: the finger joints are not parented along the finger (WebXR-style), so
+    poses need translations; ``held``: nodes of zero-length bones merged into their neighbour, written at
+    their rest rotation in every answer (the neighbour carries the motion).
     """
 
     joint_nodes: NDArray[np.int64]
     flat: bool = False
+    held: tuple[int, ...] = ()
+
+
+def _parent_joint(hand: HandNodes, h: int) -> int:
+    """The nearest hand-order ancestor of joint ``h`` that has a node (the wrist at worst)."""
+    p = int(HAND_PARENTS[h])
+    while p > 0 and hand.joint_nodes[p] < 0:
+        p = int(HAND_PARENTS[p])
+    return p
+
+
+def at_rest(L: Array, fingers: tuple[int, ...]) -> Array:
+    """``L (T, 21, 3, 3)`` with the joints of ``fingers`` (hand order) at the identity (a copy if any)."""
+    if not fingers:
+        return L
+    out = L.copy()
+    for f in fingers:
+        out[:, 1 + 4 * f : 5 + 4 * f] = np.eye(3)
+    return out
+
+
+def fold_virtual(L: Array, hand: HandNodes, rest_offsets: Array, absent: tuple[int, ...] = ()) -> Array:
+    """``L (T, 21, 3, 3)`` as the rig's nodes can pose it: each virtual last joint (a present finger's DIP/IP
+    without a node, ``joint_nodes`` −1) at the identity, its parent turned by the least rotation that keeps
+    the direction from the parent to the fingertip (``rest_offsets (21, 3)``, the model's). A copy if any."""
+    virtual = [
+        int(h) for h in ROTATED if hand.joint_nodes[h] < 0 and (h - 1) // 4 not in absent and (h - 1) % 4 == 2
+    ]
+    if not virtual:
+        return L
+    out = L.copy()
+    for h in virtual:
+        p = int(HAND_PARENTS[h])
+        u = rest_offsets[h] + rest_offsets[h + 1]  # (3,): parent → tip, the joint straight
+        v = rest_offsets[h] + L[:, h] @ rest_offsets[h + 1]  # (T, 3): parent → tip, the joint bent
+        un = u / np.linalg.norm(u)
+        vn = v / np.linalg.norm(v, axis=-1, keepdims=True)
+        q = np.concatenate([np.cross(un, vn), (1.0 + vn @ un)[:, None]], axis=-1)  # half-way: u → v
+        q /= np.linalg.norm(q, axis=-1, keepdims=True)
+        out[:, p] = L[:, p] @ quat_to_matrix(q)
+        out[:, h] = np.eye(3)
+    return out
 
 
 def _chain_nodes(tree: NodeTree, hand: HandNodes) -> list[int]:
     """The hand's joint nodes and all their ancestors, parents before children."""
     depth: dict[int, int] = {}
-    for node in hand.joint_nodes:
+    for node in hand.joint_nodes[hand.joint_nodes >= 0]:
         chain: list[int] = []
         m = int(node)
         while m >= 0 and m not in depth:
@@ -109,15 +154,16 @@ def hand_local_rotations(tree: NodeTree, hand: HandNodes, node_rot: dict[int, Ar
     posed = np.stack([node_rot[n] for n in animated]) if animated else np.zeros((0, frames, 4))
     L = np.zeros((frames, 21, 3, 3))
     L[:] = np.eye(3)
-    L[:, ROTATED] = native.hand_local(
+    joints = [h for h in ROTATED if hand.joint_nodes[h] >= 0]  # virtual and absent joints stay I
+    L[:, joints] = native.hand_local(
         frames,
         np.array([position.get(int(tree.parents[n]), -1) for n in chain]),
         np.array([slot.get(n, -1) for n in chain]),
         posed,
         quat_to_matrix(tree.rest_rotation[chain]),
         tree.rest_world_rotations()[chain],
-        np.array([position[int(hand.joint_nodes[HAND_PARENTS[h]])] for h in ROTATED]),
-        np.array([position[int(hand.joint_nodes[h])] for h in ROTATED]),
+        np.array([position[int(hand.joint_nodes[_parent_joint(hand, h)])] for h in joints]),
+        np.array([position[int(hand.joint_nodes[h])] for h in joints]),
     )
     return L
 
@@ -125,9 +171,10 @@ def hand_local_rotations(tree: NodeTree, hand: HandNodes, node_rot: dict[int, Ar
 def node_rotations(tree: NodeTree, hand: HandNodes, L: Array) -> dict[int, Array]:
     """Node-local rotations that pose one hand with hand-local rotations ``L`` (inverse of the above).
 
-    ``L``: (T, 21, 3, 3) float64. Returns node index → (T, 4) float64 xyzw (C-contiguous) for the 15 rotated
-    finger joints; every other node (wrist and the nodes above it, metacarpals, tips) stays at rest. All 15
-    joints at once, joint-major: the deltas level by level along the fingers, then one product chain.
+    ``L``: (T, 21, 3, 3) float64. Returns node index → (T, 4) float64 xyzw (C-contiguous) for the rotated
+    finger joints that have nodes (15 on a five-fingered hand) and, at their rest rotation, the ``held``
+    nodes; every other node (wrist and the nodes above it, metacarpals, tips) stays at rest. All joints at
+    once, joint-major: the deltas level by level along the fingers, then one product chain.
     """
     rest_world = tree.rest_world_rotations()
     frames = L.shape[0]
@@ -138,15 +185,19 @@ def node_rotations(tree: NodeTree, hand: HandNodes, L: Array) -> dict[int, Array
         joints = slice(1 + level, 21, 4)
         delta[joints] = (delta[0:1] if level == 0 else delta[level:21:4]) @ by_joint[joints]
     nodes, ancestors = _rotated_nodes(tree, hand)
+    with_nodes = np.asarray(ROTATED)[hand.joint_nodes[ROTATED] >= 0]
     parents = tree.parents[nodes]
     local = (
         np.swapaxes(rest_world[parents], -1, -2)[:, None]
         @ np.swapaxes(delta[ancestors], -1, -2)
-        @ delta[ROTATED]
+        @ delta[with_nodes]
         @ rest_world[nodes][:, None]
     )  # (15, T, 3, 3)
     quats = matrix_to_quat(local)  # (15, T, 4): each joint's quaternions contiguous
-    return {int(node): quats[i] for i, node in enumerate(nodes)}
+    out = {int(node): quats[i] for i, node in enumerate(nodes)}
+    for node in hand.held:
+        out[int(node)] = np.ascontiguousarray(np.broadcast_to(tree.rest_rotation[node], (frames, 4)))
+    return out
 
 
 def _rotated_nodes(tree: NodeTree, hand: HandNodes) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -155,6 +206,7 @@ def _rotated_nodes(tree: NodeTree, hand: HandNodes) -> tuple[NDArray[np.int64], 
     stay at rest like the wrist (joint 0)."""
     joint_of_node = {int(n): h for h, n in enumerate(hand.joint_nodes) if n >= 0}
     nodes = hand.joint_nodes[ROTATED].astype(np.int64)
+    nodes = nodes[nodes >= 0]
     ancestors = []
     for node in nodes:
         ancestor = int(tree.parents[node])

@@ -52,6 +52,7 @@ from service.retarget.nodes import (
     node_rotations,
     node_translations,
 )
+from service.retarget.partial import palm_cosine_sum, present_joints, without_absent
 from service.retarget.resample import (
     FRAME_POLICIES,
     NETWORK_FPS,
@@ -60,7 +61,7 @@ from service.retarget.resample import (
     rotations_to_frames,
     to_times,
 )
-from service.retarget.rig import Rig, RigHand, rig_from_record
+from service.retarget.rig import Rig, RigHand, absent_fingers, absent_warnings, as_posed, rig_from_record
 
 if TYPE_CHECKING:
     from service.rigs.register import RigRecord
@@ -263,24 +264,37 @@ def _cosine_sums(a: Array, b: Array) -> tuple[Array, float]:
     return by_pair.reshape(N_FINGER_JOINTS, N_FINGER_JOINTS), palm
 
 
-def _scores(src: HandModel, feat_a: _Features, dst: HandModel, feat_b: _Features) -> dict[str, Any]:
+def _scores(
+    src: HandModel, feat_a: _Features, dst: HandModel, feat_b: _Features, absent: tuple[int, ...] = ()
+) -> dict[str, Any]:
     """S_palm, S_finger (both forms, and per finger; the same values as
     :func:`service.geometry.metrics.s_finger` / ``s_palm`` on the two ASMs, §7.1) and the skin contacts
-    (:mod:`service.geometry.skin_contact`) of the result (``feat_b``, posed on ``dst``) against the source."""
+    (:mod:`service.geometry.skin_contact`) of the result (``feat_b``, posed on ``dst``) against the source;
+    over the fingers both hands have (``absent``: the others, their per-finger score None; partial.py)."""
     flat_a = feat_a.flat if src.side == dst.side else feat_a.mirrored_flat
     frames = flat_a.shape[0]
     c_f, palm = _cosine_sums(flat_a, feat_b.flat)
+    keep = present_joints(absent)
+    n = int(keep.sum())  # 20 on five-fingered hands
+    if absent:
+        c_f, palm = c_f * np.outer(keep, keep), palm_cosine_sum(flat_a, feat_b.flat, keep)
     total = float(np.sum(c_f))
     diagonal = float(np.trace(c_f))
-    skin = skin_contact_report(skin_distances(feat_a.contacts), skin_distances(feat_b.contacts))
+    skin = skin_contact_report(
+        without_absent(skin_distances(feat_a.contacts), absent),
+        without_absent(skin_distances(feat_b.contacts), absent),
+    )
     # per finger: the off-diagonal mean over the rows k of its 4 joints (its relations to every other joint)
     rows = c_f.sum(axis=1) - np.diag(c_f)  # (20,)
-    by_finger = rows.reshape(5, 4).sum(axis=1) / (frames * 4 * (N_FINGER_JOINTS - 1))
+    by_finger = rows.reshape(5, 4).sum(axis=1) / (frames * 4 * (n - 1))
     return {
-        "s_palm": palm / (frames * PALM_PAIRS),
-        "s_finger": total / (frames * FINGER_PAIRS),
-        "s_finger_offdiag": (total - diagonal) / (frames * (FINGER_PAIRS - N_FINGER_JOINTS)),
-        **{f"s_finger_{name}": float(v) for name, v in zip(FINGERS, by_finger, strict=True)},
+        "s_palm": palm / (frames * n * 9),
+        "s_finger": total / (frames * n * n),
+        "s_finger_offdiag": (total - diagonal) / (frames * n * (n - 1)),
+        **{
+            f"s_finger_{name}": None if f in absent else float(v)
+            for f, (name, v) in enumerate(zip(FINGERS, by_finger, strict=True))
+        },
         "contact_precision": skin.precision,
         "contact_recall": skin.recall,
         "contact_f1": skin.f1,
@@ -381,6 +395,7 @@ def retarget(
             result.scores[d] = pair_scores
         if s != d:
             result.warnings.append(f"the source's {s} hand was mirrored onto the target's {d} hand")
+        result.warnings.extend(absent_warnings(source.hands[s], target.hands[d], (s, d)))
     result.warnings.extend(idle)
     return result
 
@@ -487,7 +502,7 @@ class _Run:
 
     def finish(self, hp: _HandPair) -> _Output:
         """Target node rotations, translations (flat hands) and scores of a decoded pair."""
-        L_dst, tree = hp.out, self.target.tree
+        L_dst, tree = as_posed(hp.dst, hp.out, hp.src), self.target.tree  # fingers the source lacks at rest
         rotations = node_rotations(tree, hp.dst.nodes, L_dst)
         posed = _Features.of(hp.dst.model, L_dst) if hp.feat is not None and self.scores else None
         translations: dict[int, Array] = {}
@@ -496,7 +511,8 @@ class _Run:
             translations = node_translations(tree, hp.dst.nodes, pos)
         if hp.feat is None or posed is None:
             return rotations, translations, None
-        return rotations, translations, _scores(hp.src.model, hp.feat, hp.dst.model, posed)
+        absent = absent_fingers(hp.src, hp.dst)
+        return rotations, translations, _scores(hp.src.model, hp.feat, hp.dst.model, posed, absent)
 
     def chain(self, sides: tuple[str, str]) -> _Output:
         hp = self.prepared(sides)

@@ -10,10 +10,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from service.geometry.canonical import static_input
-from service.geometry.hand import HandModel
-from service.retarget.nodes import HandNodes, NodeTree
+from service.geometry.hand import FINGERS, HandModel
+from service.retarget.nodes import HandNodes, NodeTree, at_rest, fold_virtual
 from service.rigs.pivots import COLLAPSED
 from service.rigs.scene import Pivots
+
+Array = NDArray[np.float64]
 
 if TYPE_CHECKING:
     from service.rigs.register import RigRecord
@@ -21,10 +23,12 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class RigHand:
-    """One registered hand: the method's cached model and where its joints are in the rig's nodes."""
+    """One registered hand: the method's cached model and where its joints are in the rig's nodes;
+    ``absent``: the hand-order indices of the fingers it lacks (rest stand-ins in ``model``, no nodes)."""
 
     model: HandModel
     nodes: HandNodes
+    absent: tuple[int, ...] = ()
 
     @cached_property
     def static(self) -> NDArray[np.float32]:
@@ -72,9 +76,39 @@ def _build(record: RigRecord) -> Rig:
     for side, hand in record.hands.items():
         joints = np.array([-1 if n is None else index[n] for n in hand.joint_names()], dtype=np.int64)
         model = HandModel.build(hand.rest_pos, hand.bend_axes, hand.side)
-        hands[side] = RigHand(model, HandNodes(joints, flat=hand.flat))
+        held = tuple(index[n] for f in hand.fingers for n in f.merged)
+        absent = tuple(f for f, finger in enumerate(hand.fingers) if finger.absent)
+        hands[side] = RigHand(model, HandNodes(joints, flat=hand.flat, held=held), absent)
     pivots = record.nodes.pivots
     stale = pivots is None and any(
         w.startswith("collapsed ") and w.endswith(COLLAPSED) for w in record.warnings
     )
     return Rig(tree, hands, pivots, stale)
+
+
+def as_posed(target: RigHand, L: Array, source: RigHand) -> Array:
+    """A pair's result ``L (T, 21, 3, 3)`` as the target's nodes pose it: the fingers the source lacks at
+    rest, virtual joints folded into their parents (:func:`~service.retarget.nodes.fold_virtual`), so that
+    the scores measure what the answer shows."""
+    return fold_virtual(at_rest(L, source.absent), target.nodes, target.model.rest_offsets, target.absent)
+
+
+def absent_fingers(source: RigHand, target: RigHand) -> tuple[int, ...]:
+    """The fingers (hand order) either hand of a pair lacks: the target's stay at rest, and the scores
+    leave them out."""
+    return tuple(sorted({*source.absent, *target.absent}))
+
+
+def absent_warnings(source: RigHand, target: RigHand, sides: tuple[str, str]) -> list[str]:
+    """What a pair's missing fingers do to the result, one warning each."""
+    out = []
+    for f in target.absent:
+        out.append(
+            f"the target's {sides[1]} hand has no {FINGERS[f]}: the source's {FINGERS[f]} motion is dropped"
+        )
+    for f in source.absent:
+        if f not in target.absent:
+            out.append(
+                f"the source's {sides[0]} hand has no {FINGERS[f]}: the target's {FINGERS[f]} stays at rest"
+            )
+    return out

@@ -41,6 +41,7 @@ from service.rigs.hinges import (
     choose_hinge,
     hinge_evidence,
 )
+from service.rigs.partial import complete_bend, complete_positions
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -471,7 +472,8 @@ class HandAnnotation:
 
     @property
     def mode(self) -> str:
-        modes = {f.mode for f in self.fingers}
+        """``mesh``, ``skeleton`` or ``mixed`` over the fingers the hand has (absent ones left out)."""
+        modes = {f.mode for f in self.fingers if f.mode != "absent"}
         return modes.pop() if len(modes) == 1 else "mixed"
 
 
@@ -486,8 +488,13 @@ def annotate_positions(
     side_label: str = "",
     hand_mesh: FingerMesh | None = None,
     evidence: HingeEvidence | None = None,
+    absent: Sequence[int] = (),
 ) -> HandAnnotation:
     """Annotate the five fingers of one hand from rest positions ``(21, 3)`` and per-finger sub-meshes.
+
+    ``absent``: fingers the hand lacks (their rows hold stand-ins, :mod:`service.rigs.partial`): no rays,
+    no warnings, mode ``"absent"``, the bend axis from the fingers present (:func:`~service.rigs.partial.
+    complete_bend`).
 
     The §2.2 ray fan (§2.5 skeleton rule without a usable skin) gives each finger's mesh estimate; with
     ``evidence`` (:func:`service.rigs.hinges.hinge_evidence`: the rig's joint orientation and stored motion)
@@ -501,6 +508,10 @@ def annotate_positions(
     engine = None
     label = f"{side_label} " if side_label else ""
     for f in range(5):
+        if f in absent:
+            bend[f] = skeleton_bend(rest_pos, n_palm, f)  # replaced below, from the fingers present
+            diags.append(FingerDiagnostics("absent"))
+            continue
         x = rest_pos[1 + 4 * f : 5 + 4 * f]
         t = _unit(x[3] - x[2])
         ref = dorsal_reference(rest_pos, n_palm, f)
@@ -559,7 +570,9 @@ def annotate_positions(
             warns.append(
                 f"{label}{FINGER_NAMES[f]}: poor normal alignment ({res.score:.2f}) at the splay ray"
             )
-    choices = choose_hinges(rest_pos, n_palm, bend, diags, evidence, warns, label)
+    choices = choose_hinges(rest_pos, n_palm, bend, diags, evidence, warns, label, absent)
+    if absent:
+        bend[:] = complete_bend(bend, absent)
     return HandAnnotation(bend, diags, warns, engine, choices)
 
 
@@ -571,6 +584,7 @@ def choose_hinges(
     evidence: HingeEvidence | None,
     warns: list[str],
     label: str = "",
+    absent: Sequence[int] = (),
 ) -> list[HingeChoice]:
     """Replace ``bend (5, 3)`` in place by the chosen hinge estimates (``hinges.choose_hinge``, docs/rigs.md
     "Hinge axes") and record the choice in ``diags``; a warning where the rig's joint orientation
@@ -581,6 +595,8 @@ def choose_hinges(
     for f in range(5):
         choice = choose_hinge(per[f])
         choices.append(choice)
+        if f in absent:
+            continue
         if choice.source not in ("mesh", "skeleton"):
             bend[f] = choice.axis
         diags[f].source = choice.source
@@ -683,7 +699,9 @@ def synthesise_tips(
     hand_mesh: FingerMesh | None = None,
     soup: SkinSoup | None = None,
 ) -> tuple[F64, list[str]]:
-    """Tip positions ``(5, 3)`` and their source per finger: ``"joint"``, ``"mesh"`` or ``"extrapolated"``.
+    """Tip positions ``(5, 3)`` and their source per finger: ``"joint"``, ``"mesh"`` or ``"extrapolated"``
+    (``"absent"``, NaN, for a finger the hand lacks; a present finger's joints are nodes down to the DIP:
+    a virtual joint comes only with a tip node, :func:`service.rigs.handfind._chain_finger`).
 
     Mesh tips: the distal skin's apex (:func:`distal_apex`) when ``soup`` is given, else the skin point
     along the last bone from the DIP (:func:`mesh_tip`), first on the finger's skin, then the hand's.
@@ -692,6 +710,10 @@ def synthesise_tips(
     tips = np.zeros((5, 3))
     sources: list[str] = []
     for f, fm in enumerate(mapping.fingers):
+        if getattr(fm, "absent", False):
+            tips[f] = np.nan  # the stand-in's, service.rigs.partial
+            sources.append("absent")
+            continue
         if fm.tip is not None:
             tips[f] = world[fm.tip]
             sources.append("joint")
@@ -734,8 +756,10 @@ def annotate_hand(
         tips, _src = synthesise_tips(scene, mapping, per, hand, soup)
         rest_pos = mapping.positions(scene.world_rest[:, :3, 3], tips)
     assert rest_pos is not None
+    absent = tuple(getattr(mapping, "absent", ()))
+    rest_pos = complete_positions(rest_pos, absent)
     n_palm = palm_normal(rest_pos, mapping.side)
     evidence = hinge_evidence(scene, mapping) if rig_hinges else None
     return annotate_positions(
-        rest_pos, n_palm, per, side_label=mapping.side, hand_mesh=hand, evidence=evidence
+        rest_pos, n_palm, per, side_label=mapping.side, hand_mesh=hand, evidence=evidence, absent=absent
     )

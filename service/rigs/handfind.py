@@ -22,6 +22,7 @@ the geometry wins and a note says so; side-less names (WebXR) take the geometric
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -31,6 +32,7 @@ from numpy.typing import NDArray
 
 from service.rigs.errors import HandNotFoundError
 from service.rigs.names import FINGER_KEYS, BoneName, looks_like_end, parse_bone, side_hint
+from service.rigs.partial import complete_positions
 
 F64 = NDArray[np.float64]
 
@@ -40,12 +42,25 @@ GEOMETRIC_SIDE_MIN = 0.08  # |cue| in units of σ below which the geometric side
 
 @dataclass
 class FingerMapping:
-    """One finger: ``joints`` (3 node indices, root first), ``tip`` and ``metacarpal`` node or None."""
+    """One finger: ``joints`` (3 node indices, root first), ``tip`` and ``metacarpal`` node or None.
+
+    ``absent``: the hand has no such finger (joints ``(-1, -1, -1)``; registration stands a rest chain in
+    for it, :mod:`service.rigs.partial`). A joint index −1 in a present finger is a *virtual* joint (a chain
+    left with two joints after a zero-length bone was merged): it sits at ``points[j]`` and is never
+    rotated. ``merged``: nodes of zero-length bones merged into their neighbour (kept at rest for output).
+    """
 
     name: str
     joints: tuple[int, int, int]
     tip: int | None = None
     metacarpal: int | None = None
+    absent: bool = False
+    points: dict[int, tuple[float, float, float]] = field(default_factory=dict)
+    merged: tuple[int, ...] = ()
+
+    @classmethod
+    def missing(cls, name: str) -> FingerMapping:
+        return cls(name, (-1, -1, -1), absent=True)
 
 
 @dataclass
@@ -65,14 +80,21 @@ class HandMapping:
     def finger(self, name: str) -> FingerMapping:
         return self.fingers[FINGER_KEYS.index(name)]
 
+    @property
+    def absent(self) -> tuple[int, ...]:
+        """Hand-order indices of the fingers the hand lacks."""
+        return tuple(f for f, fm in enumerate(self.fingers) if fm.absent)
+
     def rotated_nodes(self) -> list[int]:
-        """The 15 rotated joints in hand order."""
-        return [j for f in self.fingers for j in f.joints]
+        """The rotated joints' nodes in hand order (15 on a five-fingered hand without virtual joints)."""
+        return [j for f in self.fingers for j in f.joints if j >= 0]
 
     def finger_nodes(self, f: int, scene: Any) -> list[int]:
         """Nodes whose skin counts as finger ``f``: its joints, tip and anything between/below them."""
         fm = self.fingers[f]
-        out = set(fm.joints)
+        if fm.absent:
+            return []
+        out = {j for j in fm.joints if j >= 0}
         if fm.tip is not None:
             out.add(fm.tip)
         if not self.flat:
@@ -91,12 +113,15 @@ class HandMapping:
 
     def positions(self, world: F64, tips: F64 | None = None) -> F64:
         """``(21, 3)`` hand-order rest positions from node world positions; tips from ``tips (5, 3)``
-        where the mapping has none (NaN if neither)."""
+        where the mapping has none (NaN if neither); virtual joints at their points; absent fingers NaN."""
         out = np.full((21, 3), np.nan)
         out[0] = world[self.wrist]
         for f, fm in enumerate(self.fingers):
+            if fm.absent:
+                continue  # NaN: service.rigs.partial.complete_positions stands a rest chain in
             for j in range(3):
-                out[1 + 4 * f + j] = world[fm.joints[j]]
+                node = fm.joints[j]
+                out[1 + 4 * f + j] = world[node] if node >= 0 else fm.points[j]
             if fm.tip is not None:
                 out[4 + 4 * f] = world[fm.tip]
             elif tips is not None:
@@ -139,12 +164,24 @@ def _skinned_joint_nodes(scene: Any) -> set[int]:
 
 
 # --------------------------------------------------------------------------------------------------- by names
+MIN_FINGERS = 3
+"""A hand needs at least this many of its five fingers: a four- or three-digit hand registers with the
+fingers it has (the others ``absent``)."""
+ZERO_LENGTH = 1e-3
+"""A bone shorter than this × the finger's reach (wrist → farthest joint) has zero length: its two joints are
+one, merged into the deeper (:func:`_chain_finger`)."""
+
+
 @dataclass
 class _Candidate:
     side: str | None
     convention: str
     wrist: int | None = None
     parts: dict[str, list[tuple[int, BoneName]]] = field(default_factory=dict)
+    #: VRM only: finger → {slot: node} from the humanoid map, slot 0..2 the rotated joints root first, and
+    #: how its thumb is named ("1.0": Metacarpal, Proximal, Distal; "0.x": Proximal, Intermediate, Distal)
+    slots: dict[str, dict[int, int]] = field(default_factory=dict)
+    style: str = "1.0"
 
 
 def _collect_by_names(scene: Any) -> list[_Candidate]:
@@ -176,11 +213,25 @@ def _collect_by_names(scene: Any) -> list[_Candidate]:
     return out
 
 
+#: VRM thumb bones (name ordinal: metacarpal 0, proximal 1, intermediate 2, distal 3) → rotated joint slot.
+#: 1.0 names the CMC ``ThumbMetacarpal``, 0.x ``ThumbProximal``: the same joint.
+_VRM_THUMB_SLOTS = {"1.0": {0: 0, 1: 1, 3: 2}, "0.x": {1: 0, 2: 1, 3: 2}}
+_VRM_WORDS = {"middle": "Middle", "ring": "Ring", "pinky": "Little", "index": "Index", "thumb": "Thumb"}
+_VRM_PARTS = {
+    "1.0": ("Metacarpal", "Proximal", "Distal"),
+    "0.x": ("Proximal", "Intermediate", "Distal"),
+    "long": ("Proximal", "Intermediate", "Distal"),
+}
+
+
 def _collect_vrm(scene: Any) -> list[_Candidate]:
+    """One candidate per side of the VRM humanoid map (``scene.vrm_humanoid``): the wrist and, per finger,
+    the mapped nodes by slot (0.x and 1.0 thumbs told apart by the bone names present, else the version)."""
     hum: dict[str, int] = dict(getattr(scene, "vrm_humanoid", {}) or {})
     if not hum:
         return []
     out: dict[str, _Candidate] = {}
+    thumbs: dict[str, dict[int, int]] = {}
     for bone, node in hum.items():
         hit = parse_bone(bone)
         if hit is None or hit.side is None:
@@ -188,9 +239,29 @@ def _collect_vrm(scene: Any) -> list[_Candidate]:
         cand = out.setdefault(hit.side, _Candidate(hit.side, "vrm"))
         if hit.role == "wrist":
             cand.wrist = int(node)
-        elif hit.finger is not None:
-            cand.parts.setdefault(hit.finger, []).append((int(node), hit))
+        elif hit.finger == "thumb" and hit.role == "joint":
+            thumbs.setdefault(hit.side, {})[hit.ordinal] = int(node)
+        elif hit.finger is not None and hit.role == "joint" and 1 <= hit.ordinal <= 3:
+            cand.slots.setdefault(hit.finger, {})[hit.ordinal - 1] = int(node)
+    version = "0.x" if getattr(scene, "vrm_version", None) == "0.x" else "1.0"
+    for cand in out.values():
+        cand.style = version
+    for side, by_ordinal in thumbs.items():
+        cand = out[side]
+        cand.style = "1.0" if 0 in by_ordinal else "0.x" if 2 in by_ordinal else version
+        if 0 in by_ordinal and 2 in by_ordinal:  # four thumb bones: the three nearest the tip
+            nodes = sorted(by_ordinal.values(), key=lambda n: _depth(scene.parents, n))[-3:]
+            cand.slots["thumb"] = dict(enumerate(nodes))
+        else:
+            table = _VRM_THUMB_SLOTS[cand.style]
+            cand.slots["thumb"] = {table[k]: n for k, n in by_ordinal.items() if k in table}
     return list(out.values())
+
+
+def _vrm_bone(side: str, finger: str, slot: int, style: str) -> str:
+    """The VRM humanoid bone name of a finger's slot (``style``: the thumb's naming, "0.x" or "1.0")."""
+    parts = _VRM_PARTS["long" if finger != "thumb" else style]
+    return f"{side}{_VRM_WORDS[finger]}{parts[slot]}"
 
 
 def _order_chain(
@@ -221,44 +292,302 @@ def _order_chain(
     return out, not chain
 
 
-def _mapping_from_candidate(scene: Any, cand: _Candidate) -> tuple[dict[str, Any] | None, list[str]]:
-    """Fingers of one named hand, or None with what is missing."""
-    missing: list[str] = []
-    fingers: list[FingerMapping] = []
-    flat_any = False
-    notes: list[str] = []
+def _chain_finger(
+    scene: Any,
+    fname: str,
+    nodes: list[int],
+    tip: int | None,
+    meta: int | None,
+    flat: bool,
+    wrist: int | None,
+    notes: list[str],
+) -> FingerMapping | str:
+    """One finger from its joint nodes root → tip (any number), or why it cannot be one.
+
+    Zero-length bones (:data:`ZERO_LENGTH`) are merged into the deeper joint, which then carries the
+    rotation of both (the shallower node stays at rest, kept for output: ``merged``); a tip on its DIP is
+    dropped (synthesised later); a thumb keeps its three joints nearest the tip, a long finger treats a
+    fourth as its metacarpal; a chain left with two joints and a tip after a merge gets a virtual third
+    joint halfway along its last bone (never rotated).
+    """
+    names = scene.names
     world = scene.world_rest[:, :3, 3]
-    wrist_pos = world[cand.wrist] if cand.wrist is not None else None
     mesh_nodes = _mesh_nodes(scene)
-    for fname in FINGER_KEYS:
-        items = cand.parts.get(fname, [])
-        joints = [(i, b) for i, b in items if b.role == "joint"]
-        metas = [(i, b) for i, b in items if b.role == "meta"]
-        tips = [(i, b) for i, b in items if b.role == "tip"]
-        ordered, flat = _order_chain(scene, joints, wrist_pos) if joints else ([], False)
-        flat_any = flat_any or flat
-        meta: int | None = metas[0][0] if metas else None
-        if fname == "thumb":
-            if len(ordered) > 3:
-                notes.append(f"thumb: {len(ordered)} named joints; the three nearest the tip are used")
-                ordered = ordered[-3:]
-        elif len(ordered) > 3:
-            meta = ordered[0] if meta is None else meta
-            notes.append(f"{fname}: {len(ordered)} named joints; the first is treated as a metacarpal")
-            ordered = ordered[-3:]
-        if len(ordered) < 3:
-            have = [scene.names[i] for i in ordered]
-            missing.append(f"{fname} ({len(ordered)} of 3 joints{': ' + ', '.join(have) if have else ''})")
+    merged: list[int] = []
+    if not flat and nodes:
+        ref = world[wrist] if wrist is not None else world[nodes[0]]
+        ends = [*nodes, *([tip] if tip is not None else [])]
+        reach = max(float(np.linalg.norm(world[n] - ref)) for n in ends)
+        tol = ZERO_LENGTH * reach
+        kept: list[int] = []
+        for n in nodes:
+            if kept and float(np.linalg.norm(world[n] - world[kept[-1]])) <= tol:
+                notes.append(
+                    f"{fname}: zero-length bone {names[kept[-1]]!r} → {names[n]!r}; merged into "
+                    f"{names[n]!r} ({names[kept[-1]]!r} stays at rest)"
+                )
+                merged.append(kept[-1])
+                kept[-1] = n
+            else:
+                kept.append(n)
+        nodes = kept
+    if fname == "thumb" and len(nodes) > 3:
+        notes.append(f"thumb: {len(nodes)} named joints; the three nearest the tip are used")
+        nodes = nodes[-3:]
+    elif len(nodes) > 3:
+        meta = nodes[0] if meta is None else meta
+        notes.append(f"{fname}: {len(nodes)} named joints; the first is treated as a metacarpal")
+        nodes = nodes[-3:]
+    if tip is None and not flat and nodes:
+        tip = _tip_child(scene, nodes[-1], mesh_nodes)
+    if tip is not None and not flat and nodes:
+        reach = float(np.linalg.norm(world[tip] - world[wrist if wrist is not None else nodes[0]]))
+        if float(np.linalg.norm(world[tip] - world[nodes[-1]])) <= ZERO_LENGTH * reach:
+            notes.append(f"{fname}: tip {names[tip]!r} lies on its last joint; a tip is synthesised")
+            tip = None
+    points: dict[int, tuple[float, float, float]] = {}
+    joints = list(nodes)
+    if len(nodes) == 2 and merged and tip is not None:
+        mid = (world[nodes[1]] + world[tip]) / 2.0
+        points[2] = (float(mid[0]), float(mid[1]), float(mid[2]))
+        joints = [nodes[0], nodes[1], -1]
+        notes.append(
+            f"{fname}: two joints after the merge; a third, virtual one halfway along its last bone "
+            f"({names[nodes[1]]!r} → {names[tip]!r}) completes the chain and is never rotated"
+        )
+    if len(joints) < 3:
+        have = [str(names[i]) for i in nodes]
+        return f"{fname} ({len(nodes)} of 3 joints{': ' + ', '.join(have) if have else ''})"
+    return FingerMapping(
+        fname, (joints[0], joints[1], joints[2]), tip, meta, points=points, merged=tuple(merged)
+    )
+
+
+def _named_finger(
+    scene: Any,
+    fname: str,
+    items: list[tuple[int, BoneName]],
+    wrist: int | None,
+    notes: list[str],
+    below: bool = True,
+) -> tuple[FingerMapping | str, bool]:
+    """One finger from its named parts (with ``below``, only those below the wrist), or why not; + whether
+    it is a flat set."""
+    names, parents = scene.names, scene.parents
+    if wrist is not None and below:
+        inside = [(i, b) for i, b in items if _is_ancestor(parents, wrist, i)]
+        if len(inside) < len(items):
+            stray = [str(names[i]) for i, _ in items if not _is_ancestor(parents, wrist, i)]
+            notes.append(
+                f"{fname}: {', '.join(repr(n) for n in stray[:3])}{' …' if len(stray) > 3 else ''} "
+                f"not below the wrist {names[wrist]!r}: not a finger of this hand"
+            )
+        items = inside
+    world = scene.world_rest[:, :3, 3]
+    joints = [(i, b) for i, b in items if b.role == "joint"]
+    metas = [(i, b) for i, b in items if b.role == "meta"]
+    tips = [(i, b) for i, b in items if b.role == "tip"]
+    ordered, flat = (
+        _order_chain(scene, joints, None if wrist is None else world[wrist]) if joints else ([], False)
+    )
+    meta: int | None = metas[0][0] if metas else None
+    tip: int | None = None
+    if tips:  # the shallowest (Mixamo ``Index4`` rather than its ``Index4_end`` child, §1.2)
+        tip = min(tips, key=lambda it: (_depth(parents, it[0]), it[1].ordinal))[0]
+    return _chain_finger(scene, fname, ordered, tip, meta, flat, wrist, notes), flat
+
+
+def _continuation(scene: Any, node: int, mesh_nodes: set[int]) -> int | None:
+    """The child that continues a finger chain below ``node``: not a mesh, not an end/tip leaf; the one
+    reaching farthest when there are several. None when only a tip (or nothing) follows."""
+    kids = [int(k) for k in scene.children(node) if k not in mesh_nodes]
+    joints = []
+    for k in kids:
+        hit = parse_bone(str(scene.names[k]))
+        leaf = not scene.children(k)
+        if (hit is not None and hit.role == "tip") or (leaf and looks_like_end(str(scene.names[k]))):
             continue
-        tip: int | None = None
-        if tips:  # the shallowest (Mixamo ``Index4`` rather than its ``Index4_end`` child, §1.2)
-            tip = min(tips, key=lambda it: (_depth(scene.parents, it[0]), it[1].ordinal))[0]
-        elif not flat:
-            tip = _tip_child(scene, ordered[-1], mesh_nodes)
-        fingers.append(FingerMapping(fname, (ordered[0], ordered[1], ordered[2]), tip, meta))
-    if missing:
-        return None, missing
-    return {"fingers": fingers, "flat": flat_any, "notes": notes}, []
+        joints.append(k)
+    if not joints:
+        return None
+    return max(joints, key=lambda k: len(_longest_path(scene, k, mesh_nodes)))
+
+
+def _vrm_finger(
+    scene: Any,
+    cand: _Candidate,
+    fname: str,
+    wrist: int | None,
+    mapped: set[int],
+    notes: list[str],
+) -> FingerMapping | str | None:
+    """One finger from the VRM map's slots with the gaps filled from the hierarchy (between two mapped
+    bones, below the last, above the first); None when the map names none of it."""
+    names, parents = scene.names, scene.parents
+    style = cand.style
+    side = str(cand.side)
+    slots = dict(cand.slots.get(fname, {}))
+    if wrist is not None:
+        for k, n in sorted(slots.items()):
+            if not _is_ancestor(parents, wrist, n):
+                notes.append(
+                    f"VRM {_vrm_bone(side, fname, k, style)} ({names[n]!r}) is not below the wrist "
+                    f"{names[wrist]!r}: ignored"
+                )
+                del slots[k]
+    if not slots:
+        return None
+    ks = sorted(slots)
+    for a, b in itertools.pairwise(ks):
+        if not _is_ancestor(parents, slots[a], slots[b]):
+            return f"{fname} (the VRM map's {fname} bones are not one chain)"
+    mesh_nodes = _mesh_nodes(scene)
+    filled = dict(slots)
+
+    def note(k: int) -> None:
+        notes.append(
+            f"{fname}: VRM {_vrm_bone(side, fname, k, style)} is not in the humanoid map; "
+            f"{names[filled[k]]!r} from the hierarchy"
+        )
+
+    for a, b in itertools.pairwise(ks):
+        need = b - a - 1
+        if need <= 0:
+            continue
+        between: list[int] = []
+        m = int(parents[slots[b]])
+        while m >= 0 and m != slots[a]:
+            between.append(m)
+            m = int(parents[m])
+        between.reverse()
+        if len(between) < need:
+            return f"{fname} (the VRM map skips a {fname} joint the hierarchy does not have)"
+        picks = [between[round((i + 1) * (len(between) + 1) / (need + 1)) - 1] for i in range(need)]
+        for i, n in enumerate(picks):
+            filled[a + 1 + i] = n
+            note(a + 1 + i)
+    while max(filled) < 2:
+        nxt = _continuation(scene, filled[max(filled)], mesh_nodes)
+        if nxt is None or nxt in mapped:
+            break
+        filled[max(filled) + 1] = nxt
+        note(max(filled))
+    while min(filled) > 0:
+        p = int(parents[filled[min(filled)]])
+        if p < 0 or p == wrist or p in mapped or (wrist is not None and not _is_ancestor(parents, wrist, p)):
+            break
+        filled[min(filled) - 1] = p
+        note(min(filled))
+    if sorted(filled) != [0, 1, 2]:
+        return f"{fname} ({len(filled)} of 3 joints from the VRM map and the hierarchy)"
+    return _chain_finger(scene, fname, [filled[0], filled[1], filled[2]], None, None, False, wrist, notes)
+
+
+def _infer_wrist(scene: Any, roots: dict[str, int]) -> int | None:
+    """The hand's root when no wrist is named: the nearest ancestor of the thumb's root that holds at
+    least two long fingers (without a thumb: the deepest node above :data:`MIN_FINGERS` finger roots), so
+    that a chain moved elsewhere in the rig does not lift the wrist above the hand."""
+    parents = scene.parents
+
+    def ancestors(i: int) -> list[int]:
+        out: list[int] = []
+        p = int(parents[i])
+        while p >= 0 and len(out) <= len(parents):
+            out.append(p)
+            p = int(parents[p])
+        return out
+
+    anc = {f: ancestors(r) for f, r in roots.items()}
+    longs = [f for f in roots if f != "thumb"]
+    if "thumb" in roots:
+        for a in anc["thumb"]:
+            if sum(a in anc[f] for f in longs) >= 2:
+                return a
+        return None
+    counts: dict[int, int] = {}
+    for f in longs:
+        for a in anc[f]:
+            counts[a] = counts.get(a, 0) + 1
+    ok = [a for a, c in counts.items() if c >= MIN_FINGERS]
+    return max(ok, key=lambda a: _depth(parents, a)) if ok else None
+
+
+def _assemble(
+    fingers: dict[str, FingerMapping | str | None], flat: bool, notes: list[str]
+) -> tuple[dict[str, Any] | None, list[str]]:
+    """The hand from its fingers (absent where missing), or None with what is missing when it has fewer
+    than :data:`MIN_FINGERS`."""
+    missing = {
+        name: f if isinstance(f, str) else f"{name} (0 of 3 joints)"
+        for name, f in fingers.items()
+        if not isinstance(f, FingerMapping)
+    }
+    if len(fingers) - len(missing) < MIN_FINGERS:
+        return None, list(missing.values())
+    for name, why in missing.items():
+        detail = why[len(name) :].strip() if why.startswith(name) else f"({why})"
+        notes.append(f"no {name} {detail}: a rest chain stands in for it and is never rotated")
+    out = [f if isinstance(f, FingerMapping) else FingerMapping.missing(n) for n, f in fingers.items()]
+    return {"fingers": out, "flat": flat, "notes": notes}, []
+
+
+def _mapping_from_candidate(scene: Any, cand: _Candidate) -> tuple[dict[str, Any] | None, list[str]]:
+    """Fingers of one named hand (absent ones included), or None with what is missing."""
+    notes: list[str] = []
+    wrist = cand.wrist
+    if wrist is None:
+        roots = {
+            f: min(
+                (i for i, b in items if b.role in ("joint", "meta")), key=lambda i: _depth(scene.parents, i)
+            )
+            for f, items in cand.parts.items()
+            if any(b.role in ("joint", "meta") for _, b in items)
+        }
+        wrist = _infer_wrist(scene, roots) if roots else None
+    # a hierarchy (some finger below the wrist): a chain elsewhere is no finger; a flat layout (WebXR:
+    # the wrist a sibling of every joint) is exempt
+    below = wrist is not None and any(
+        _is_ancestor(scene.parents, wrist, i) for items in cand.parts.values() for i, _ in items
+    )
+    results: dict[str, tuple[FingerMapping | str, bool]] = {
+        f: _named_finger(scene, f, cand.parts.get(f, []), wrist, notes, below) for f in FINGER_KEYS
+    }
+    chains = sum(isinstance(r, FingerMapping) and not flat for r, flat in results.values())
+    flats = sum(isinstance(r, FingerMapping) and flat for r, flat in results.values())
+    fingers: dict[str, FingerMapping | str | None] = {}
+    for f, (r, flat) in results.items():
+        if isinstance(r, FingerMapping) and flat and chains > flats:
+            r = f"{f} (its named joints are not one chain)"
+        fingers[f] = r
+    m, missing = _assemble(fingers, flats > chains, notes)
+    if m is not None and wrist is not None:
+        m["wrist"] = wrist
+    return m, missing
+
+
+def _vrm_mapping(
+    scene: Any, cand: _Candidate, named: _Candidate | None
+) -> tuple[dict[str, Any] | None, list[str]]:
+    """A hand from the VRM humanoid map first, its gaps filled from the hierarchy, fingers it lacks
+    entirely from the name tables (below the same wrist)."""
+    notes: list[str] = []
+    wrist = cand.wrist
+    if wrist is None and named is not None:
+        wrist = named.wrist
+    mapped = {int(n) for n in (getattr(scene, "vrm_humanoid", {}) or {}).values()}
+    fingers: dict[str, FingerMapping | str | None] = {}
+    for f in FINGER_KEYS:
+        r = _vrm_finger(scene, cand, f, wrist, mapped, notes)
+        if not isinstance(r, FingerMapping) and named is not None and named.parts.get(f):
+            alt, flat = _named_finger(scene, f, named.parts[f], wrist, notes)
+            if isinstance(alt, FingerMapping) and not flat:
+                notes.append(f"{f}: not in the VRM humanoid map; found by its {named.convention} names")
+                r = alt
+        fingers[f] = r
+    m, missing = _assemble(fingers, False, notes)
+    if m is not None and wrist is not None:
+        m["wrist"] = wrist
+    return m, missing
 
 
 def _tip_child(scene: Any, dip: int, mesh_nodes: set[int]) -> int | None:
@@ -292,6 +621,15 @@ def _longest_path(scene: Any, node: int, mesh_nodes: set[int], depth: int = 0) -
     return [node, *best]
 
 
+def _split_end(scene: Any, chain: list[int]) -> tuple[list[int], int | None]:
+    """A chain's joints and its end bone: the first of the trailing nodes named like one (VRM ``_End``,
+    ``…_end``, ``…Nub``), keeping at least three joints; (chain, None) when it has none."""
+    k = len(chain)
+    while k > 3 and looks_like_end(str(scene.names[chain[k - 1]])):
+        k -= 1
+    return (chain[:k], chain[k]) if k < len(chain) else (chain, None)
+
+
 def _topological_hands(scene: Any) -> list[dict[str, Any]]:
     """Nodes with ≥ 5 child chains of ≥ 3 joints, fingers identified by geometry."""
     world = scene.world_rest[:, :3, 3]
@@ -318,16 +656,23 @@ def _topological_hands(scene: Any) -> list[dict[str, Any]]:
             np.fill_diagonal(d, np.inf)
             isolation += d.min(axis=1) / (np.median(d[np.isfinite(d)]) + 1e-300)
         thumb = int(np.argmax(isolation))
+        # a leaf named like an end bone ("…_end", "…Nub", "…_tip") ends a chain: the tip, extra ends dropped
+        split = [_split_end(scene, c) for c in chains]
         # long chains of 4: [meta, MCP, PIP, DIP] when the root sits near the wrist, else [MCP, PIP, DIP, tip]
         near = []
-        for i, c in enumerate(chains):
-            if i != thumb and len(c) == 4:
+        for i, (c, end) in enumerate(split):
+            if i != thumb and len(c) == 4 and end is None:
                 first = float(np.linalg.norm(world[c[1]] - world[c[0]])) + 1e-300
                 near.append(float(np.linalg.norm(world[c[0]] - wpos)) / first < 0.6)
         meta_of_4 = bool(near) and sum(near) * 2 > len(near)
-        parsed = []
-        for i, c in enumerate(chains):
+        parsed: list[tuple[int | None, list[int], int | None]] = []
+        for i, (c, end) in enumerate(split):
             meta = None
+            if end is not None:
+                if i != thumb and len(c) >= 4:
+                    meta = c[-4]
+                parsed.append((meta, c[-3:], end))
+                continue
             if i != thumb and (len(c) >= 5 or (len(c) == 4 and meta_of_4)):
                 meta, c = c[0], c[1:]
             elif i == thumb and len(c) >= 5:
@@ -399,12 +744,11 @@ def find_hands(scene: Any) -> dict[str, HandMapping]:
 
     candidates = _collect_vrm(scene)
     conv_names = _collect_by_names(scene)
-    vrm_sides = set()
+    named_by_side = {c.side: c for c in conv_names if c.side is not None}
     for cand in candidates:
-        m, missing = _mapping_from_candidate(scene, cand)
+        m, missing = _vrm_mapping(scene, cand, named_by_side.get(str(cand.side)))
         if m is not None:
             found.append(_to_mapping(scene, cand, m))
-            vrm_sides.add(cand.side)
         else:
             problems.append(f"VRM humanoid {cand.side} hand: missing {', '.join(missing)}")
     taken = {n for h in found for n in h.rotated_nodes()}
@@ -437,7 +781,7 @@ def find_hands(scene: Any) -> dict[str, HandMapping]:
     # sides: geometry confirms names; side-less hands take the geometry, then hints
     out: dict[str, HandMapping] = {}
     for h in found:
-        pos = h.positions(world)
+        pos = complete_positions(h.positions(world), h.absent)
         gside, conf = geometric_side(pos)
         h.geometric_side, h.side_confidence = gside, conf
         side = h.name_side
@@ -495,11 +839,12 @@ def _to_mapping(scene: Any, cand: _Candidate, m: dict[str, Any]) -> HandMapping:
     notes: list[str] = list(m.get("notes", []))
     wrist = cand.wrist if cand.wrist is not None else m.get("wrist")
     if wrist is None:
-        wrist = _common_ancestor(scene, [f.joints[0] for f in fingers])
+        wrist = _common_ancestor(scene, [f.joints[0] for f in fingers if not f.absent])
         if wrist is None:
             raise HandNotFoundError(
                 "hand without a wrist: the finger roots share no ancestor and no node is a wrist"
             )
+    if cand.wrist is None and cand.convention != "topology":
         notes.append(f"wrist {scene.names[wrist]!r} is the fingers' common ancestor (no wrist name matched)")
     flat = bool(m.get("flat", False))
     if flat:

@@ -292,6 +292,7 @@ def joint_rotations(world_rest: F64, mapping: Any) -> F64:
     """``(5, 3, 3, 3)`` world rest rotations (scale removed) of each finger's three rotated joints."""
     w = np.asarray(world_rest, dtype=np.float64)
     idx = np.array([list(fm.joints) for fm in mapping.fingers], dtype=np.int64)
+    idx = np.where(idx >= 0, idx, int(mapping.wrist))  # virtual joints and absent fingers: the wrist's
     return _orthonormal(w[idx, :3, :3])
 
 

@@ -34,6 +34,7 @@ from service.rigs.annotate import (
 from service.rigs.errors import HandNotFoundError
 from service.rigs.handfind import HandMapping, find_hands
 from service.rigs.limits import DEFAULT_LIMITS, ReadLimits
+from service.rigs.partial import complete_positions
 from service.rigs.scene import Pivots
 
 F64 = NDArray[np.float64]
@@ -111,14 +112,22 @@ def _pivots_dict(p: Pivots) -> dict[str, Any]:
 
 @dataclass
 class FingerRecord:
-    """One finger: node names of its 3 rotated joints, tip, metacarpal; how its tip and frame were found."""
+    """One finger: node names of its 3 rotated joints, tip, metacarpal; how its tip and frame were found.
+
+    ``absent``: the hand lacks it (joints and tip None, ``tip_source`` ``"absent"``): a rest chain stands in
+    (:mod:`service.rigs.partial`), never rotated. A None joint of a present finger is virtual (it closes a
+    chain left with two joints by a zero-length bone, at ``rest_pos``, never rotated). ``merged``: nodes of
+    zero-length bones merged into the next joint, kept at rest in answers. Both stored only when set.
+    """
 
     name: str
-    joints: list[str]
+    joints: list[str | None]
     tip: str | None
     metacarpal: str | None
-    tip_source: str  # "joint" | "mesh" | "extrapolated"
+    tip_source: str  # "joint" | "mesh" | "extrapolated" | "absent"
     annotation: dict[str, Any]  # FingerDiagnostics.to_dict()
+    absent: bool = False
+    merged: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -128,12 +137,21 @@ class FingerRecord:
             "metacarpal": self.metacarpal,
             "tip_source": self.tip_source,
             "annotation": dict(self.annotation),
+            **({"absent": True} if self.absent else {}),
+            **({"merged": list(self.merged)} if self.merged else {}),
         }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> FingerRecord:
         return cls(
-            d["name"], list(d["joints"]), d["tip"], d["metacarpal"], d["tip_source"], dict(d["annotation"])
+            d["name"],
+            list(d["joints"]),
+            d["tip"],
+            d["metacarpal"],
+            d["tip_source"],
+            dict(d["annotation"]),
+            bool(d.get("absent", False)),
+            list(d.get("merged", [])),
         )
 
 
@@ -166,8 +184,14 @@ class HandRecord:
     def tip_source(self) -> list[str]:
         return [f.tip_source for f in self.fingers]
 
+    @property
+    def absent(self) -> list[str]:
+        """Names of the fingers this hand lacks (stand-ins in ``rest_pos``)."""
+        return [f.name for f in self.fingers if f.absent]
+
     def joint_names(self) -> list[str | None]:
-        """``(21,)`` node names in hand order (None for a synthesised tip)."""
+        """``(21,)`` node names in hand order (None for a synthesised tip, a virtual joint and every joint
+        of an absent finger)."""
         out: list[str | None] = [self.wrist]
         for f in self.fingers:
             out.extend([*f.joints, f.tip])
@@ -393,29 +417,32 @@ def _register_hand(
 
     per, hand_mesh = finger_meshes(scene, m, soup)
     tips, sources = synthesise_tips(scene, m, per, hand_mesh, soup)
-    rest_pos = m.positions(pos_w, tips)
+    absent = m.absent
+    rest_pos = complete_positions(m.positions(pos_w, tips), absent)
     if not np.all(np.isfinite(rest_pos)):
         raise HandNotFoundError(f"{m.side} hand: non-finite joint positions")
     try:
         n_palm = palm_normal(rest_pos, m.side)
     except GeometryError as exc:
         raise HandNotFoundError(f"{m.side} hand: unusable palm ({exc})") from exc
-    ann = annotate_positions(rest_pos, n_palm, per, side_label=m.side, hand_mesh=hand_mesh)
+    ann = annotate_positions(rest_pos, n_palm, per, side_label=m.side, hand_mesh=hand_mesh, absent=absent)
     frames, sigma, shape, static = _derived(rest_pos, ann.bend, m.side)
     notes = list(m.notes)
     for f, src in enumerate(sources):
-        if src != "joint":
+        if src not in ("joint", "absent"):
             notes.append(f"{FINGER_NAMES[f]} tip synthesised ({src})")
     notes.extend(w.split(" ", 1)[1] if w.startswith(m.side + " ") else w for w in ann.warnings)
     names = scene.names
     fingers = [
         FingerRecord(
             name=fm.name,
-            joints=[str(names[j]) for j in fm.joints],
+            joints=[None if j < 0 else str(names[j]) for j in fm.joints],
             tip=None if fm.tip is None else str(names[fm.tip]),
             metacarpal=None if fm.metacarpal is None else str(names[fm.metacarpal]),
             tip_source=sources[f],
             annotation=ann.fingers[f].to_dict(),
+            absent=fm.absent,
+            merged=[str(names[n]) for n in fm.merged],
         )
         for f, fm in enumerate(m.fingers)
     ]
@@ -494,6 +521,8 @@ def apply_override(record: RigRecord, side: str, finger: str | int, splay_rotati
     if not math.isfinite(deg):
         raise ValueError("splay_rotation_deg must be finite")
     h = record.hands[side]
+    if h.fingers[f].absent:
+        raise ValueError(f"the {side} hand has no {FINGER_NAMES[f]} finger (absent: {', '.join(h.absent)})")
     t = h.rest_pos[4 + 4 * f] - h.rest_pos[3 + 4 * f]
     bend = h.bend_axes.copy()
     bend[f] = splay_rotation(h.bend_axes_auto[f], t, deg)
@@ -505,7 +534,7 @@ def apply_override(record: RigRecord, side: str, finger: str | int, splay_rotati
     ann["splay_rotation_deg"] = deg
     ann["mode"] = "override" if deg != 0.0 else auto_mode
     fingers[f].annotation = ann
-    modes = {x.annotation["mode"] for x in fingers}
+    modes = {x.annotation["mode"] for x in fingers if not x.absent}
     mode = "override" if "override" in modes else (modes.pop() if len(modes) == 1 else "mixed")
     new_hand = replace(
         h,

@@ -10,7 +10,7 @@ import pytest
 
 from models.procedural import FINGERS, ProceduralHand, generate_hand
 from service.rigs.errors import HandNotFoundError
-from service.rigs.handfind import find_hands, geometric_side
+from service.rigs.handfind import HandMapping, find_hands, geometric_side
 from service.rigs.names import parse_bone
 
 FIXTURES = Path(__file__).resolve().parents[2] / "fixtures" / "rigs"
@@ -192,6 +192,14 @@ def _check(h: ProceduralHand, hands: dict, side: str) -> None:
     assert m.wrist == 0
 
 
+def _check_present(h: ProceduralHand, m: HandMapping) -> None:
+    """As :func:`_check` for the fingers ``m`` has."""
+    for f_i, fm in enumerate(m.fingers):
+        if not fm.absent:
+            assert list(fm.joints) == [int(h.hand_joint[1 + 4 * f_i + j]) for j in range(3)]
+    assert m.wrist == 0
+
+
 CONVENTIONS = {
     # convention: (metacarpals, tips)
     "rigify": (True, False),
@@ -271,16 +279,32 @@ def test_geometric_side_of_procedural_hands() -> None:
             assert got == side, (seed, side, conf)
 
 
-def test_missing_finger_is_named() -> None:
+def test_a_finger_with_a_cut_chain_is_absent_and_named() -> None:
     h = generate_hand(4, side="left", naming="ue5", tips=False)
     scene = h.to_scene()
     ring2 = scene.names.index("ring_02_l")
     names = list(scene.names)
     names[ring2] = "bone"
     parents = scene.parents.copy()
-    parents[ring2] = 0  # the ring chain is cut: 1 + 2 joints, so the topological fallback fails too
-    with pytest.raises(HandNotFoundError, match="ring"):
+    parents[ring2] = 0  # the ring chain is cut: 1 + 2 joints, so it is no finger
+    hands = find_hands(dataclasses.replace(scene, names=names, parents=parents))
+    m = hands["left"]
+    assert m.absent == (FINGERS.index("ring"),)
+    assert m.finger("ring").joints == (-1, -1, -1)
+    assert any(n.startswith("no ring (") for n in m.notes), m.notes
+    _check_present(h, m)
+
+
+def test_fewer_than_three_fingers_is_no_hand_and_names_what_is_missing() -> None:
+    h = generate_hand(4, side="left", naming="ue5", tips=False)
+    scene = h.to_scene()
+    gone = [i for i, n in enumerate(scene.names) if n.startswith(("ring", "pinky", "middle"))]
+    names, parents = list(scene.names), scene.parents.copy()
+    for i in gone:  # unnamed, and each a child of the wrist: no chains left for the topology either
+        names[i], parents[i] = f"bone{i}", 0
+    with pytest.raises(HandNotFoundError, match="ring") as err:
         find_hands(dataclasses.replace(scene, names=names, parents=parents))
+    assert "pinky" in str(err.value) and "middle" in str(err.value)
 
 
 def test_no_hand_at_all() -> None:
