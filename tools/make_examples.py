@@ -10,6 +10,12 @@ Run with ``.venv/bin/python tools/make_examples.py``; the outputs are committed,
   (for ``--animation`` / ``"motion": {"animation": ...}``).
 * ``superhero.vrm``: the Quaternius superhero (``rigs/quaternius-superhero-male``) as a VRM 1.0 avatar: the
   same GLB with a ``VRMC_vrm`` extension mapping the VRM humanoid bones (fingers included) onto its nodes.
+* ``superhero-vrm1-gap.vrm``: the same VRM 1.0 avatar whose humanoid map lacks ``leftThumbDistal`` (a
+  deliberate gap, filled from the hierarchy at registration).
+* ``superhero-vrm0.vrm``: the superhero as a VRM 0.x avatar the way VRoid-style exports name it: the mapped
+  bones renamed ``J_Bip_C_Hips`` … ``J_Bip_L_Middle1..3`` (names no table of ``service.rigs.names`` knows),
+  each fingertip leaf ``J_Bip_L_Middle3_end``, a ``VRM`` extension (0.x list of ``humanBones``, thumb
+  ``Proximal/Intermediate/Distal``) that lacks ``leftMiddleDistal`` (a deliberate gap).
 """
 
 from __future__ import annotations
@@ -97,23 +103,35 @@ def animated_hand(motion: dict[str, Any]) -> bytes:
     return glb
 
 
-def vrm() -> bytes:
-    """The Quaternius GLB with a VRM 1.0 humanoid map (and the ``meta`` VRM 1.0 requires)."""
+def _superhero() -> tuple[dict[str, Any], bytes]:
     data = SUPERHERO.read_bytes()
     (json_len,) = struct.unpack_from("<I", data, 12)
     gltf = json.loads(data[20 : 20 + json_len])
     bin_start = 20 + json_len
     (bin_len,) = struct.unpack_from("<I", data, bin_start)
-    bin_data = data[bin_start + 8 : bin_start + 8 + bin_len]
-    index = {node.get("name"): i for i, node in enumerate(gltf["nodes"])}
+    return gltf, data[bin_start + 8 : bin_start + 8 + bin_len]
+
+
+def humanoid_bones(version: str) -> dict[str, str]:
+    """VRM humanoid bone → node name of the Quaternius rig (``version`` "1.0" or "0.x": the thumb's names)."""
     bones: dict[str, str] = dict(BODY)
+    thumb = THUMB_JOINTS if version == "1.0" else ("Proximal", "Intermediate", "Distal")
     for side, s in (("left", "l"), ("right", "r")):
         for bone, node in LIMBS.items():
             bones[f"{side}{bone}"] = f"{node}_{s}"
         for finger, node in FINGERS.items():
-            joints = THUMB_JOINTS if finger == "Thumb" else FINGER_JOINTS
+            joints = thumb if finger == "Thumb" else FINGER_JOINTS
             for j, joint in enumerate(joints, start=1):
                 bones[f"{side}{finger}{joint}"] = f"{node}_0{j}_{s}"
+    return bones
+
+
+def vrm(gap: str | None = None) -> bytes:
+    """The Quaternius GLB with a VRM 1.0 humanoid map (and the ``meta`` VRM 1.0 requires); ``gap``: a bone
+    left out of the map."""
+    gltf, bin_data = _superhero()
+    index = {node.get("name"): i for i, node in enumerate(gltf["nodes"])}
+    bones = {b: n for b, n in humanoid_bones("1.0").items() if b != gap}
     gltf.setdefault("extensionsUsed", []).append("VRMC_vrm")
     gltf.setdefault("extensions", {})["VRMC_vrm"] = {
         "specVersion": "1.0",
@@ -133,12 +151,101 @@ def vrm() -> bytes:
     return pack_glb(gltf, bin_data)
 
 
+#: VRoid-style node names of the VRM 0.x example, by VRM 0.x bone (``J_Bip_<C|L|R>_<Part>``)
+VROID_PARTS = {
+    "hips": "C_Hips",
+    "spine": "C_Spine",
+    "chest": "C_Chest",
+    "upperChest": "C_UpperChest",
+    "neck": "C_Neck",
+    "head": "C_Head",
+}
+VROID_LIMBS = {
+    "Shoulder": "Shoulder",
+    "UpperArm": "UpperArm",
+    "LowerArm": "LowerArm",
+    "Hand": "Hand",
+    "UpperLeg": "UpperLeg",
+    "LowerLeg": "LowerLeg",
+    "Foot": "Foot",
+    "Toes": "ToeBase",
+}
+VRM0_GAP = "leftMiddleDistal"
+VRM1_GAP = "leftThumbDistal"
+
+
+def vroid_name(bone: str) -> str:
+    """``leftMiddleIntermediate`` → ``J_Bip_L_Middle2``, ``hips`` → ``J_Bip_C_Hips``."""
+    if bone in VROID_PARTS:
+        return f"J_Bip_{VROID_PARTS[bone]}"
+    side = "L" if bone.startswith("left") else "R"
+    rest = bone.removeprefix("left").removeprefix("right")
+    if rest in VROID_LIMBS:
+        return f"J_Bip_{side}_{VROID_LIMBS[rest]}"
+    for finger in FINGERS:
+        if rest.startswith(finger):
+            part = rest[len(finger) :]
+            k = ("Proximal", "Intermediate", "Distal").index(part) + 1
+            return f"J_Bip_{side}_{finger}{k}"
+    raise ValueError(bone)
+
+
+def vrm0() -> bytes:
+    """The Quaternius GLB as a VRoid-style VRM 0.x avatar (module docstring), its map lacking
+    :data:`VRM0_GAP`."""
+    gltf, bin_data = _superhero()
+    index = {node.get("name"): i for i, node in enumerate(gltf["nodes"])}
+    bones = humanoid_bones("0.x")
+    for bone, node in bones.items():
+        gltf["nodes"][index[node]]["name"] = vroid_name(bone)
+        if bone.endswith("Distal"):  # its fingertip leaf: "<distal>_end"
+            leaf = node.replace("_03_", "_04_leaf_")
+            gltf["nodes"][index[leaf]]["name"] = f"{vroid_name(bone)}_end"
+    gltf.setdefault("extensionsUsed", []).append("VRM")
+    gltf.setdefault("extensions", {})["VRM"] = {
+        "exporterVersion": "s2h tools/make_examples.py",
+        "specVersion": "0.0",
+        "meta": {
+            "title": "Superhero Male (Quaternius, Universal Base Characters)",
+            "version": "s2h example",
+            "author": "Quaternius",
+            "allowedUserName": "Everyone",
+            "violentUssageName": "Allow",
+            "sexualUssageName": "Disallow",
+            "commercialUssageName": "Allow",
+            "licenseName": "CC0",
+            "otherLicenseUrl": "https://creativecommons.org/publicdomain/zero/1.0/",
+        },
+        "humanoid": {
+            "humanBones": [
+                {"bone": bone, "node": index[node], "useDefaultValues": True}
+                for bone, node in sorted(bones.items())
+                if bone != VRM0_GAP
+            ],
+            "armStretch": 0.05,
+            "legStretch": 0.05,
+            "upperArmTwist": 0.5,
+            "lowerArmTwist": 0.5,
+            "upperLegTwist": 0.5,
+            "lowerLegTwist": 0.5,
+            "feetSpacing": 0.0,
+            "hasTranslationDoF": False,
+        },
+        "blendShapeMaster": {"blendShapeGroups": []},
+        "secondaryAnimation": {"boneGroups": [], "colliderGroups": []},
+        "materialProperties": [],
+    }
+    return pack_glb(gltf, bin_data)
+
+
 def outputs() -> dict[str, bytes]:
     motion = clip()
     return {
         "ok-pinch.clip.json": (json.dumps(motion, separators=(",", ":")) + "\n").encode(),
         "hand_l_ok_pinch.glb": animated_hand(motion),
         "superhero.vrm": vrm(),
+        "superhero-vrm1-gap.vrm": vrm(VRM1_GAP),
+        "superhero-vrm0.vrm": vrm0(),
     }
 
 

@@ -590,11 +590,17 @@ def _vrm_mapping(
     return m, missing
 
 
+def _is_named_tip(name: str) -> bool:
+    hit = parse_bone(name)
+    return hit is not None and hit.role == "tip"
+
+
 def _tip_child(scene: Any, dip: int, mesh_nodes: set[int]) -> int | None:
-    """An unmapped child of the DIP that is a leaf (``…_end``, ``…Nub`` or a lone leaf joint)."""
+    """A child of the DIP that is a leaf: named as an end (``…_end``, ``…Nub``) or as a tip by a name table
+    (``index_04_leaf_l`` under a VRM map), or a lone leaf joint."""
     kids = [k for k in scene.children(dip) if k not in mesh_nodes]
     leafs = [k for k in kids if not scene.children(k)]
-    named = [k for k in leafs if looks_like_end(str(scene.names[k]))]
+    named = [k for k in leafs if looks_like_end(str(scene.names[k])) or _is_named_tip(str(scene.names[k]))]
     if named:
         return int(named[0])
     if len(kids) == 1 and len(leafs) == 1 and parse_bone(str(scene.names[leafs[0]])) is None:

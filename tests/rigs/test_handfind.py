@@ -377,3 +377,94 @@ def test_fixture_topology_matches_names(rel: str) -> None:
     assert set(by_shape) == set(by_names)
     for side, m in by_names.items():
         assert [f.joints for f in by_shape[side].fingers] == [f.joints for f in m.fingers]
+
+
+# --------------------------------------------------------------------------------------------------- VRM
+EXAMPLES = FIXTURES.parent / "examples"
+#: example file → (the bone its humanoid map lacks, the node the hierarchy gives for it)
+VRM_EXAMPLES = {
+    "superhero.vrm": (None, None),
+    "superhero-vrm1-gap.vrm": ("leftThumbDistal", "thumb_03_l"),
+    "superhero-vrm0.vrm": ("leftMiddleDistal", "J_Bip_L_Middle3"),
+}
+_SLOT_NAMES = {
+    "1.0": {"Metacarpal": 0, "Proximal": 1, "Distal": 2},
+    "0.x": {"Proximal": 0, "Intermediate": 1, "Distal": 2},
+    "long": {"Proximal": 0, "Intermediate": 1, "Distal": 2},
+}
+
+
+def _vrm_slots(scene) -> dict[tuple[str, str, int], int]:  # type: ignore[no-untyped-def]
+    """(side, finger, slot) → node of every finger bone in the scene's VRM map."""
+    words = {"Thumb": "thumb", "Index": "index", "Middle": "middle", "Ring": "ring", "Little": "pinky"}
+    out = {}
+    for bone, node in scene.vrm_humanoid.items():
+        for side in ("left", "right"):
+            for word, finger in words.items():
+                if bone.startswith(f"{side}{word}"):
+                    part = bone[len(side) + len(word) :]
+                    table = _SLOT_NAMES["long" if finger != "thumb" else scene.vrm_version]
+                    out[(side, finger, table[part])] = node
+    return out
+
+
+@pytest.mark.parametrize("name", sorted(VRM_EXAMPLES))
+def test_vrm_examples_map_as_their_humanoid_maps_say(name: str) -> None:
+    from service.rigs.readers import read_rig
+
+    path = EXAMPLES / name
+    scene = read_rig(path.read_bytes(), path.name)
+    hands = find_hands(scene)
+    assert set(hands) == {"left", "right"}
+    slots = _vrm_slots(scene)
+    gap, filled = VRM_EXAMPLES[name]
+    assert len(slots) == 30 - (gap is not None)
+    for side, m in hands.items():
+        assert m.convention == "vrm" and m.geometric_side == side and not m.absent
+        assert m.wrist == scene.vrm_humanoid[f"{side}Hand"]
+        for fm in m.fingers:
+            for k, node in enumerate(fm.joints):
+                if (side, fm.name, k) in slots:
+                    assert node == slots[(side, fm.name, k)], (side, fm.name, k)
+                else:  # the gap, from the hierarchy
+                    assert gap is not None and scene.names[node] == filled
+                    assert any(gap in n and "from the hierarchy" in n for n in m.notes), m.notes
+            assert fm.tip is not None and fm.tip in scene.children(fm.joints[2])
+
+
+def test_vrm_map_comes_before_the_names_and_names_fill_a_finger_it_lacks() -> None:
+    from service.rigs.readers import read_rig
+
+    scene = read_rig((EXAMPLES / "superhero.vrm").read_bytes(), "superhero.vrm")
+    hum = dict(scene.vrm_humanoid)
+    for part in ("Proximal", "Intermediate", "Distal"):  # the map says index is ring and ring is index
+        hum[f"leftIndex{part}"], hum[f"leftRing{part}"] = hum[f"leftRing{part}"], hum[f"leftIndex{part}"]
+        del hum[f"rightLittle{part}"]  # and has no right pinky: the names give it
+    m = find_hands(dataclasses.replace(scene, vrm_humanoid=hum))
+    names = scene.names
+    assert [names[j] for j in m["left"].finger("index").joints] == ["ring_01_l", "ring_02_l", "ring_03_l"]
+    assert [names[j] for j in m["right"].finger("pinky").joints] == ["pinky_01_r", "pinky_02_r", "pinky_03_r"]
+    assert any("pinky: not in the VRM humanoid map; found by its ue names" in n for n in m["right"].notes)
+
+
+def test_vrm_finger_neither_mapped_nor_named_is_absent() -> None:
+    from service.rigs.readers import read_rig
+
+    scene = read_rig((EXAMPLES / "superhero-vrm0.vrm").read_bytes(), "superhero-vrm0.vrm")
+    hum = {b: n for b, n in scene.vrm_humanoid.items() if not b.startswith("leftRing")}
+    m = find_hands(dataclasses.replace(scene, vrm_humanoid=hum))["left"]
+    assert m.absent == (FINGERS.index("ring"),)
+
+
+def test_topology_ends_a_chain_at_its_end_bone() -> None:
+    """Without its map the VRoid-named avatar is found by topology; the ``_end`` leaves are tips, so no
+    finger shifts by one joint (a chain of four is not a metacarpal + three joints)."""
+    from service.rigs.readers import read_rig
+
+    scene = read_rig((EXAMPLES / "superhero-vrm0.vrm").read_bytes(), "superhero-vrm0.vrm")
+    by_map = find_hands(scene)
+    by_shape = find_hands(dataclasses.replace(scene, vrm_humanoid={}, vrm_version=None))
+    assert {m.convention for m in by_shape.values()} == {"topology"}
+    for side, m in by_map.items():
+        assert [(f.joints, f.tip) for f in by_shape[side].fingers] == [(f.joints, f.tip) for f in m.fingers]
+        assert all(scene.names[f.tip].endswith("_end") for f in by_shape[side].fingers)
