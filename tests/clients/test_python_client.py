@@ -198,17 +198,20 @@ def test_asrn_frame_policy(alice: S2HClient, rigs: dict[str, Rig], frame_policy:
 
 
 def test_the_decode_side_switches_reach_the_service(alice: S2HClient, rigs: dict[str, Rig]) -> None:
-    """anatomical_clamp / keep_contacts: omitted = the service's default (on); False = the raw network;
-    semantic_refinement (off by default) changes the result."""
+    """anatomical_clamp / keep_contacts / semantic_refinement: omitted = the service's default (on); all
+    False = the raw network; semantic_refinement=False (the faster setting) changes the result."""
     target = alice.register_rig(SUPERHERO)
     pose = left_pose("Pinch Tight")
     default = alice.retarget(rigs["godot_l"], target, pose)
-    on = alice.retarget(rigs["godot_l"], target, pose, anatomical_clamp=True, keep_contacts=True)
-    raw = alice.retarget(rigs["godot_l"], target, pose, anatomical_clamp=False, keep_contacts=False)
+    on = alice.retarget(
+        rigs["godot_l"], target, pose, anatomical_clamp=True, keep_contacts=True, semantic_refinement=True
+    )
+    off = {"anatomical_clamp": False, "keep_contacts": False, "semantic_refinement": False}
+    raw = alice.retarget(rigs["godot_l"], target, pose, **off)  # type: ignore[arg-type]
     assert default.rotations == on.rotations
     assert default.rotations != raw.rotations
-    semantic = alice.retarget(rigs["godot_l"], target, pose, semantic_refinement=True)
-    assert semantic.rotations != default.rotations
+    fast = alice.retarget(rigs["godot_l"], target, pose, semantic_refinement=False)
+    assert fast.rotations != default.rotations
 
 
 def test_retarget_clip_as_glb(alice: S2HClient, rigs: dict[str, Rig]) -> None:
