@@ -5,7 +5,8 @@ Run with ``.venv/bin/python bench/rigs.py [--repeats N] [--fixtures] [--markdown
 * The main figure: a procedural right hand with about 35k vertices (``ring_segments=88, stations=22``),
   written as GLB by the service's writer and registered from the bytes with :func:`register_rig`; the
   median of ``--repeats`` runs after one warm-up, with the per-stage breakdown of the last run.
-* ``--fixtures``: the same for every rig in ``fixtures/rigs`` (GLB, glTF and FBX forms);
+* ``--fixtures``: the same for every rig in ``fixtures/rigs`` (GLB, glTF and FBX forms) and the VRM
+  examples of ``fixtures/examples``;
   ``--markdown`` prints that as the table of docs/rigs.md.
 
 Target (issue 3): ≤ 2 s for the 35k-vertex rig on the CI/dev machine. Prints the machine it ran on and the
@@ -41,13 +42,13 @@ def timed(data: bytes, name: str, repeats: int) -> tuple[float, RigRecord]:
 
 def fixture_rows(repeats: int) -> list[dict[str, str]]:
     rows = []
-    for path in sorted(FIXTURES.glob("*/*")):
+    for path in [*sorted(FIXTURES.glob("*/*")), *sorted(FIXTURES.parent.glob("examples/*.vrm"))]:
         if path.suffix.lower() not in (".glb", ".gltf", ".fbx", ".vrm"):
             continue
         seconds, rec = timed(path.read_bytes(), path.name, repeats)
         hands = []
         for side, h in sorted(rec.hands.items()):
-            n_joints = sum(1 for f in h.fingers for _ in f.joints)
+            n_joints = sum(1 for f in h.fingers for j in f.joints if j is not None)
             tips = {s: h.tip_source.count(s) for s in dict.fromkeys(h.tip_source)}
             hands.append(
                 {

@@ -150,3 +150,30 @@ def move_onto(data: bytes, name: str, onto: str) -> bytes:
                 "data:application/octet-stream;base64," + base64.b64encode(buf).decode()
             )
     return _dump(gltf, bin_chunk, glb)
+
+
+def insert_above(data: bytes, name: str, new: str) -> bytes:
+    """``data`` with a new node ``new`` between node ``name`` and its parent, at ``name``'s rest transform
+    (``name`` then sits on it: a zero-length bone), unskinned."""
+    gltf, bin_chunk, glb = _load(data)
+    parents = _parents(gltf)
+    i = _index(gltf, name)
+    node = gltf["nodes"][i]
+    k = len(gltf["nodes"])
+    inserted = {"name": new, "children": [i]}
+    _set_local(inserted, _local(node))
+    gltf["nodes"].append(inserted)
+    _set_local(node, np.eye(4))
+    p = parents[i]
+    siblings = gltf["nodes"][p]["children"] if p >= 0 else gltf["scenes"][gltf.get("scene", 0)]["nodes"]
+    siblings[siblings.index(i)] = k
+    return _dump(gltf, bin_chunk, glb)
+
+
+def rename(data: bytes, names: dict[str, str]) -> bytes:
+    """``data`` with nodes renamed (old name → new name)."""
+    gltf, bin_chunk, glb = _load(data)
+    for node in gltf["nodes"]:
+        if node.get("name") in names:
+            node["name"] = names[node["name"]]
+    return _dump(gltf, bin_chunk, glb)

@@ -17,7 +17,7 @@ from service.geometry.hand import FINGERS
 from service.rigs.partial import complete_bend, complete_positions
 from service.rigs.register import RigRecord, apply_override, register_rig
 from tests.conftest import FIXTURES
-from tests.rigs.rig_edits import move_onto, move_out
+from tests.rigs.rig_edits import insert_above, move_onto, move_out, rename
 
 GODOT_L = FIXTURES / "rigs" / "godot-xr-hand" / "hand_l.gltf"
 LEAP_R = FIXTURES / "rigs" / "ultraleap-lopoly-hand" / "LoPoly_Rigged_Hand_Right.assimp.glb"
@@ -175,3 +175,23 @@ def test_a_zero_length_thumb_bone_as_fbx(tmp_path: Path) -> None:
     rec = register_rig((tmp_path / "r.fbx").read_bytes(), "r.fbx")
     thumb = rec.hands["right"].fingers[FINGERS.index("thumb")]
     assert thumb.merged == ["R_thumb_meta"] and thumb.joints == ["R_thumb_a", "R_thumb_b", None]
+
+
+def test_a_four_joint_thumb_with_a_zero_length_metacarpal_keeps_three_real_joints() -> None:
+    """Leap's model: thumb metacarpal, proximal, intermediate, distal, the metacarpal of zero length at the
+    CMC; the merge leaves three joints, nothing virtual."""
+    data = insert_above(LEAP_R.read_bytes(), "R_thumb_meta", "R_thumb_cmc")
+    data = rename(
+        data,
+        {
+            "R_thumb_cmc": "R_thumb_meta",
+            "R_thumb_meta": "R_thumb_a",
+            "R_thumb_a": "R_thumb_b",
+            "R_thumb_b": "R_thumb_c",
+        },
+    )
+    full = register_rig(LEAP_R.read_bytes(), LEAP_R.name).hands["right"]
+    hand = register_rig(data, "right.glb").hands["right"]
+    thumb = hand.fingers[FINGERS.index("thumb")]
+    assert thumb.joints == ["R_thumb_a", "R_thumb_b", "R_thumb_c"] and thumb.merged == ["R_thumb_meta"]
+    np.testing.assert_allclose(hand.rest_pos, full.rest_pos, atol=1e-5 * full.hand_size)
