@@ -39,8 +39,14 @@ class Hand(BaseModel):
 
     wrist: str = Field(description="wrist node name")
     fingers: dict[Finger, list[str | None]] = Field(
-        description="per finger [proximal, intermediate, distal, tip] node names; tip is null when the "
-        "rig has no tip joint"
+        description="per finger the hand has: [proximal, intermediate, distal, tip] node names; tip is null "
+        "when the rig has no tip joint, a joint null when it is virtual (a chain shortened by a zero-length "
+        "bone, never rotated)"
+    )
+    missing_fingers: list[Finger] = Field(
+        default_factory=list,
+        description="the fingers the hand lacks (a three- or four-digit hand): retargeting onto it drops "
+        "them, with a warning; from it, the target's stay at rest",
     )
     tip_source: dict[Finger, Literal["joint", "mesh", "extrapolated"]] = Field(
         description="where each fingertip position came from"
@@ -267,11 +273,14 @@ class Scores(BaseModel):
     s_finger_offdiag: float = Field(
         description="S_finger over the 380 pairs of distinct joints only: -1 to 1, ceiling 1"
     )
-    s_finger_middle: float = Field(description="s_finger_offdiag over the rows of the middle finger's joints")
-    s_finger_ring: float = Field(description="the same for the ring finger")
-    s_finger_pinky: float = Field(description="the same for the pinky")
-    s_finger_index: float = Field(description="the same for the index finger")
-    s_finger_thumb: float = Field(description="the same for the thumb")
+    s_finger_middle: float | None = Field(
+        description="s_finger_offdiag over the rows of the middle finger's joints; null when either hand "
+        "lacks the finger (the scores then count the fingers both hands have)"
+    )
+    s_finger_ring: float | None = Field(description="the same for the ring finger")
+    s_finger_pinky: float | None = Field(description="the same for the pinky")
+    s_finger_index: float | None = Field(description="the same for the index finger")
+    s_finger_thumb: float | None = Field(description="the same for the thumb")
     contact_precision: float = Field(
         description="of the result's skin contacts, the share the source has too (1 when the result has none)"
     )

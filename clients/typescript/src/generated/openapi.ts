@@ -235,7 +235,7 @@ export type components = {
             annotation: "mesh" | "skeleton" | "override";
             /**
              * Fingers
-             * @description per finger [proximal, intermediate, distal, tip] node names; tip is null when the rig has no tip joint
+             * @description per finger the hand has: [proximal, intermediate, distal, tip] node names; tip is null when the rig has no tip joint, a joint null when it is virtual (a chain shortened by a zero-length bone, never rotated)
              */
             fingers: {
                 [key: string]: (string | null)[];
@@ -245,6 +245,11 @@ export type components = {
              * @description wrist to middle knuckle, rig units
              */
             hand_size: number;
+            /**
+             * Missing Fingers
+             * @description the fingers the hand lacks (a three- or four-digit hand): retargeting onto it drops them, with a warning; from it, the target's stay at rest
+             */
+            missing_fingers?: ("thumb" | "index" | "middle" | "ring" | "pinky")[];
             /**
              * Overrides
              * @description the PATCH overrides in force, by finger (0° puts a finger back to automatic)
@@ -616,12 +621,12 @@ export type components = {
              * S Finger Index
              * @description the same for the index finger
              */
-            s_finger_index: number;
+            s_finger_index: number | null;
             /**
              * S Finger Middle
-             * @description s_finger_offdiag over the rows of the middle finger's joints
+             * @description s_finger_offdiag over the rows of the middle finger's joints; null when either hand lacks the finger (the scores then count the fingers both hands have)
              */
-            s_finger_middle: number;
+            s_finger_middle: number | null;
             /**
              * S Finger Offdiag
              * @description S_finger over the 380 pairs of distinct joints only: -1 to 1, ceiling 1
@@ -631,17 +636,17 @@ export type components = {
              * S Finger Pinky
              * @description the same for the pinky
              */
-            s_finger_pinky: number;
+            s_finger_pinky: number | null;
             /**
              * S Finger Ring
              * @description the same for the ring finger
              */
-            s_finger_ring: number;
+            s_finger_ring: number | null;
             /**
              * S Finger Thumb
              * @description the same for the thumb
              */
-            s_finger_thumb: number;
+            s_finger_thumb: number | null;
             /**
              * S Palm
              * @description S_palm between source and result (paper §6): the mean cosine of the finger-to-palm directions, -1 to 1; 1 = the source's
