@@ -28,6 +28,7 @@ from service.api.routes import health, home, jobs, preview, retarget, rigs
 from service.app.jobs import run_job
 from service.jobs.choice import job_runner_for
 from service.jobs.runner import job_concurrency
+from service.runtime.admission import RequestRate, TenantLimits
 from service.runtime.pool import WorkerPool
 from service.settings import Settings
 from service.store import open_store
@@ -70,6 +71,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             init_args=(str(settings.model), settings.intra_op_threads),
             default_timeout_s=settings.request_timeout_s,
             hooks=metrics.pool_hooks(),
+            tenant_limits=TenantLimits(settings.tenant_max_tasks, settings.tenant_max_frames),
         )
         pool.start()
         app.state.store = store
@@ -124,6 +126,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.api_keys = [
         (key_digest(key.encode()), tenant) for key, tenant in settings.tenant_keys().items()
     ]
+    app.state.request_rate = RequestRate(settings.tenant_requests_per_minute)
     app.state.readiness = {"store": lambda: False, "pool": lambda: False, "model": lambda: False}
     install_error_handlers(app)
     app.include_router(home.router)

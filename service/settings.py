@@ -49,6 +49,18 @@ class Settings(BaseSettings):
     max_queued_jobs: int = Field(
         default=256, ge=1, description="jobs queued or running per service before 503"
     )
+    tenant_max_tasks: int = Field(
+        default=0,
+        ge=0,
+        description="tasks one tenant may have running or waiting in the pool (429 beyond); 0 = no fixed "
+        "cap: its fair share while other tenants use the pool, the whole pool when it is alone",
+    )
+    tenant_max_frames: int = Field(
+        default=0, ge=0, description="frames of one tenant's running and waiting retargets (429); 0 = no cap"
+    )
+    tenant_requests_per_minute: int = Field(
+        default=0, ge=0, description="/v1 requests per tenant per minute (429 + Retry-After); 0 = no cap"
+    )
     api_keys: SecretStr = Field(
         default=SecretStr(""), description='"tenant:key,tenant:key"; empty = open mode'
     )

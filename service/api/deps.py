@@ -17,13 +17,14 @@ from starlette.concurrency import run_in_threadpool
 
 from service.api.metrics import Metrics
 from service.core.errors import Unauthorized
+from service.runtime.admission import DEFAULT_TENANT, RequestRate
 from service.runtime.pool import WorkerPool
 from service.settings import Settings
 from service.store import Store
 
 T = TypeVar("T")
 
-OPEN_TENANT = "default"
+OPEN_TENANT = DEFAULT_TENANT
 
 
 async def get_settings(request: Request) -> Settings:
@@ -52,11 +53,20 @@ def key_digest(key: bytes) -> bytes:
 
 
 async def get_tenant(request: Request) -> str:
-    """The caller's tenant. Open mode (no ``S2H_API_KEYS``): everyone is ``default``.
+    """The caller's tenant. Open mode (no ``S2H_API_KEYS``): everyone is ``default``. Each call counts
+    against the tenant's requests per minute (:class:`~service.runtime.admission.RequestRate`).
 
     Keys are compared as SHA-256 digests with :func:`hmac.compare_digest` against every configured key (no
     early exit), and are never logged or echoed.
     """
+    tenant = _authenticated(request)
+    rate: RequestRate | None = getattr(request.app.state, "request_rate", None)
+    if rate is not None:
+        rate.hit(tenant)  # S2H_TENANT_REQUESTS_PER_MINUTE: 429 + Retry-After beyond
+    return tenant
+
+
+def _authenticated(request: Request) -> str:
     keys: list[tuple[bytes, str]] = request.app.state.api_keys
     if not keys:
         return OPEN_TENANT

@@ -9,7 +9,7 @@ from service.api.schemas import Problem
 
 PROBLEMS: dict[int | str, dict[str, Any]] = {
     code: {"model": Problem, "content": {"application/problem+json": {}}}
-    for code in (400, 401, 404, 406, 413, 415, 422, 503, 504)
+    for code in (400, 401, 404, 406, 413, 415, 422, 429, 503, 504)
 }
 
 RESULT_CONTENT: dict[int | str, dict[str, Any]] = {

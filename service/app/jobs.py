@@ -53,7 +53,8 @@ async def submit_job(
 
 async def run_job(store: Store, pool: WorkerPool, settings: Settings, job: JobRow) -> None:
     """Compute both representations (JSON and GLB) of a claimed job and store them, or store its problem.
-    A job refused by a full pool waits and asks again; a job whose worker died is tried once more."""
+    A job refused by a full pool or by its tenant's quota (429) waits and asks again; a job whose worker
+    died is tried once more."""
     try:
         max_frames = settings.max_frames(sync=False)
 
@@ -65,7 +66,13 @@ async def run_job(store: Store, pool: WorkerPool, settings: Settings, job: JobRo
         crashes = 0
         while True:
             try:
-                out = await pool.run("retarget", timeout_s=settings.job_timeout_s, prepare=arguments)
+                out = await pool.run(
+                    "retarget",
+                    timeout_s=settings.job_timeout_s,
+                    prepare=arguments,
+                    tenant=job.tenant,
+                    cost=_frames(job.request),
+                )
                 break
             except Overloaded:
                 await asyncio.sleep(_OVERLOADED_WAIT_S)
@@ -91,6 +98,14 @@ async def run_job(store: Store, pool: WorkerPool, settings: Settings, job: JobRo
             await run_in_threadpool(store.fail_job, job.tenant, job.id, problem)
         except Exception:
             log.exception("cannot record the failure of job %s", job.id)
+
+
+def _frames(request: dict[str, Any]) -> int:
+    """The frames of a stored job's wire motion (0 for an ``{"animation"}`` motion: its worker counts)."""
+    rotations = request.get("motion", {}).get("rotations")
+    if not isinstance(rotations, dict) or not rotations:
+        return 0
+    return len(next(iter(rotations.values())))
 
 
 def _problem(exc: BaseException) -> dict[str, Any]:

@@ -8,7 +8,7 @@ import numpy as np
 
 from service.core.errors import InvalidInput, NotFound, TooManyFrames
 from service.runtime.gcpause import gc_paused
-from service.runtime.pool import WorkerPool
+from service.runtime.pool import Reservation, WorkerPool
 from service.runtime.shared import Shared
 from service.settings import Settings
 from service.store import RigRow, Store
@@ -114,6 +114,7 @@ async def retarget(
     frames: int | None,
     nodes: int | None,
     output: str,
+    reservation: Reservation | None = None,
 ) -> dict[str, Any]:
     """Retarget now: ``{"frames", "json" | "glb", "glb_warnings"}`` (the worker task's answer)."""
     max_frames = check_clip(frames, nodes, request, settings, sync=True)
@@ -121,5 +122,12 @@ async def retarget(
     def arguments() -> tuple[Any, ...]:  # the stored rigs are read in the pool's slot thread
         return task_arguments(store, tenant, request, outputs=(output,), max_frames=max_frames, sync=True)
 
-    out: dict[str, Any] = await pool.run("retarget", timeout_s=settings.request_timeout_s, prepare=arguments)
+    out: dict[str, Any] = await pool.run(
+        "retarget",
+        timeout_s=settings.request_timeout_s,
+        prepare=arguments,
+        tenant=tenant,
+        cost=frames or 0,
+        reservation=reservation,
+    )
     return out

@@ -5,7 +5,7 @@ from __future__ import annotations
 from starlette.concurrency import run_in_threadpool
 
 from service.core.errors import NotFound
-from service.runtime.pool import WorkerPool
+from service.runtime.pool import Reservation, WorkerPool
 from service.settings import Settings
 from service.store import RigRow, Store
 
@@ -27,6 +27,7 @@ async def register_rig(
     *,
     filename: str | None,
     name: str,
+    reservation: Reservation | None = None,
 ) -> tuple[RigRow, bool]:
     """The stored rig for these bytes and whether it is new: the same bytes are registered once per tenant
     (the id is a keyed hash of them), a new upload is parsed, mapped and annotated by a worker."""
@@ -35,7 +36,13 @@ async def register_rig(
     if row is not None:
         return row, False
     registered = await pool.run(
-        "register", data, filename, settings.read_limits(), timeout_s=settings.request_timeout_s
+        "register",
+        data,
+        filename,
+        settings.read_limits(),
+        timeout_s=settings.request_timeout_s,
+        tenant=tenant,
+        reservation=reservation,
     )
     fmt = str(registered.get("format") or "glb")
     return await run_in_threadpool(
@@ -61,7 +68,9 @@ async def patch_rig(
 ) -> RigRow:
     """Rotate fingers' splay/bend axes about their twist axes (``{side: {finger: degrees}}``); the stored
     frames and the ETag change."""
-    record = await pool.run("override", row.record, overrides, timeout_s=settings.request_timeout_s)
+    record = await pool.run(
+        "override", row.record, overrides, timeout_s=settings.request_timeout_s, tenant=row.tenant
+    )
     updated = await run_in_threadpool(store.update_rig_record, row.tenant, row.id, record)
     if updated is None:
         raise NotFound(f"no rig with id {row.id!r}")

@@ -17,6 +17,7 @@ anything else is a 500 whose body names no file, line or exception text (the tra
     ├── InvalidInput (422)              a motion or request that is well-formed JSON but unusable
     ├── IdempotencyKeyReused (422)      an Idempotency-Key sent again with a different job body
     ├── Overloaded (503)                the worker queue is full (Retry-After)
+    │   └── QuotaExceeded (429)         a tenant over its share of the pool or a per-tenant quota
     ├── WorkerCrashed (503)             the worker running the request died; it has been replaced
     ├── ModelUnavailable (503)          mode "asrn" without a loaded model
     ├── StoreUnavailable (503)          the data directory is full or read-only
@@ -131,6 +132,18 @@ class Overloaded(S2HError):
         self, detail: str = "all workers are busy and the queue is full", retry_after: int = 1
     ) -> None:
         super().__init__(detail, headers={"Retry-After": str(retry_after)})
+
+
+class QuotaExceeded(Overloaded):
+    """A tenant over one of its quotas (``quota`` names it: ``share``, ``tasks``, ``frames``,
+    ``requests-per-minute``); an :class:`Overloaded` so that whoever waits and retries on a full pool (the job
+    runner) does the same here."""
+
+    status, title, slug = 429, "Quota exceeded", "quota-exceeded"
+
+    def __init__(self, detail: str, *, quota: str, limit: int, retry_after: int = 1) -> None:
+        super().__init__(detail, retry_after=retry_after)
+        self.extensions = {"quota": quota, "limit": limit}
 
 
 class WorkerCrashed(S2HError):

@@ -2,8 +2,9 @@
 
 Design (one slot per worker)::
 
-    event loop ──submit()──► queue.Queue ──► slot thread k ──Pipe──► worker process k (spawned)
-         ▲  asyncio.wrap_future          (one per worker)            holds the ONNX session once
+    event loop ──submit()──► Admission ────► slot thread k ──Pipe──► worker process k (spawned)
+         ▲  asyncio.wrap_future  (a queue    (one per worker)        holds the ONNX session once
+         │                        per tenant)
          └──────────── concurrent.futures.Future ◄── result / problem dict / crash / timeout
 
 * Workers are *spawned* (no fork of a threaded server); each runs ``initializer(*args)`` once — for the
@@ -16,7 +17,10 @@ Design (one slot per worker)::
 * An argument wrapped in :class:`~service.runtime.shared.Shared` (a rig's record or file) is kept by the
   worker, by key, for later tasks (:mod:`service.runtime.shared`).
 * Bounded by :class:`~service.runtime.admission.Admission`: at most ``size`` tasks run and ``queue_size``
-  wait; one more raises :class:`Overloaded` at once (503 + ``Retry-After``), never unbounded latency.
+  wait; one more raises :class:`Overloaded` at once (503 + ``Retry-After``), never unbounded latency. Each
+  task has a tenant: the waiting tasks are served one tenant after the other, and while several tenants
+  use the pool each runs at most its share of the workers and, once it is full, gets
+  :class:`~service.core.errors.QuotaExceeded` (429) over its share of the queue (``admission``).
 * A worker that dies mid-task (killed, segfault, OOM) fails exactly that task with :class:`WorkerCrashed`
   (503); a task past its timeout has its worker killed and fails with :class:`TaskTimeout` (504). Either way
   the slot spawns a fresh worker before taking the next task.
@@ -31,7 +35,6 @@ import asyncio
 import concurrent.futures
 import logging
 import multiprocessing
-import queue
 import signal
 import threading
 import time
@@ -42,7 +45,7 @@ from typing import Any
 
 from service.core.errors import S2HError, TaskTimeout, WorkerCrashed, problem_of
 from service.core.lru import BytesLRU
-from service.runtime.admission import Admission
+from service.runtime.admission import DEFAULT_TENANT, Admission, TenantLimits
 from service.runtime.heap import heap_trimmer
 from service.runtime.shared import Sent, held_arguments, with_shared
 from service.runtime.shared import wire as wire_args
@@ -128,6 +131,33 @@ class _Task:
     prepare: Callable[[], tuple[Any, ...]] | None = None
 
 
+class Reservation:
+    """The place of one task of ``tenant``, taken by :meth:`WorkerPool.reserve`: filled by the task (once),
+    or given back when its ``with`` block ends without one."""
+
+    def __init__(self, admission: Admission[_Task], tenant: str) -> None:
+        self._admission = admission
+        self.tenant = tenant
+        self._open = True
+
+    def fill(self, task: _Task, cost: int) -> None:
+        if not self._open:
+            raise RuntimeError("this reservation was already used")
+        self._open = False
+        self._admission.submit(task, self.tenant, cost, reserved=True)
+
+    def release(self) -> None:
+        if self._open:
+            self._open = False
+            self._admission.release(self.tenant)
+
+    def __enter__(self) -> Reservation:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
 @dataclass
 class _Worker:
     process: Any  # multiprocessing.context.SpawnProcess
@@ -150,6 +180,7 @@ class WorkerPool:
         init_args: tuple[Any, ...] = (),
         default_timeout_s: float = 120.0,
         hooks: PoolHooks | None = None,
+        tenant_limits: TenantLimits | None = None,
     ) -> None:
         self.size = size
         self.tasks = dict(tasks)
@@ -157,8 +188,9 @@ class WorkerPool:
         self.init_args = init_args
         self.default_timeout_s = default_timeout_s
         self.hooks = hooks or PoolHooks()
-        self.admission = Admission(size, queue_size, self.hooks.on_overload)
-        self._queue: queue.Queue[_Task | None] = queue.Queue()
+        self.admission: Admission[_Task] = Admission(
+            size, queue_size, self.hooks.on_overload, limits=tenant_limits
+        )
         self._workers: list[_Worker | None] = [None] * size
         self._threads: list[threading.Thread] = []
         self._ready = [threading.Event() for _ in range(size)]
@@ -185,22 +217,16 @@ class WorkerPool:
 
     def stop(self, timeout_s: float = 10.0) -> None:
         self._stopping.set()
-        for _ in self._threads:
-            self._queue.put(None)
+        left = self.admission.close()  # the slots' take() returns None
+        for task in left:  # fail whatever is still queued
+            if task.future.set_running_or_notify_cancel():
+                task.future.set_exception(WorkerCrashed("the service is shutting down"))
         for thread in self._threads:
             thread.join(timeout_s)
         for k, worker in enumerate(self._workers):
             if worker is not None:
                 self._kill(worker)
                 self._workers[k] = None
-        # fail whatever is still queued
-        while True:
-            try:
-                task = self._queue.get_nowait()
-            except queue.Empty:
-                break
-            if task is not None and task.future.set_running_or_notify_cancel():
-                task.future.set_exception(WorkerCrashed("the service is shutting down"))
 
     def pids(self) -> list[int]:
         return [w.process.pid for w in self._workers if w is not None and w.process.pid is not None]
@@ -222,9 +248,17 @@ class WorkerPool:
     def retry_after_s(self) -> int:
         return self.admission.retry_after_s()
 
-    def ensure_capacity(self) -> None:
-        """Raise :class:`Overloaded` now if a task would be refused (lets routes refuse before doing work)."""
-        self.admission.check()
+    def ensure_capacity(self, tenant: str = DEFAULT_TENANT) -> None:
+        """Raise :class:`Overloaded` now if a task of ``tenant`` would be refused (lets routes refuse before
+        doing work)."""
+        self.admission.check(tenant)
+
+    def reserve(self, tenant: str = DEFAULT_TENANT) -> Reservation:
+        """Take the place of one task of ``tenant`` now, or raise :class:`Overloaded` (a route reserves
+        before it parses a request body: a refused request costs no parse, and concurrent requests cannot
+        all pass a check for the one free place). Use as a context manager; pass it to :meth:`run`."""
+        self.admission.reserve(tenant)
+        return Reservation(self.admission, tenant)
 
     def submit_nowait(
         self,
@@ -232,17 +266,24 @@ class WorkerPool:
         *args: Any,
         timeout_s: float | None = None,
         prepare: Callable[[], tuple[Any, ...]] | None = None,
+        tenant: str = DEFAULT_TENANT,
+        cost: int = 0,
+        reservation: Reservation | None = None,
     ) -> concurrent.futures.Future[Any]:
-        """Queue the task ``name`` or raise :class:`Overloaded`; returns a concurrent future. ``prepare()``
-        (called in the slot thread just before the task is sent) gives the last arguments."""
+        """Queue the task ``name`` of ``tenant`` (worth ``cost`` frames) or raise :class:`Overloaded`;
+        returns a concurrent future. ``prepare()`` (called in the slot thread just before the task is sent)
+        gives the last arguments. With ``reservation`` (of :meth:`reserve`) the task takes its place."""
         if self._stopping.is_set():
             raise WorkerCrashed("the service is shutting down")
         if name not in self.tasks:
             raise KeyError(f"no task {name!r} in this pool (tasks: {', '.join(sorted(self.tasks))})")
-        self.admission.admit()
         future: concurrent.futures.Future[Any] = concurrent.futures.Future()
         timeout = timeout_s or self.default_timeout_s
-        self._queue.put(_Task(future, name, args, timeout, time.monotonic(), prepare))
+        task = _Task(future, name, args, timeout, time.monotonic(), prepare)
+        if reservation is not None:
+            reservation.fill(task, cost)
+        else:
+            self.admission.submit(task, tenant, cost)
         return future
 
     async def run(
@@ -251,12 +292,22 @@ class WorkerPool:
         *args: Any,
         timeout_s: float | None = None,
         prepare: Callable[[], tuple[Any, ...]] | None = None,
+        tenant: str = DEFAULT_TENANT,
+        cost: int = 0,
+        reservation: Reservation | None = None,
     ) -> Any:
-        """Run ``tasks[name](state, *args, *prepare())`` in a worker and await its result (raises the task's
-        error, or what ``prepare`` raised)."""
-        return await asyncio.wrap_future(
-            self.submit_nowait(name, *args, timeout_s=timeout_s, prepare=prepare)
+        """Run ``tasks[name](state, *args, *prepare())`` in a worker for ``tenant`` and await its result
+        (raises the task's error, or what ``prepare`` raised)."""
+        future = self.submit_nowait(
+            name,
+            *args,
+            timeout_s=timeout_s,
+            prepare=prepare,
+            tenant=tenant,
+            cost=cost,
+            reservation=reservation,
         )
+        return await asyncio.wrap_future(future)
 
     # -- slots ------------------------------------------------------------------------------------------
     def _spawn(self, k: int) -> _Worker | None:
@@ -312,13 +363,13 @@ class WorkerPool:
                 backoff = 0.5
                 self._workers[k] = worker
                 self._ready[k].set()
-            task = self._queue.get()
-            if task is None:
+            taken = self.admission.take()
+            if taken is None:
                 return
+            task, tenant, cost = taken
             if not task.future.set_running_or_notify_cancel():
-                self.admission.cancel()
+                self.admission.finish(tenant, cost, None)
                 continue
-            self.admission.start()
             current = self._workers[k]
             if current is not None and not current.process.is_alive():  # died while idle: replace first
                 log.warning(
@@ -330,13 +381,13 @@ class WorkerPool:
                     self._ready[k].set()
             if self._workers[k] is None:
                 task.future.set_exception(WorkerCrashed("no worker could be started for this request"))
-                self.admission.finish(None)
+                self.admission.finish(tenant, cost, None)
                 continue
             started = time.monotonic()
             try:
                 self._execute(k, task)
             finally:
-                self.admission.finish(time.monotonic() - started)
+                self.admission.finish(tenant, cost, time.monotonic() - started)
                 if self.hooks.on_task_done is not None:
                     try:
                         self.hooks.on_task_done(task.name, time.monotonic() - task.queued_at)

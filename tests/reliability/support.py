@@ -135,11 +135,13 @@ class Server:
         self.base = f"http://127.0.0.1:{self.port}"
         self.log_path = log_path
         environ = service_env(
-            S2H_DATA_DIR=str(data_dir),
-            S2H_MODEL=str(model),
-            S2H_WORKERS="1",
-            S2H_API_KEYS=API_KEYS,
-            **(env or {}),
+            **{
+                "S2H_DATA_DIR": str(data_dir),
+                "S2H_MODEL": str(model),
+                "S2H_WORKERS": "1",
+                "S2H_API_KEYS": API_KEYS,
+                **(env or {}),  # may override any of the above
+            }
         )
         preexec: Callable[[], None] | None = None
         if fsize_limit is not None:

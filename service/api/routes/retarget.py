@@ -38,19 +38,21 @@ async def retarget(
     joint of the target plus scores; ``Accept: model/gltf-binary`` gives the target rig with one animation.
     Clips over ``S2H_SYNC_MAX_FRAMES`` frames get 413: POST them to ``/v1/jobs``.
     """
-    pool.ensure_capacity(tenant)  # a tenant over its share (429) or a full pool (503): before the body
-    body = await retarget_body(request)  # the RetargetRequest schema, without pydantic on every float
-    representation = choose(request.headers.get("accept"))
-    out = await app_retarget.retarget(
-        store,
-        pool,
-        settings,
-        tenant,
-        body.request,
-        frames=body.frames,
-        nodes=body.nodes,
-        output=representation,
-    )
+    # a tenant over its share (429) or a full pool (503) is refused before the body is parsed
+    with pool.reserve(tenant) as place:
+        body = await retarget_body(request)  # the RetargetRequest schema, without pydantic on every float
+        representation = choose(request.headers.get("accept"))
+        out = await app_retarget.retarget(
+            store,
+            pool,
+            settings,
+            tenant,
+            body.request,
+            frames=body.frames,
+            nodes=body.nodes,
+            output=representation,
+            reservation=place,
+        )
     metrics.frames.labels(body.mode).inc(int(out["frames"]))
     if representation == "glb":
         headers = {"Content-Disposition": 'attachment; filename="retarget.glb"'}

@@ -22,7 +22,7 @@ _ID = re.compile(r"^[0-9a-f]{64}$")
 
 PROBLEMS: dict[int | str, dict[str, Any]] = {
     code: {"model": Problem, "content": {"application/problem+json": {}}}
-    for code in (400, 401, 404, 413, 415, 422, 503)
+    for code in (400, 401, 404, 413, 415, 422, 429, 503)
 }
 
 _UPLOAD_BODY = {
@@ -133,19 +133,20 @@ async def create_rig(
 
     ``201`` for a new rig, ``200`` when the same bytes are already registered for this tenant (same id).
     """
-    pool.ensure_capacity()  # refuse before receiving a body we could not register now
-    data, filename, form_name, _ = await _read_upload(request)
-    if not data:
-        raise BadRequest("the upload is empty")
-    row, created = await register_rig(
-        store,
-        pool,
-        settings,
-        tenant,
-        data,
-        filename=filename,
-        name=form_name or name or _default_name(filename),
-    )
+    with pool.reserve(tenant) as place:  # refuse before receiving a body we could not register now
+        data, filename, form_name, _ = await _read_upload(request)
+        if not data:
+            raise BadRequest("the upload is empty")
+        row, created = await register_rig(
+            store,
+            pool,
+            settings,
+            tenant,
+            data,
+            filename=filename,
+            name=form_name or name or _default_name(filename),
+            reservation=place,
+        )
     if created:
         metrics.rigs_registered.inc()
     headers = {"Location": f"/v1/rigs/{row.id}", "ETag": row.etag}
