@@ -24,6 +24,9 @@ Design (one slot per worker)::
 * A worker that dies mid-task (killed, segfault, OOM) fails exactly that task with :class:`WorkerCrashed`
   (503); a task past its timeout has its worker killed and fails with :class:`TaskTimeout` (504). Either way
   the slot spawns a fresh worker before taking the next task.
+* A worker leads a process group and keeps its temporary files in a folder of its own: whenever it ends
+  (stopped, crashed, killed for a timeout) the pool kills the group (a converter it started, e.g. assimp for
+  an FBX, dies with it) and removes the folder (the upload the converter was reading goes with it).
 * Errors a task raises never cross the pipe as pickled exceptions: the worker turns anything with integer
   ``status`` + ``title`` into a problem dict (4xx, re-raised in the server as :class:`TaskError`) and
   anything else into a logged 500 with no traceback in the reply.
@@ -35,7 +38,10 @@ import asyncio
 import concurrent.futures
 import logging
 import multiprocessing
+import os
+import shutil
 import signal
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -81,10 +87,24 @@ class PoolHooks:
 
 
 def _worker_main(
-    conn: Connection, tasks: Mapping[str, Task], initializer: Task | None, init_args: tuple[Any, ...]
+    conn: Connection,
+    tasks: Mapping[str, Task],
+    initializer: Task | None,
+    init_args: tuple[Any, ...],
+    scratch: str | None = None,
 ) -> None:
-    """A worker process: init once, then serve ``(task name, args)`` messages until EOF or None."""
+    """A worker process: init once, then serve ``(task name, args)`` messages until EOF or None.
+
+    The worker leads a process group of its own (what it starts, e.g. the FBX converter, is in it and is
+    killed with it) and keeps its temporary files in ``scratch``, which the pool removes when it ends."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server handles Ctrl-C and stops us
+    try:
+        os.setpgid(0, 0)
+    except OSError:  # pragma: no cover - already a group leader
+        pass
+    if scratch is not None:
+        os.environ["TMPDIR"] = scratch
+        tempfile.tempdir = scratch
     try:
         state = initializer(*init_args) if initializer else None
         info: dict[str, Any] = getattr(state, "info", dict)()
@@ -119,6 +139,16 @@ def _worker_main(
             conn.send(("ok", result))
         except (OSError, ValueError) as exc:  # unpicklable or pipe closed
             conn.send(("error", problem_of(exc)))
+
+
+def _kill_group(pid: int | None) -> None:
+    """SIGKILL the process group a worker led (the worker, and what it started: the FBX converter)."""
+    if pid is None:
+        return
+    try:
+        os.killpg(pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):  # nothing left in it (or it was never a group)
+        pass
 
 
 @dataclass
@@ -164,6 +194,7 @@ class _Worker:
     conn: Connection
     info: dict[str, Any] = field(default_factory=dict)
     shared: BytesLRU[None] = field(default_factory=held_arguments)  # the keys of what it holds
+    scratch: str | None = None  # its temporary directory
 
 
 class WorkerPool:
@@ -312,15 +343,16 @@ class WorkerPool:
     # -- slots ------------------------------------------------------------------------------------------
     def _spawn(self, k: int) -> _Worker | None:
         parent, child = _CTX.Pipe(duplex=True)
+        scratch = tempfile.mkdtemp(prefix=f"s2h-worker-{k}-")
         process = _CTX.Process(
             target=_worker_main,
-            args=(child, self.tasks, self.initializer, self.init_args),
+            args=(child, self.tasks, self.initializer, self.init_args, scratch),
             name=f"s2h-worker-{k}",
             daemon=True,
         )
         process.start()
         child.close()
-        worker = _Worker(process, parent)
+        worker = _Worker(process, parent, scratch=scratch)
         ready = wait([parent, process.sentinel], timeout=_START_TIMEOUT_S)
         if parent in ready:
             try:
@@ -349,6 +381,9 @@ class WorkerPool:
             worker.process.kill()
         worker.process.join(5)
         worker.conn.close()
+        _kill_group(worker.process.pid)  # whatever it started and left running
+        if worker.scratch is not None:
+            shutil.rmtree(worker.scratch, ignore_errors=True)  # whatever it left in its temporary folder
 
     def _slot(self, k: int) -> None:
         backoff = 0.5
@@ -457,7 +492,8 @@ class WorkerPool:
     def _replace(self, k: int, worker: _Worker) -> None:
         self._ready[k].clear()
         if worker.process.is_alive():
-            worker.process.kill()  # busy or broken: no polite shutdown
+            _kill_group(worker.process.pid)  # busy or broken: no polite shutdown, its children too
+            worker.process.kill()
         self._kill(worker)
         self._workers[k] = None
         self.restarts += 1
