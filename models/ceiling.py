@@ -53,9 +53,9 @@ def optimum_outputs(iterations: int) -> Callable[[ev.Pair], dict[str, np.ndarray
         best = np.where((c1 <= c2)[:, None, None, None], a1, a2)
         Q_best = gmetrics.euler_to_tbs(best[..., 0], best[..., 1], best[..., 2])
         return {
-            "TBS Copy": tbs_copy(p.L5, p.src.model, p.dst.model),
-            "ASRN": p.L_asrn,
-            ev.SERVICE_DEFAULT: ev.constrained(p.Q_asrn, p.dst, p.Q_src, p.d_src, contacts=True),
+            ev.TBS: tbs_copy(p.L5, p.src.model, p.dst.model),
+            ev.NETWORK: p.L_asrn,
+            ev.SERVICE_DEFAULT: ev.decoded(p, ev.Decode()),
             OPTIMUM: gtbs.local_from_tbs(Q_best, p.dst.model.R, p.dst.model.M),
         }
 
@@ -101,6 +101,8 @@ def report(result: dict[str, Any]) -> str:
             "|---|---:|---:|---:|---:|---:|",
         ]
         for m, row in t.items():
+            if m == ev.SOURCE:  # the source's own violations only
+                continue
             s = row["s_finger_offdiag"]
             lines.append(
                 f"| {m} | {s:.4f} | {s - tbs:+.4f} | {row['s_palm']:.4f} | {row['contact_f1']:.3f} | "

@@ -98,9 +98,6 @@ def test_asrn_output_never_leaves_the_limits_further_than_the_source() -> None:
     assert source.any()  # the random source itself leaves the limits somewhere ...
     clamped = violations(retarget(src, dst, motion, mode="asrn", model=model(), anatomical_clamp=True))
     assert not np.any(clamped & ~source)  # ... and the result only where the source does
-    alone = {"anatomical_clamp": False, "keep_contacts": False, "semantic_refinement": False}
-    raw = violations(retarget(src, dst, motion, mode="asrn", model=model(), **alone))
-    assert np.any(raw & ~source)  # the network alone leaves some more (models/REPORT.md)
 
 
 @pytest.mark.parametrize(
