@@ -23,7 +23,12 @@ from service.api.body import document_request_bodies
 from service.api.deps import get_tenant, key_digest
 from service.api.errors import install_error_handlers
 from service.api.metrics import Metrics
-from service.api.middleware import BodyLimitMiddleware, HeapTrimMiddleware, MetricsMiddleware
+from service.api.middleware import (
+    BodyLimitMiddleware,
+    HeapTrimMiddleware,
+    HttpHygieneMiddleware,
+    MetricsMiddleware,
+)
 from service.api.routes import health, home, jobs, preview, retarget, rigs
 from service.app.jobs import run_job
 from service.jobs.choice import job_runner_for
@@ -135,6 +140,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     v1: list[Any] = [Depends(get_tenant)]
     for router in (rigs.router, retarget.router, jobs.router):
         app.include_router(router, dependencies=v1)
+    app.add_middleware(HttpHygieneMiddleware)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_upload_bytes)
     origins = [o.strip() for o in settings.cors_origins.split(",") if o.strip()]
     if origins:

@@ -64,6 +64,13 @@ class Settings(BaseSettings):
     api_keys: SecretStr = Field(
         default=SecretStr(""), description='"tenant:key,tenant:key"; empty = open mode'
     )
+    metrics_key: SecretStr = Field(
+        default=SecretStr(""),
+        description="with API keys on: the bearer key GET /metrics needs; empty = any tenant's API key",
+    )
+    metrics_public: bool = Field(
+        default=False, description="GET /metrics without a key even when API keys are on"
+    )
     database_url: SecretStr = Field(
         default=SecretStr(""),
         description="postgresql://… shared by every replica; empty = the embedded SQLite file in data_dir",

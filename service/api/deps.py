@@ -12,7 +12,8 @@ from collections.abc import Callable
 from functools import partial
 from typing import Annotated, Any, TypeVar
 
-from fastapi import Depends, Request
+from fastapi import Depends, Request, Security
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from starlette.concurrency import run_in_threadpool
 
 from service.api.metrics import Metrics
@@ -52,7 +53,18 @@ def key_digest(key: bytes) -> bytes:
     return hashlib.sha256(key).digest()
 
 
-async def get_tenant(request: Request) -> str:
+#: the OpenAPI security scheme of every ``/v1`` operation (and of ``/metrics``); the key is checked by
+#: :func:`get_tenant`, this only documents it
+BEARER = HTTPBearer(
+    scheme_name="apiKey",
+    description="an API key of S2H_API_KEYS: `Authorization: Bearer <key>`; not needed when the server runs "
+    "in open mode (no keys configured)",
+    auto_error=False,
+)
+BearerDoc = Annotated[HTTPAuthorizationCredentials | None, Security(BEARER)]
+
+
+async def get_tenant(request: Request, _bearer: BearerDoc = None) -> str:
     """The caller's tenant. Open mode (no ``S2H_API_KEYS``): everyone is ``default``. Each call counts
     against the tenant's requests per minute (:class:`~service.runtime.admission.RequestRate`).
 
@@ -82,6 +94,23 @@ def _authenticated(request: Request) -> str:
     if tenant is None:
         raise Unauthorized("the bearer key is not valid")
     return tenant
+
+
+async def check_metrics_access(request: Request, _bearer: BearerDoc = None) -> None:
+    """``GET /metrics`` with API keys on (counts per route and status are the operator's, not a tenant's):
+    the bearer ``S2H_METRICS_KEY`` when it is set, else any tenant's key; open with ``S2H_METRICS_PUBLIC``
+    or in open mode. Raises :class:`Unauthorized`."""
+    settings: Settings = request.app.state.settings
+    if not request.app.state.api_keys or settings.metrics_public:
+        return
+    expected = settings.metrics_key.get_secret_value()
+    if not expected:
+        _authenticated(request)
+        return
+    scheme, _, token = request.headers.get("authorization", "").partition(" ")
+    presented = key_digest(token.strip().encode()) if scheme.lower() == "bearer" else b""
+    if not hmac.compare_digest(presented, key_digest(expected.encode())):
+        raise Unauthorized("GET /metrics needs 'Authorization: Bearer <S2H_METRICS_KEY>'")
 
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]

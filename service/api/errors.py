@@ -21,6 +21,7 @@ from service.core.errors import (
     S2HError,
     UnsupportedMediaType,
     problem_from_exception,
+    shorten_problem,
     slug,
 )
 from service.retarget.errors import RetargetInputError
@@ -52,6 +53,7 @@ def problem_response(
 ) -> Response:
     if instance is not None:
         body.setdefault("instance", instance)
+    body = shorten_problem(body)  # no 100,000-character input echoed back in full
     return Response(
         orjson.dumps(body), status_code=int(body["status"]), media_type=PROBLEM_JSON, headers=headers or None
     )

@@ -1,11 +1,12 @@
-"""Pure ASGI middleware: request-body size limit (checked while streaming), request metrics, and the heap
-handed back after requests that grew the server."""
+"""Pure ASGI middleware: request-body size limit (checked while streaming), request metrics, the heap
+handed back after requests that grew the server, and HTTP hygiene (``OPTIONS``/``Allow``, ``nosniff``)."""
 
 from __future__ import annotations
 
 import time
 from typing import Any
 
+from starlette.routing import Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.api.errors import BodyTooLarge, problem_response
@@ -121,3 +122,72 @@ def _route_template(scope: dict[str, Any] | Scope) -> str:
     route = scope.get("route")
     path = getattr(route, "path", None)
     return path if isinstance(path, str) else "unmatched"
+
+
+class HttpHygieneMiddleware:
+    """What HTTP itself asks of every route, in one pass:
+
+    * ``OPTIONS`` on a path some route serves is a ``204`` with ``Allow`` listing every method the path
+      takes (a CORS preflight is answered before this, by the CORS middleware, when CORS is on);
+    * a ``405`` carries the same ``Allow`` (Starlette's names only the methods of the first route that
+      matched the path: ``Allow: POST`` on ``/v1/rigs``, though ``GET`` works);
+    * every answer carries ``X-Content-Type-Options: nosniff``.
+
+    (Paths with a trailing slash are no redirect, whose ``Location`` Starlette built from the request's
+    ``Host``, but a 404 naming the path without it: ``redirect_slashes`` is off, ``service.main``.)
+    """
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        path: str = scope["path"]
+        if scope["method"] == "OPTIONS":
+            allowed = _allowed_methods(scope, path)
+            if allowed:
+                await _answer(send, 204, [(b"allow", allowed)])
+                return
+
+        async def send_wrapper(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                headers = list(message.get("headers", []))
+                if message["status"] == 405:
+                    headers = [(k, v) for k, v in headers if k.lower() != b"allow"]
+                    headers.append((b"allow", _allowed_methods(scope, path)))
+                if not any(k.lower() == b"x-content-type-options" for k, _ in headers):
+                    headers.append((b"x-content-type-options", b"nosniff"))
+                message = {**message, "headers": headers}
+            await send(message)
+
+        await self.app(scope, receive, send_wrapper)
+
+
+#: the methods ``Allow`` is computed over (HEAD follows GET, OPTIONS is always allowed)
+_METHODS = ("GET", "POST", "PUT", "PATCH", "DELETE")
+
+
+def _allowed_methods(scope: Scope, path: str) -> bytes:
+    """``Allow`` for ``path``: every method some route of the app takes there (asked of the routes as the
+    router asks them, ``route.matches``), plus HEAD (with GET) and OPTIONS; empty when no route has this
+    path."""
+    routes = getattr(scope.get("app"), "routes", ())
+    methods = {
+        method
+        for method in _METHODS
+        if any(route.matches({**scope, "path": path, "method": method})[0] == Match.FULL for route in routes)
+    }
+    if not methods:
+        return b""
+    if "GET" in methods:
+        methods.add("HEAD")
+    methods.add("OPTIONS")
+    return ", ".join(sorted(methods)).encode()
+
+
+async def _answer(send: Send, status: int, headers: list[tuple[bytes, bytes]]) -> None:
+    headers = [*headers, (b"content-length", b"0"), (b"x-content-type-options", b"nosniff")]
+    await send({"type": "http.response.start", "status": status, "headers": headers})
+    await send({"type": "http.response.body", "body": b""})

@@ -30,6 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "serve":
         import uvicorn
 
+        from service.api.protocol import protocol_class
         from service.main import create_app
 
         settings = Settings()
@@ -43,7 +44,14 @@ def main(argv: list[str] | None = None) -> int:
         app = create_app(settings)
         shown = f"[{host}]" if ":" in host else host
         app.state.base_url = f"http://{shown}:{port}"  # for the start-up line of links
-        uvicorn.run(app, host=host, port=port, log_level="info", log_config=log_config())
+        uvicorn.run(
+            app,
+            host=host,
+            port=port,
+            log_level="info",
+            log_config=log_config(),
+            http=protocol_class(),  # a request uvicorn cannot parse is a problem+json 400 too
+        )
     elif args.command == "openapi":
         from service.main import create_app
 

@@ -30,6 +30,7 @@ Errors raised by other packages are rendered too when they carry an integer ``st
 
 from __future__ import annotations
 
+import re
 import sys
 import traceback
 from typing import Any
@@ -168,8 +169,48 @@ class TaskTimeout(S2HError):
     status, title, slug = 504, "Task timed out", "timeout"
 
 
+#: a run of non-space characters of a problem's text longer than this is cut to its start and its length
+#: (a 100,000-character node name is named, not echoed), and a whole text to :data:`MAX_TEXT_CHARS`
+MAX_TOKEN_CHARS = 120
+MAX_TEXT_CHARS = 2000
+_LONG_TOKEN = re.compile(rf"\S{{{MAX_TOKEN_CHARS + 1},}}")
+
+
+def shorten(text: str) -> str:
+    """``text`` with every over-long token and the whole over-long text cut, saying how long they were."""
+    if len(text) <= MAX_TOKEN_CHARS:
+        return text
+    text = _LONG_TOKEN.sub(lambda m: f"{m.group(0)[:60]}…({len(m.group(0))} characters)", text)
+    if len(text) > MAX_TEXT_CHARS:
+        text = f"{text[:MAX_TEXT_CHARS]}…({len(text) - MAX_TEXT_CHARS} more characters)"
+    return text
+
+
+def shorten_problem(value: Any, _depth: int = 0) -> Any:
+    """A problem body (or a member of one) with :func:`shorten` applied to every string in it but the
+    fixed ``type`` and ``title``."""
+    if isinstance(value, str):
+        return shorten(value)
+    if _depth > 4:
+        return value
+    if isinstance(value, dict):
+        return {k: v if k in ("type", "title") else shorten_problem(v, _depth + 1) for k, v in value.items()}
+    if isinstance(value, list):
+        return [shorten_problem(v, _depth + 1) for v in value]
+    return value
+
+
 def problem_from_exception(exc: BaseException) -> tuple[dict[str, Any], dict[str, str]] | None:
-    """A problem body and headers for any exception with integer ``status`` + string ``title``; else None."""
+    """A problem body and headers for any exception with integer ``status`` + string ``title``; else None.
+    Long inputs quoted in it are cut (:func:`shorten_problem`)."""
+    rendered = _problem_from_exception(exc)
+    if rendered is None:
+        return None
+    body, headers = rendered
+    return shorten_problem(body), headers
+
+
+def _problem_from_exception(exc: BaseException) -> tuple[dict[str, Any], dict[str, str]] | None:
     if isinstance(exc, S2HError):
         body = exc.problem()
         body.update(_jsonable(exc.extensions))

@@ -17,9 +17,10 @@ async def test_healthz_and_readyz(anonymous: httpx.AsyncClient) -> None:
     assert len(body["model"]["sha256"]) == 64
 
 
-async def test_metrics_exposition(anonymous: httpx.AsyncClient) -> None:
+async def test_metrics_exposition(anonymous: httpx.AsyncClient, alice: httpx.AsyncClient) -> None:
     await anonymous.get("/healthz")
-    response = await anonymous.get("/metrics")
+    assert (await anonymous.get("/metrics")).status_code == 401  # API keys are on: a key is needed
+    response = await alice.get("/metrics")
     assert response.status_code == 200
     text = response.text
     for name in (

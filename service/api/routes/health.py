@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Request, Response
+from fastapi import APIRouter, Depends, Request, Response
 from fastapi.responses import JSONResponse
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from starlette.concurrency import run_in_threadpool
 
-from service.api.deps import MetricsDep
+from service.api.deps import MetricsDep, check_metrics_access
 
 router = APIRouter(tags=["health"])
 
@@ -43,8 +43,15 @@ async def readyz(request: Request) -> JSONResponse:
     "/metrics",
     summary="Prometheus metrics",
     response_class=Response,
-    responses={200: {"content": {CONTENT_TYPE_LATEST: {"schema": {"type": "string"}}}}},
+    responses={
+        200: {"content": {CONTENT_TYPE_LATEST: {"schema": {"type": "string"}}}},
+        401: {"description": "API keys are on and the bearer key is missing or not valid for /metrics"},
+    },
+    dependencies=[Depends(check_metrics_access)],
 )
 async def metrics(metrics: MetricsDep) -> Response:
-    """Requests, latency histograms, frames retargeted, pool queue depth and workers (text exposition)."""
+    """Requests, latency histograms, frames retargeted, pool queue depth and workers (text exposition).
+
+    With API keys on it needs a bearer key: ``S2H_METRICS_KEY`` when set, else any tenant's key
+    (``S2H_METRICS_PUBLIC=true`` opens it)."""
     return Response(generate_latest(metrics.registry), media_type=CONTENT_TYPE_LATEST)

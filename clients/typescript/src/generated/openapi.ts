@@ -32,6 +32,9 @@ export type paths = {
         /**
          * Prometheus metrics
          * @description Requests, latency histograms, frames retargeted, pool queue depth and workers (text exposition).
+         *
+         *     With API keys on it needs a bearer key: ``S2H_METRICS_KEY`` when set, else any tenant's key
+         *     (``S2H_METRICS_PUBLIC=true`` opens it).
          */
         get: operations["health-metrics"];
         put?: never;
@@ -729,6 +732,13 @@ export interface operations {
                 content: {
                     "text/plain; version=1.0.0; charset=utf-8": string;
                 };
+            };
+            /** @description API keys are on and the bearer key is missing or not valid for /metrics */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content?: never;
             };
         };
     };
