@@ -39,6 +39,7 @@ from fastapi.routing import APIRoute
 from pydantic import ValidationError
 
 from service.api.schemas import RetargetRequest
+from service.retarget.landmarks import POINTS, positions_array
 from service.runtime.gcpause import gc_paused
 
 #: one valid frame: what each track is replaced by while pydantic validates the envelope
@@ -61,7 +62,9 @@ class RetargetBody:
 
     ``request`` is ``RetargetRequest.model_dump(mode="json", exclude_none=True)`` except that, for a
     ``{"fps", "rotations"}`` motion, ``request["motion"]["rotations"]`` maps node names to float64 ``(T, 4)``
-    arrays. ``nodes`` and ``frames`` are those of the tracks (``None`` for an ``{"animation"}`` motion).
+    arrays, and ``request["source_landmarks"]["positions"]`` is one float64 ``(T, P, 3)`` array (NaN
+    throughout for a null frame). ``nodes`` and ``frames`` are those of the tracks (``None`` for an
+    ``{"animation"}`` motion; landmarks: ``None`` and T).
     """
 
     request: dict[str, Any]
@@ -74,6 +77,9 @@ class RetargetBody:
 
     def json_request(self) -> dict[str, Any]:
         """The request with plain lists instead of arrays (what ``model_dump(mode="json")`` gave)."""
+        landmarks = self.request.get("source_landmarks")
+        if landmarks is not None:
+            return {**self.request, "source_landmarks": {**landmarks, "positions": positions_list(landmarks)}}
         motion = self.request.get("motion", {})
         rotations = motion.get("rotations")
         if not isinstance(rotations, dict):
@@ -120,7 +126,15 @@ def parse_fast(raw: bytes, content_type: str | None) -> RetargetBody | None:
             return None
         motion = data.get("motion")
         envelope = data
-        if isinstance(motion, dict) and "animation" not in motion:
+        landmarks = data.get("source_landmarks")
+        positions: np.ndarray | None = None
+        if isinstance(landmarks, dict) and "positions" in landmarks:
+            parsed = _positions(landmarks["positions"])
+            if parsed is None:
+                return None
+            positions, placeholder = parsed
+            envelope = {**data, "source_landmarks": {**landmarks, "positions": placeholder}}
+        elif isinstance(motion, dict) and "animation" not in motion:
             tracks = motion.get("rotations")
             if not isinstance(tracks, dict) or not tracks:
                 return None
@@ -133,12 +147,15 @@ def parse_fast(raw: bytes, content_type: str | None) -> RetargetBody | None:
             envelope = {**data, "motion": {**motion, "rotations": {first: [_PLACEHOLDER_FRAME]}}}
             del tracks
         # free the parsed lists while the collector is paused, or its next run scans them all once more
-        del data, motion
+        del data, motion, landmarks
     try:
         model = RetargetRequest.model_validate(envelope)
     except ValidationError:
         return None
     request = model.model_dump(mode="json", exclude_none=True)
+    if positions is not None:
+        request["source_landmarks"]["positions"] = positions
+        return RetargetBody(request, None, positions.shape[0])
     if arrays is None:
         return RetargetBody(request, None, None)
     request["motion"]["rotations"] = arrays
@@ -161,6 +178,39 @@ def _tracks(tracks: dict[str, Any]) -> dict[str, np.ndarray] | None:
     if not np.isfinite(q).all() or (np.einsum("nti,nti->nt", q, q) < 1e-12).any():
         return None
     return dict(zip(tracks, q, strict=True))
+
+
+def _positions(frames: Any) -> tuple[np.ndarray, list[Any]] | None:
+    """Landmark frames as one float64 ``(T, P, 3)`` array (NaN for a null frame) and a one-frame placeholder
+    for pydantic (the first tracked frame's shape, so that the layout's point count is checked), or ``None``
+    when they are not what ``SourceLandmarks`` accepts (not lists of P lists of 3 finite numbers, P unequal,
+    no tracked frame at all: the reference path names the problem)."""
+    if not isinstance(frames, list) or not frames:
+        return None
+    tracked = [t for t, frame in enumerate(frames) if frame is not None]
+    if not tracked or not all(isinstance(frames[t], list) and frames[t] for t in tracked):
+        return None
+    try:
+        block = np.array([frames[t] for t in tracked])
+    except (ValueError, TypeError):  # ragged
+        return None
+    if block.dtype.kind not in _NUMERIC_KINDS or block.ndim != 3 or block.shape[2] != 3:
+        return None
+    block = block.astype(np.float64, copy=False)
+    if not np.isfinite(block).all():
+        return None
+    out = np.full((len(frames), *block.shape[1:]), np.nan)
+    out[tracked] = block
+    return out, [[[0.0, 0.0, 0.0]] * block.shape[1]]
+
+
+def positions_list(landmarks: dict[str, Any]) -> list[Any]:
+    """``source_landmarks.positions`` as JSON lists (null for a missing frame), from the array or lists."""
+    positions = landmarks["positions"]
+    if not isinstance(positions, np.ndarray):
+        return list(positions)
+    with gc_paused():
+        return [frame.tolist() if np.isfinite(frame).all() else None for frame in positions]
 
 
 def reference_parse(raw: bytes, content_type: str | None) -> RetargetRequest:
@@ -201,6 +251,10 @@ def reference_parse(raw: bytes, content_type: str | None) -> RetargetRequest:
 def _from_model(model: RetargetRequest) -> RetargetBody:
     """A body the reference path accepted (e.g. stdlib-only JSON): same form as the fast path's."""
     request = model.model_dump(mode="json", exclude_none=True)
+    landmarks = request.get("source_landmarks")
+    if landmarks is not None:
+        landmarks["positions"] = positions_array(landmarks["positions"], POINTS[landmarks["layout"]])
+        return RetargetBody(request, None, len(landmarks["positions"]))
     rotations = request.get("motion", {}).get("rotations")
     if not isinstance(rotations, dict):
         return RetargetBody(request, None, None)

@@ -10,8 +10,9 @@ from __future__ import annotations
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator, model_validator
 
+from service.retarget.landmarks import POINTS as LANDMARK_POINTS
 from service.retarget.motion import MAX_FPS
 
 Side = Literal["left", "right"]
@@ -194,6 +195,61 @@ Motion = Annotated[
 ]
 
 
+class SourceLandmarks(BaseModel):
+    """Tracked joint positions of one hand (hand tracking instead of a source rig), one frame per entry."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    layout: Literal["mediapipe-21", "webxr-25"] = Field(
+        description="mediapipe-21: MediaPipe Hands' 21 landmarks (0 wrist; 1–4 thumb CMC, MCP, IP, tip; "
+        "5–8 index MCP, PIP, DIP, tip; 9–12 middle; 13–16 ring; 17–20 pinky); webxr-25: the 25 joints of "
+        "WebXR's XRHand in its order (wrist; thumb-metacarpal, -phalanx-proximal, -phalanx-distal, -tip; "
+        "then index, middle, ring, pinky: -metacarpal, -phalanx-proximal, -phalanx-intermediate, "
+        "-phalanx-distal, -tip), the positions of the joint poses"
+    )
+    side: Side = Field(description="the hand's anatomical side")
+    fps: float = Field(
+        gt=0, le=MAX_FPS, allow_inf_nan=False, description=f"frames per second (> 0, at most {MAX_FPS:g})"
+    )
+    positions: list[list[Vec3] | None] = Field(
+        min_length=1,
+        description="T frames, each the layout's points [x, y, z] in its order, or null where tracking was "
+        "lost (bridged from the neighbouring frames; at most half may be null); any units, any placement: "
+        "the result is the same for the same hand moved, turned or uniformly scaled",
+    )
+    smoothing: bool = Field(
+        default=True,
+        description="filter tracking jitter out of the positions (a bilateral filter in time that keeps "
+        "changes of pose; docs/geometry.md); false: the frames as sent (clean or synthetic data, or a "
+        "sequence of unrelated poses one frame each)",
+    )
+
+    @field_validator("positions")
+    @classmethod
+    def _check_frames(cls, positions: list[list[list[float]] | None]) -> list[list[list[float]] | None]:
+        bad_value = next(
+            (t for t, f in enumerate(positions) if f is not None and not np.isfinite(f).all()), None
+        )
+        if bad_value is not None:
+            raise ValueError(f"positions[{bad_value}] contains NaN or infinity (send null for a lost frame)")
+        return positions
+
+    @model_validator(mode="after")
+    def _check_layout(self) -> SourceLandmarks:
+        points = LANDMARK_POINTS[self.layout]
+        bad = next((t for t, f in enumerate(self.positions) if f is not None and len(f) != points), None)
+        if bad is not None:
+            raise ValueError(
+                f"layout {self.layout!r} has {points} points per frame; positions[{bad}] has "
+                f"{len(self.positions[bad] or [])}"
+            )
+        return self
+
+    @property
+    def frames(self) -> int:
+        return len(self.positions)
+
+
 class RetargetRequest(BaseModel):
     model_config = ConfigDict(
         extra="forbid",
@@ -209,9 +265,21 @@ class RetargetRequest(BaseModel):
         },
     )
 
-    source_rig: str = Field(min_length=1, max_length=128, description="id of the rig the motion was made for")
+    source_rig: str | None = Field(
+        default=None,
+        min_length=1,
+        max_length=128,
+        description="id of the rig the motion was made for (with motion; or send source_landmarks instead)",
+    )
     target_rig: str = Field(min_length=1, max_length=128, description="id of the rig to retarget onto")
-    motion: Motion
+    motion: Motion | None = Field(
+        default=None,
+        description="the source rig's motion (with source_rig; or send source_landmarks instead)",
+    )
+    source_landmarks: SourceLandmarks | None = Field(
+        default=None,
+        description="tracked joint positions of one hand, instead of source_rig + motion (docs/api.md)",
+    )
     mode: Mode = Field(
         default="asrn",
         description="asrn: the network (semantics-preserving); tbs_copy: copy twist-bend-splay angles; "
@@ -248,6 +316,34 @@ class RetargetRequest(BaseModel):
         description="source side → target side; default: same side where both rigs have it, a one-hand rig "
         "maps to the other rig's single hand (mirrored when the sides differ)",
     )
+
+    @model_validator(mode="after")
+    def _one_source(self) -> RetargetRequest:
+        rig = self.source_rig is not None or self.motion is not None
+        if self.source_landmarks is not None and rig:
+            raise ValueError(
+                "send one source: source_rig + motion (a registered rig's node rotations) or "
+                "source_landmarks (tracked joint positions), not both"
+            )
+        if self.source_landmarks is not None:
+            return self
+        if self.source_rig is None and self.motion is None:
+            raise ValueError(
+                "a retarget needs a source: source_rig + motion (a registered rig's node rotations, "
+                '{"fps", "rotations"} or {"animation"}) or source_landmarks ({"layout", "side", "fps", '
+                '"positions"}: tracked joint positions)'
+            )
+        if self.source_rig is None:
+            raise ValueError(
+                "motion needs source_rig, the id of the rig whose nodes it rotates (tracked joint positions "
+                "go in source_landmarks instead)"
+            )
+        if self.motion is None:
+            raise ValueError(
+                'source_rig needs a motion: {"fps", "rotations": {node: [[x, y, z, w], ...]}} or '
+                '{"animation": name} of the rig\'s own file'
+            )
+        return self
 
 
 class SkinContact(BaseModel):

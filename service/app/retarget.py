@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from service.core.errors import InvalidInput, NotFound, TooManyFrames
+from service.retarget.landmarks import POINTS, positions_array
 from service.runtime.gcpause import gc_paused
 from service.runtime.pool import Reservation, WorkerPool
 from service.runtime.shared import Shared
@@ -55,7 +56,23 @@ def task_arguments(
     again, and a file it has is not even read from the store).
 
     Blocking (store reads; a stored job's lists become arrays): passed to the pool as ``prepare``, so it runs
-    in the slot thread right before the task is sent, off the event loop without a thread hop of its own."""
+    in the slot thread right before the task is sent, off the event loop without a thread hop of its own.
+    A ``source_landmarks`` request has no source rig to read: the worker builds one from the landmarks."""
+    landmarks = request.get("source_landmarks")
+    if landmarks is not None:
+        target = get_rig(store, tenant, request["target_rig"], "target_rig")
+        points = positions_array(landmarks["positions"], POINTS[landmarks["layout"]])  # a stored job: lists
+        task = RetargetTask(
+            source=None,
+            target=RigRef((target.id, target.etag), target.filename),
+            motion=None,
+            outputs=outputs,
+            max_frames=max_frames,
+            sync=sync,
+            source_landmarks={**landmarks, "positions": points},
+            **RetargetTask.options(request),
+        )
+        return task, None, _record(target), None, _file(store, target) if "glb" in outputs else None
     motion = request["motion"]
     source, target = (get_rig(store, tenant, request[field], field) for field in ("source_rig", "target_rig"))
     task = RetargetTask(

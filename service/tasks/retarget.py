@@ -14,6 +14,7 @@ from service.geometry.quat import quat_normalize, quat_slerp
 from service.retarget import Motion, RetargetResult, Rig
 from service.retarget import retarget as run_retarget
 from service.retarget.file_nodes import motion_on_tree, result_on_file
+from service.retarget.landmarks import landmark_source
 from service.retarget.pipeline import Mode
 from service.retarget.resample import FramePolicy
 from service.rigs.scene import Scene
@@ -36,14 +37,19 @@ class RetargetTask:
     ``motion`` is the wire motion (``{"fps", "rotations": {node: (T, 4) xyzw}}``) or ``{"animation": name
     | index}`` of the source rig's file; ``outputs`` ⊆ ("json", "glb"); ``max_frames`` the clip limit in
     force (the sync or job limit), checked here for animation motions, whose length only the worker knows.
+    ``source_landmarks`` (``{"layout", "side", "fps", "positions": (T, P, 3), NaN for a lost frame,
+    "smoothing"}``) replaces the
+    source rig and its motion (``source`` and ``motion`` None): the worker builds both from them
+    (:func:`service.retarget.landmarks.landmark_source`).
     """
 
-    source: RigRef
+    source: RigRef | None
     target: RigRef
-    motion: dict[str, Any]
+    motion: dict[str, Any] | None
     outputs: tuple[str, ...]
     max_frames: int
     sync: bool = True
+    source_landmarks: dict[str, Any] | None = None
     mode: Mode = "asrn"
     hands: dict[str, str] | None = None
     frame_policy: FramePolicy = "native"
@@ -62,6 +68,7 @@ class RetargetTask:
             "outputs",
             "max_frames",
             "sync",
+            "source_landmarks",
         }
         return {k: v for k, v in request.items() if k in names and v is not None}
 
@@ -132,6 +139,7 @@ def _check_frames(frames: int, task: RetargetTask) -> None:
 
 
 def _motion(state: WorkerState, task: RetargetTask, source_file: bytes | None, source: Rig) -> Motion:
+    assert task.motion is not None and task.source is not None
     if "animation" in task.motion:
         if source_file is None:  # pragma: no cover - the server always sends it for animation motions
             raise InvalidInput("the source rig's file is needed for an animation motion")
@@ -145,19 +153,30 @@ def _motion(state: WorkerState, task: RetargetTask, source_file: bytes | None, s
 def retarget(
     state: WorkerState,
     task: RetargetTask,
-    source_record: dict[str, Any],
+    source_record: dict[str, Any] | None,
     target_record: dict[str, Any],
     source_file: bytes | None = None,
     target_file: bytes | None = None,
 ) -> dict[str, Any]:
-    """Run one retarget. The records are ``RigRecord.to_json()``; the source's file comes with an
-    ``{"animation": ...}`` motion, the target's with GLB output.
+    """Run one retarget. The records are ``RigRecord.to_json()`` (the source's None for landmarks); the
+    source's file comes with an ``{"animation": ...}`` motion, the target's with GLB output.
 
     Returns ``{"frames": T, "json": bytes | None, "glb": bytes | None, "glb_warnings": [...],
     "glb_error": problem | None}``.
     """
-    source, target = state.rig(task.source.key, source_record), state.rig(task.target.key, target_record)
-    motion = _motion(state, task, source_file, source)
+    target = state.rig(task.target.key, target_record)
+    warnings: list[str] = []
+    if task.source_landmarks is not None:  # tracked positions: a synthetic source rig and its motion
+        lm = task.source_landmarks
+        _check_hands(task.hands, lm["side"])
+        built = landmark_source(
+            lm["layout"], lm["side"], lm["fps"], lm["positions"], smoothing=lm.get("smoothing", True)
+        )
+        source, motion, warnings = built.rig, built.motion, built.warnings
+    else:
+        assert task.source is not None and source_record is not None
+        source = state.rig(task.source.key, source_record)
+        motion = _motion(state, task, source_file, source)
     _check_frames(motion.frames, task)  # the server checked wire motions; an animation's was checked above
     if task.mode == "asrn" and state.model is None:
         raise ModelUnavailable(
@@ -177,6 +196,7 @@ def retarget(
         keep_contacts=task.keep_contacts,
         semantic_refinement=task.semantic_refinement,
     )
+    result.warnings[:0] = warnings
     out: dict[str, Any] = {
         "frames": int(result.frames),
         "json": None,
@@ -194,6 +214,15 @@ def retarget(
     if "json" in task.outputs:
         out["json"] = _json_body(result_on_file(result, target, source))  # the GLB writer converts its own
     return out
+
+
+def _check_hands(hands: dict[str, str] | None, side: str) -> None:
+    """A ``hands`` map for landmarks names their side only (the source has that one hand)."""
+    if hands is not None and set(hands) != {side}:
+        raise InvalidInput(
+            f"hands: the landmarks are one {side} hand (source_landmarks.side), so 'hands' maps {side!r} "
+            f"only, e.g. {{{side!r}: {side!r}}}; got {sorted(hands)}"
+        )
 
 
 #: the scores a GLB answer carries in its ``S2H-Scores`` header, per side (the JSON answer has them all)
