@@ -269,7 +269,7 @@ async def test_every_error_class_is_a_clean_problem(
             lambda: alice.post(
                 "/v1/retarget", content=b"{not json", headers={"content-type": "application/json"}
             ),
-            422,
+            400,  # malformed JSON: 400 naming the line and column
         ),
         (lambda: alice.post("/v1/retarget", json={**ok, "motion": {"fps": 0, "rotations": {}}}), 422),
         (
