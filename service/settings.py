@@ -58,6 +58,19 @@ class Settings(BaseSettings):
     tenant_max_frames: int = Field(
         default=0, ge=0, description="frames of one tenant's running and waiting retargets (429); 0 = no cap"
     )
+    tenant_max_rigs: int = Field(
+        default=0, ge=0, description="rigs one tenant may have stored (409 beyond); 0 = no cap"
+    )
+    tenant_max_stored_mb: float = Field(
+        default=0,
+        ge=0,
+        description="bytes of uploads one tenant may have stored, MiB (409 beyond); 0 = no cap",
+    )
+    idempotency_key_ttl_s: float = Field(
+        default=86_400.0,
+        gt=0,
+        description="an Idempotency-Key of POST /v1/jobs is remembered this long (then it names a new job)",
+    )
     tenant_requests_per_minute: int = Field(
         default=0, ge=0, description="/v1 requests per tenant per minute (429 + Retry-After); 0 = no cap"
     )
@@ -131,6 +144,10 @@ class Settings(BaseSettings):
     def max_frames(self, *, sync: bool) -> int:
         """The longest clip a retarget may have: the sync or the job limit."""
         return self.sync_max_frames if sync else self.job_max_frames
+
+    @property
+    def tenant_max_stored_bytes(self) -> int:
+        return int(self.tenant_max_stored_mb * 1024 * 1024)
 
     @property
     def max_upload_bytes(self) -> int:

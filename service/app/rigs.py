@@ -7,7 +7,7 @@ from starlette.concurrency import run_in_threadpool
 from service.core.errors import NotFound
 from service.runtime.pool import Reservation, WorkerPool
 from service.settings import Settings
-from service.store import RigRow, Store
+from service.store import RigQuota, RigRow, Store
 
 #: the media type a stored rig is served with, by format
 MEDIA_TYPES = {
@@ -30,11 +30,16 @@ async def register_rig(
     reservation: Reservation | None = None,
 ) -> tuple[RigRow, bool]:
     """The stored rig for these bytes and whether it is new: the same bytes are registered once per tenant
-    (the id is a keyed hash of them), a new upload is parsed, mapped and annotated by a worker."""
+    (the id is a keyed hash of them), a new upload is parsed, mapped and annotated by a worker. A new rig
+    past the tenant's storage quota (``S2H_TENANT_MAX_RIGS`` / ``_MAX_STORED_MB``) is refused before the
+    worker is asked, and again when it is stored (:class:`StorageQuotaExceeded`, 409)."""
     rig_id = await run_in_threadpool(store.rig_id, tenant, data)
     row = await run_in_threadpool(store.get_rig, tenant, rig_id)
     if row is not None:
         return row, False
+    quota = RigQuota(settings.tenant_max_rigs, settings.tenant_max_stored_bytes)
+    if quota != RigQuota():
+        quota.check(*await run_in_threadpool(store.rig_usage, tenant), len(data))
     registered = await pool.run(
         "register",
         data,
@@ -55,6 +60,7 @@ async def register_rig(
             filename=filename,
             media_type=MEDIA_TYPES.get(fmt, "application/octet-stream"),
             record=registered["record"],
+            quota=quota,
         )
     )
 

@@ -11,6 +11,7 @@ anything else is a 500 whose body names no file, line or exception text (the tra
     ├── NotFound (404)                  unknown rig or job, or another tenant's
     ├── NotAcceptable (406)             Accept names no representation we produce
     ├── Conflict (409)                  e.g. a job result requested before the job succeeded
+    ├── StorageQuotaExceeded (409)      a tenant's stored rigs at S2H_TENANT_MAX_RIGS / _MAX_STORED_MB
     ├── PayloadTooLarge (413)           request body over S2H_MAX_UPLOAD_MB (checked while streaming)
     ├── TooManyFrames (413)             clip over S2H_SYNC_MAX_FRAMES; the body points to /v1/jobs
     ├── UnsupportedMediaType (415)
@@ -145,6 +146,16 @@ class QuotaExceeded(Overloaded):
     def __init__(self, detail: str, *, quota: str, limit: int, retry_after: int = 1) -> None:
         super().__init__(detail, retry_after=retry_after)
         self.extensions = {"quota": quota, "limit": limit}
+
+
+class StorageQuotaExceeded(S2HError):
+    """A tenant's stored rigs at one of its quotas (``quota``: ``rigs`` or ``stored-bytes``); deleting a rig
+    frees its share."""
+
+    status, title, slug = 409, "Storage quota exceeded", "storage-quota-exceeded"
+
+    def __init__(self, detail: str, *, quota: str, limit: int, used: int) -> None:
+        super().__init__(detail, quota=quota, limit=limit, used=used)
 
 
 class WorkerCrashed(S2HError):

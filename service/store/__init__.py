@@ -5,13 +5,13 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from service.store.base import JobRow, RigRow, Store
+from service.store.base import JobRow, RigQuota, RigRow, Store
 from service.store.sqlite import SQLiteStore
 
 if TYPE_CHECKING:
     from service.settings import Settings
 
-__all__ = ["JobRow", "RigRow", "SQLiteStore", "Store", "open_store"]
+__all__ = ["JobRow", "RigQuota", "RigRow", "SQLiteStore", "Store", "open_store"]
 
 
 def open_store(settings: Settings) -> Store:

@@ -18,7 +18,7 @@ from typing import Any, Literal, Protocol, cast
 
 import orjson
 
-from service.core.errors import IdempotencyKeyReused
+from service.core.errors import IdempotencyKeyReused, StorageQuotaExceeded
 
 JobStatus = Literal["queued", "running", "succeeded", "failed"]
 
@@ -133,8 +133,9 @@ class JobRow:
 class JobStatements(Protocol):
     """The statements :func:`create_job_in` runs, inside one transaction of a backend (each backend's SQL)."""
 
-    def job_key(self, tenant: str, key: str) -> tuple[str, str] | None:
-        """``(job id, request sha256)`` of the job created earlier with this ``Idempotency-Key``."""
+    def job_key(self, tenant: str, key: str, ttl_s: float | None) -> tuple[str, str] | None:
+        """``(job id, request sha256)`` of the job created earlier with this ``Idempotency-Key``; a key
+        older than ``ttl_s`` seconds is forgotten (deleted) and gives ``None``."""
         ...
 
     def active_jobs(self) -> int:
@@ -150,6 +151,37 @@ class JobStatements(Protocol):
     def job(self, tenant: str, job_id: str) -> JobRow | None: ...
 
 
+@dataclass(frozen=True)
+class RigQuota:
+    """What one tenant may store (0 = no cap): rigs, and bytes of their uploads."""
+
+    max_rigs: int = 0
+    max_bytes: int = 0
+
+    def check(self, rigs: int, stored: int, size: int) -> None:
+        """Raise :class:`StorageQuotaExceeded` if one more rig of ``size`` bytes would pass a cap (the tenant
+        has ``rigs`` rigs of ``stored`` bytes now)."""
+        if self.max_rigs and rigs >= self.max_rigs:
+            raise StorageQuotaExceeded(
+                f"this tenant has {rigs} rigs stored; at most {self.max_rigs} are allowed "
+                "(S2H_TENANT_MAX_RIGS): delete one to register another",
+                quota="rigs",
+                limit=self.max_rigs,
+                used=rigs,
+            )
+        if self.max_bytes and stored + size > self.max_bytes:
+            raise StorageQuotaExceeded(
+                f"this tenant's rigs hold {stored} bytes; this upload of {size} would pass the limit of "
+                f"{self.max_bytes} (S2H_TENANT_MAX_STORED_MB): delete rigs to make room",
+                quota="stored-bytes",
+                limit=self.max_bytes,
+                used=stored,
+            )
+
+
+NO_QUOTA = RigQuota()
+
+
 def create_job_in(
     sql: JobStatements,
     tenant: str,
@@ -157,13 +189,14 @@ def create_job_in(
     *,
     max_active: int,
     idempotency_key: str | None = None,
+    idempotency_ttl_s: float | None = None,
 ) -> JobRow | None:
-    """:meth:`Store.create_job` on one open transaction: a replay of ``idempotency_key`` answers the job it
-    created (:class:`IdempotencyKeyReused` for another request), ``None`` past ``max_active`` active jobs,
-    else a new ``queued`` job (bound to the key when one came)."""
+    """:meth:`Store.create_job` on one open transaction: a replay of ``idempotency_key`` (younger than
+    ``idempotency_ttl_s``) answers the job it created (:class:`IdempotencyKeyReused` for another request),
+    ``None`` past ``max_active`` active jobs, else a new ``queued`` job (bound to the key when one came)."""
     digest = request_digest(request)
     if idempotency_key is not None:
-        known = sql.job_key(tenant, idempotency_key)
+        known = sql.job_key(tenant, idempotency_key, idempotency_ttl_s)
         if known is not None:
             job_id, known_digest = known
             if known_digest != digest:
@@ -201,8 +234,15 @@ class Store(Protocol):
         filename: str | None,
         media_type: str,
         record: dict[str, Any],
+        quota: RigQuota = NO_QUOTA,
     ) -> tuple[RigRow, bool]:
-        """Insert a rig atomically; ``(row, created)``; an existing id returns the stored row, ``False``."""
+        """Insert a rig atomically; ``(row, created)``; an existing id returns the stored row, ``False``.
+        A new rig that would pass the tenant's ``quota`` raises :class:`StorageQuotaExceeded` (checked in
+        the same transaction)."""
+        ...
+
+    def rig_usage(self, tenant: str) -> tuple[int, int]:
+        """``(rigs, bytes of their uploads)`` the tenant has stored."""
         ...
 
     def get_rig(self, tenant: str, rig_id: str) -> RigRow | None: ...
@@ -225,11 +265,13 @@ class Store(Protocol):
         *,
         max_active: int,
         idempotency_key: str | None = None,
+        idempotency_ttl_s: float | None = None,
     ) -> JobRow | None:
         """A new queued job, or ``None`` when ``max_active`` jobs are already queued or running.
 
         With ``idempotency_key``: the job created earlier with that key and the same request (no new job),
-        :class:`service.core.errors.IdempotencyKeyReused` when the key came with a different request.
+        :class:`service.core.errors.IdempotencyKeyReused` when the key came with a different request; a key
+        older than ``idempotency_ttl_s`` is forgotten (the request makes a new job).
         """
         ...
 

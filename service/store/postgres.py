@@ -39,8 +39,10 @@ from psycopg_pool import ConnectionPool
 from service.core.errors import StoreUnavailable
 from service.store.base import (
     JOB_COLUMNS,
+    NO_QUOTA,
     RIG_COLUMNS,
     JobRow,
+    RigQuota,
     RigRow,
     create_job_in,
     dumps,
@@ -54,6 +56,7 @@ log = logging.getLogger("s2h.store")
 T = TypeVar("T")
 
 _CREATE_LOCK = 0x5332485F4A4F42  # "S2H_JOB": serialises job creation (active bound, idempotency keys)
+_QUOTA_LOCK = 0x53324852  # "S2HR" (with the tenant's hash): one tenant's registrations under a quota
 #: procrastinate queue and task that run jobs (service.jobs.postgres), deferred in create_job's transaction
 QUEUE = "s2h"
 TASK_NAME = "s2h.retarget_job"
@@ -172,11 +175,18 @@ class PostgresStore:
         filename: str | None,
         media_type: str,
         record: dict[str, Any],
+        quota: RigQuota = NO_QUOTA,
     ) -> tuple[RigRow, bool]:
         record_text, etag = stored_record(name, record)
         digest = hashlib.sha256(content).hexdigest()
 
         def insert(conn: psycopg.Connection[Any]) -> tuple[RigRow, bool]:
+            existing = self._rig_row(conn, tenant, rig_id)
+            if existing is not None:
+                return existing, False
+            if quota != NO_QUOTA:  # one tenant's registrations in turn: the count holds across replicas
+                conn.execute("SELECT pg_advisory_xact_lock(%s, hashtext(%s))", (_QUOTA_LOCK, tenant))
+                quota.check(*self._usage(conn, tenant), len(content))
             cur = conn.execute(
                 "INSERT INTO rigs (tenant, id, name, format, content_sha256, size, filename, media_type,"
                 " record, etag, original) VALUES (%s, %s, %s, %s, %s, %s, %s, %s, %s, %s, %s)"
@@ -201,6 +211,16 @@ class PostgresStore:
             return row, created
 
         return self._run(insert)
+
+    @staticmethod
+    def _usage(conn: psycopg.Connection[Any], tenant: str) -> tuple[int, int]:
+        row = conn.execute(
+            "SELECT count(*), COALESCE(sum(size), 0) FROM rigs WHERE tenant = %s", (tenant,)
+        ).fetchone()
+        return (0, 0) if row is None else (int(row[0]), int(row[1]))
+
+    def rig_usage(self, tenant: str) -> tuple[int, int]:
+        return self._run(lambda conn: self._usage(conn, tenant))
 
     @staticmethod
     def _rig_row(conn: psycopg.Connection[Any], tenant: str, rig_id: str) -> RigRow | None:
@@ -259,11 +279,17 @@ class PostgresStore:
         *,
         max_active: int,
         idempotency_key: str | None = None,
+        idempotency_ttl_s: float | None = None,
     ) -> JobRow | None:
         def create(conn: psycopg.Connection[Any]) -> JobRow | None:
             conn.execute("SELECT pg_advisory_xact_lock(%s)", (_CREATE_LOCK,))
             return create_job_in(
-                _JobStatements(conn), tenant, request, max_active=max_active, idempotency_key=idempotency_key
+                _JobStatements(conn),
+                tenant,
+                request,
+                max_active=max_active,
+                idempotency_key=idempotency_key,
+                idempotency_ttl_s=idempotency_ttl_s,
             )
 
         return self._run(create)
@@ -430,7 +456,13 @@ class _JobStatements:
     def __init__(self, conn: psycopg.Connection[Any]) -> None:
         self.conn = conn
 
-    def job_key(self, tenant: str, key: str) -> tuple[str, str] | None:
+    def job_key(self, tenant: str, key: str, ttl_s: float | None) -> tuple[str, str] | None:
+        if ttl_s is not None:
+            self.conn.execute(
+                "DELETE FROM job_keys WHERE tenant = %s AND key = %s"
+                " AND created_at < now() - make_interval(secs => %s)",
+                (tenant, key, ttl_s),
+            )
         row = self.conn.execute(
             "SELECT job_id, request_sha256 FROM job_keys WHERE tenant = %s AND key = %s", (tenant, key)
         ).fetchone()

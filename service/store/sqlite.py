@@ -12,7 +12,9 @@ cannot compute or guess it. ``content_sha256`` is stored alongside for clients t
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import os
 import secrets
 import sqlite3
 import threading
@@ -25,8 +27,10 @@ from typing import Any, Literal, TypeVar
 from service.core.errors import StoreUnavailable
 from service.store.base import (
     JOB_COLUMNS,
+    NO_QUOTA,
     RIG_COLUMNS,
     JobRow,
+    RigQuota,
     RigRow,
     create_job_in,
     dumps,
@@ -90,6 +94,9 @@ class SQLiteStore:
         data_dir.mkdir(parents=True, exist_ok=True)
         self.path = data_dir / "s2h.sqlite3"
         self._lock = threading.Lock()
+        self.read_only = False
+        """True when the data directory (or the file) cannot be written: reads are served, writes raise
+        :class:`StoreUnavailable` (503), no job is claimed."""
         try:
             self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None, timeout=30)
             self._db.execute("PRAGMA journal_mode=WAL")
@@ -105,7 +112,32 @@ class SQLiteStore:
                     row = db.execute("SELECT value FROM meta WHERE key = 'secret'").fetchone()
                 self._secret = bytes(row[0])
         except sqlite3.Error as exc:
-            raise StoreUnavailable(f"the registry cannot be opened ({_reason(exc)})") from exc
+            writable = os.access(data_dir, os.W_OK) and os.access(self.path, os.W_OK)
+            if writable or not self.path.exists():
+                raise StoreUnavailable(f"the registry cannot be opened ({_reason(exc)})") from exc
+            self._open_read_only()
+
+    def _open_read_only(self) -> None:
+        """Open a registry on a read-only data directory for reading: ``mode=ro`` (which needs the WAL's
+        shared-memory file to be there already), else ``immutable=1`` (the file cannot change under us)."""
+        with contextlib.suppress(Exception):
+            self._db.close()
+        error: sqlite3.Error | None = None
+        for query in ("mode=ro", "mode=ro&immutable=1"):
+            try:
+                db = sqlite3.connect(
+                    f"file:{self.path}?{query}", uri=True, check_same_thread=False, isolation_level=None
+                )
+                row = db.execute("SELECT value FROM meta WHERE key = 'secret'").fetchone()
+            except sqlite3.Error as exc:
+                error = exc
+                continue
+            if row is None:
+                raise StoreUnavailable("the registry on the read-only data directory has no secret")
+            self._db, self._secret, self.read_only = db, bytes(row[0]), True
+            return
+        reason = _reason(error) if error is not None else "data directory unavailable"
+        raise StoreUnavailable(f"the registry cannot be opened ({reason})") from error
 
     # -- plumbing ---------------------------------------------------------------------------------------
     @contextmanager
@@ -121,6 +153,10 @@ class SQLiteStore:
                 self._db.execute("COMMIT")
 
     def _run(self, fn: Callable[[sqlite3.Connection], T]) -> T:
+        if self.read_only:
+            raise StoreUnavailable(
+                "the data directory is read-only: the registry is served, but nothing can be written"
+            )
         try:
             with self._tx() as db:
                 return fn(db)
@@ -163,11 +199,17 @@ class SQLiteStore:
         filename: str | None,
         media_type: str,
         record: dict[str, Any],
+        quota: RigQuota = NO_QUOTA,
     ) -> tuple[RigRow, bool]:
         record_text, etag = stored_record(name, record)
         digest = hashlib.sha256(content).hexdigest()
 
         def insert(db: sqlite3.Connection) -> tuple[RigRow, bool]:
+            existing = self._rig_row(db, tenant, rig_id)
+            if existing is not None:
+                return existing, False
+            if quota != NO_QUOTA:
+                quota.check(*self._usage(db, tenant), len(content))
             cur = db.execute(
                 f"INSERT OR IGNORE INTO rigs ({RIG_COLUMNS}, original) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
                 (
@@ -197,6 +239,15 @@ class SQLiteStore:
             f"SELECT {RIG_COLUMNS} FROM rigs WHERE tenant = ? AND id = ?", (tenant, rig_id)
         ).fetchone()
         return None if row is None else RigRow.from_row(row)
+
+    @staticmethod
+    def _usage(db: sqlite3.Connection, tenant: str) -> tuple[int, int]:
+        row = db.execute("SELECT COUNT(*), COALESCE(SUM(size), 0) FROM rigs WHERE tenant = ?", (tenant,))
+        count, size = row.fetchone()
+        return int(count), int(size)
+
+    def rig_usage(self, tenant: str) -> tuple[int, int]:
+        return self._read(lambda db: self._usage(db, tenant))
 
     def get_rig(self, tenant: str, rig_id: str) -> RigRow | None:
         return self._read(lambda db: self._rig_row(db, tenant, rig_id))
@@ -246,10 +297,16 @@ class SQLiteStore:
         *,
         max_active: int,
         idempotency_key: str | None = None,
+        idempotency_ttl_s: float | None = None,
     ) -> JobRow | None:
         return self._run(
             lambda db: create_job_in(
-                _JobStatements(db), tenant, request, max_active=max_active, idempotency_key=idempotency_key
+                _JobStatements(db),
+                tenant,
+                request,
+                max_active=max_active,
+                idempotency_key=idempotency_key,
+                idempotency_ttl_s=idempotency_ttl_s,
             )
         )
 
@@ -264,6 +321,9 @@ class SQLiteStore:
         return self._read(lambda db: self._job_row(db, tenant, job_id))
 
     def claim_next_job(self) -> JobRow | None:
+        if self.read_only:  # its result could not be stored
+            return None
+
         def claim(db: sqlite3.Connection) -> JobRow | None:
             row = db.execute(
                 "SELECT tenant, id FROM jobs WHERE status = 'queued' ORDER BY rowid LIMIT 1"
@@ -323,6 +383,8 @@ class SQLiteStore:
         return None if row is None or row[0] is None else bytes(row[0])
 
     def requeue_running_jobs(self) -> int:
+        if self.read_only:
+            return 0
         return self._run(
             lambda db: (
                 db.execute(
@@ -338,11 +400,19 @@ class _JobStatements:
     def __init__(self, db: sqlite3.Connection) -> None:
         self.db = db
 
-    def job_key(self, tenant: str, key: str) -> tuple[str, str] | None:
+    def job_key(self, tenant: str, key: str, ttl_s: float | None) -> tuple[str, str] | None:
+        # the key's age is its job's: both were inserted in one transaction
         row = self.db.execute(
-            "SELECT job_id, request_sha256 FROM job_keys WHERE tenant = ? AND key = ?", (tenant, key)
+            "SELECT k.job_id, k.request_sha256, j.created_at FROM job_keys k LEFT JOIN jobs j"
+            " ON j.tenant = k.tenant AND j.id = k.job_id WHERE k.tenant = ? AND k.key = ?",
+            (tenant, key),
         ).fetchone()
-        return None if row is None else (row[0], row[1])
+        if row is None:
+            return None
+        if ttl_s is not None and (row[2] is None or _age_s(row[2]) > ttl_s):
+            self.db.execute("DELETE FROM job_keys WHERE tenant = ? AND key = ?", (tenant, key))
+            return None
+        return row[0], row[1]
 
     def active_jobs(self) -> int:
         row = self.db.execute("SELECT COUNT(*) FROM jobs WHERE status IN ('queued', 'running')").fetchone()
@@ -363,6 +433,11 @@ class _JobStatements:
 
     def job(self, tenant: str, job_id: str) -> JobRow | None:
         return SQLiteStore._job_row(self.db, tenant, job_id)
+
+
+def _age_s(stamp: str) -> float:
+    """Seconds since a timestamp written by :func:`_now`."""
+    return (datetime.now(UTC) - datetime.fromisoformat(stamp.replace("Z", "+00:00"))).total_seconds()
 
 
 def _reason(exc: sqlite3.Error) -> str:

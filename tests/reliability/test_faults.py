@@ -1,6 +1,7 @@
-"""Fault injection: a worker SIGKILLed mid-request, the service SIGKILLed during rig registration, a full and
-a read-only data directory. After each: clean answers (503 + Retry-After, problem+json), a replaced worker,
-a store that passes the integrity check, and nothing lost that was acknowledged."""
+"""Fault injection: a worker SIGKILLed mid-request, the service SIGKILLed during rig registration, a full
+data directory (a read-only one: ``test_storage.py``). After each: clean answers (503 + Retry-After,
+problem+json), a replaced worker, a store that passes the integrity check, and nothing lost that was
+acknowledged."""
 
 from __future__ import annotations
 
@@ -250,33 +251,3 @@ def test_disk_full_and_read_only_data_dir(tmp_path: Path, tiny_model: Path) -> N
             server.kill()
         if mounted:
             subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
-
-
-def test_read_only_data_dir_refuses_to_start_cleanly(tmp_path: Path, tiny_model: Path) -> None:
-    """A data directory mounted read-only: the server exits at startup with a clear, path-free reason
-    (it never serves a registry it cannot write), and the registry on it is untouched."""
-    src, ro = tmp_path / "src", tmp_path / "ro"
-    server = Server(src, tiny_model, tmp_path / "first.log")
-    server.wait_ready()
-    with httpx.Client(base_url=server.base, headers=AUTH, timeout=60) as client:
-        rig = RIGS / "webxr-generic-hand" / "right.glb"
-        assert client.post("/v1/rigs", files={"file": (rig.name, rig.read_bytes())}).status_code == 201
-    server.stop()
-    ro.mkdir()
-    if (
-        shutil.which("mount") is None
-        or subprocess.run(["mount", "--bind", str(src), str(ro)], capture_output=True).returncode != 0
-    ):
-        pytest.skip("no mount privilege for a read-only bind mount")
-    try:
-        _remount(ro, "bind,ro")
-        before = {p.name: p.read_bytes() for p in src.iterdir()}
-        server = Server(ro, tiny_model, tmp_path / "ro.log")
-        code = server.proc.wait(120)
-        server.stop()
-        log = server.log_text()
-        assert code != 0 and "registry cannot be opened (data directory unavailable)" in log, log[-2000:]
-        assert {p.name: p.read_bytes() for p in src.iterdir()} == before
-        assert store_integrity(src)["rigs"] == 1
-    finally:
-        subprocess.run(["umount", "-l", str(ro)], capture_output=True)

@@ -33,6 +33,10 @@ async def readyz(request: Request) -> JSONResponse:
             checks[name] = False
     ready = all(checks.values())
     body: dict[str, object] = {"status": "ready" if ready else "not ready", "checks": checks}
+    if getattr(request.app.state, "store", None) is not None and getattr(
+        request.app.state.store, "read_only", False
+    ):
+        body["store"] = "read-only data directory: reads are served, writes answer 503"
     model = getattr(request.app.state, "model_info", None)
     if callable(model):
         body["model"] = model()

@@ -22,7 +22,7 @@ _ID = re.compile(r"^[0-9a-f]{64}$")
 
 PROBLEMS: dict[int | str, dict[str, Any]] = {
     code: {"model": Problem, "content": {"application/problem+json": {}}}
-    for code in (400, 401, 404, 413, 415, 422, 429, 503)
+    for code in (400, 401, 404, 409, 413, 415, 422, 429, 503)
 }
 
 _UPLOAD_BODY = {
