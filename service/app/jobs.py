@@ -38,7 +38,7 @@ async def submit_job(
     """Queue a job: ``stored_request`` is the validated request as JSON (another replica may run it);
     unknown rigs are a 404 now, not later in the job; ``wake`` tells the runner."""
     check_clip(frames, nodes, request, settings, sync=False)
-    for field in ("source_rig", "target_rig"):
+    for field in [f for f in ("source_rig", "target_rig") if f in request]:  # landmarks: no source rig
         await run_in_threadpool(get_rig, store, tenant, request[field], field)
     row = await run_in_threadpool(
         lambda: store.create_job(
@@ -106,6 +106,9 @@ async def run_job(store: Store, pool: WorkerPool, settings: Settings, job: JobRo
 
 def _frames(request: dict[str, Any]) -> int:
     """The frames of a stored job's wire motion (0 for an ``{"animation"}`` motion: its worker counts)."""
+    landmarks = request.get("source_landmarks")
+    if isinstance(landmarks, dict):
+        return len(landmarks.get("positions") or ())
     rotations = request.get("motion", {}).get("rotations")
     if not isinstance(rotations, dict) or not rotations:
         return 0

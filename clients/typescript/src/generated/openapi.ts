@@ -433,19 +433,24 @@ export type components = {
              * @enum {string}
              */
             mode: "asrn" | "tbs_copy" | "copy" | "direction_copy";
-            /** Motion */
-            motion: components["schemas"]["MotionTracks"] | components["schemas"]["MotionAnimation"];
+            /**
+             * Motion
+             * @description the source rig's motion (with source_rig; or send source_landmarks instead)
+             */
+            motion?: (components["schemas"]["MotionTracks"] | components["schemas"]["MotionAnimation"]) | null;
             /**
              * Semantic Refinement
              * @description mode asrn only: start from the better of the network, TBS Copy and direction copy (by the semantic matrix, per key frame) and move the fingers towards the source's semantic matrix (ASM) directions before the contact refinement. false: the network's output alone is refined, the faster setting (docs/api.md has both measured)
              * @default true
              */
             semantic_refinement: boolean;
+            /** @description tracked joint positions of one hand, instead of source_rig + motion (docs/api.md) */
+            source_landmarks?: components["schemas"]["SourceLandmarks"] | null;
             /**
              * Source Rig
-             * @description id of the rig the motion was made for
+             * @description id of the rig the motion was made for (with motion; or send source_landmarks instead)
              */
-            source_rig: string;
+            source_rig?: string | null;
             /**
              * Target Rig
              * @description id of the rig to retarget onto
@@ -683,6 +688,40 @@ export type components = {
              * @description mean distance over those frames on the source, σ units
              */
             source: number;
+        };
+        /**
+         * SourceLandmarks
+         * @description Tracked joint positions of one hand (hand tracking instead of a source rig), one frame per entry.
+         */
+        SourceLandmarks: {
+            /**
+             * Fps
+             * @description frames per second (> 0, at most 1000)
+             */
+            fps: number;
+            /**
+             * Layout
+             * @description mediapipe-21: MediaPipe Hands' 21 landmarks (0 wrist; 1–4 thumb CMC, MCP, IP, tip; 5–8 index MCP, PIP, DIP, tip; 9–12 middle; 13–16 ring; 17–20 pinky); webxr-25: the 25 joints of WebXR's XRHand in its order (wrist; thumb-metacarpal, -phalanx-proximal, -phalanx-distal, -tip; then index, middle, ring, pinky: -metacarpal, -phalanx-proximal, -phalanx-intermediate, -phalanx-distal, -tip), the positions of the joint poses
+             * @enum {string}
+             */
+            layout: "mediapipe-21" | "webxr-25";
+            /**
+             * Positions
+             * @description T frames, each the layout's points [x, y, z] in its order, or null where tracking was lost (bridged from the neighbouring frames; at most half may be null); any units, any placement: the result is the same for the same hand moved, turned or uniformly scaled
+             */
+            positions: (number[][] | null)[];
+            /**
+             * Side
+             * @description the hand's anatomical side
+             * @enum {string}
+             */
+            side: "left" | "right";
+            /**
+             * Smoothing
+             * @description filter tracking jitter out of the positions (a bilateral filter in time that keeps changes of pose; docs/geometry.md); false: the frames as sent (clean or synthetic data, or a sequence of unrelated poses one frame each)
+             * @default true
+             */
+            smoothing: boolean;
         };
     };
     responses: never;
