@@ -17,7 +17,17 @@ from urllib.parse import quote
 import httpx
 from pydantic import BaseModel
 
-from s2h_client._models import FingerOverride, Job, Motion, RetargetResult, Rig, Side, dump_motion
+from s2h_client._models import (
+    FingerOverride,
+    Job,
+    Landmarks,
+    Motion,
+    RetargetResult,
+    Rig,
+    Side,
+    dump_landmarks,
+    dump_motion,
+)
 from s2h_client._options import RetargetFields, RetargetOptions, resolve
 
 Accept = Literal["json", "glb"]
@@ -127,16 +137,24 @@ def patch_rig(
 
 
 def retarget_body(
-    source_rig: RigRef,
+    source_rig: RigRef | Landmarks,
     target_rig: RigRef,
-    motion: MotionLike,
+    motion: MotionLike | None,
     options: RetargetOptions | None,
     fields: RetargetFields,
 ) -> dict[str, Any]:
-    """The body of ``POST /v1/retarget`` and ``POST /v1/jobs``: ``options`` with ``fields`` applied on top."""
+    """The body of ``POST /v1/retarget`` and ``POST /v1/jobs``: ``options`` with ``fields`` applied on top.
+    A :class:`Landmarks` source is sent as ``source_landmarks``, with no motion."""
+    target = {"target_rig": target_rig.id if isinstance(target_rig, Rig) else target_rig}
+    if isinstance(source_rig, Landmarks):
+        if motion is not None:
+            raise TypeError("landmarks are the motion: pass a Landmarks source without a motion")
+        return {**target, "source_landmarks": dump_landmarks(source_rig), **resolve(options, fields).body()}
+    if motion is None:
+        raise TypeError("a source rig needs a motion (or pass a Landmarks source instead of the rig)")
     return {
         "source_rig": source_rig.id if isinstance(source_rig, Rig) else source_rig,
-        "target_rig": target_rig.id if isinstance(target_rig, Rig) else target_rig,
+        **target,
         "motion": dump_motion(motion),
         **resolve(options, fields).body(),
     }

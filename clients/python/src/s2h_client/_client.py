@@ -14,7 +14,7 @@ from s2h_client import _calls
 from s2h_client._calls import Accept, Call, FileSource, JobRef, MotionLike, RigRef
 from s2h_client._config import DEFAULT_BASE_URL, DEFAULT_TIMEOUT, Retry
 from s2h_client._errors import JobFailed, JobTimeout, Unreachable, error_from_response, parse_retry_after
-from s2h_client._models import FingerOverride, Job, RetargetResult, Rig, Side
+from s2h_client._models import FingerOverride, Job, Landmarks, RetargetResult, Rig, Side
 from s2h_client._options import RetargetFields, RetargetOptions
 from s2h_client._version import __version__
 
@@ -159,9 +159,9 @@ class S2HClient(_Base):
     @overload
     def retarget(
         self,
-        source_rig: RigRef,
+        source_rig: RigRef | Landmarks,
         target_rig: RigRef,
-        motion: MotionLike,
+        motion: MotionLike | None = None,
         *,
         options: RetargetOptions | None = ...,
         accept: Literal["json"] = ...,
@@ -170,9 +170,9 @@ class S2HClient(_Base):
     @overload
     def retarget(
         self,
-        source_rig: RigRef,
+        source_rig: RigRef | Landmarks,
         target_rig: RigRef,
-        motion: MotionLike,
+        motion: MotionLike | None = None,
         *,
         options: RetargetOptions | None = ...,
         accept: Literal["glb"],
@@ -180,15 +180,18 @@ class S2HClient(_Base):
     ) -> bytes: ...
     def retarget(
         self,
-        source_rig: RigRef,
+        source_rig: RigRef | Landmarks,
         target_rig: RigRef,
-        motion: MotionLike,
+        motion: MotionLike | None = None,
         *,
         options: RetargetOptions | None = None,
         accept: Accept = "json",
         **fields: Unpack[RetargetFields],
     ) -> RetargetResult | bytes:
         """Retarget a clip synchronously: a :class:`RetargetResult` (``accept="json"``) or GLB bytes.
+
+        The source is a registered rig and its ``motion``, or tracked positions: a :class:`Landmarks` in
+        place of the rig, with no motion (``s2h.retarget(Landmarks.mediapipe(frames, "left"), target)``).
 
         How: a :class:`RetargetOptions` (``options=``), its fields as keywords (``mode="tbs_copy"``,
         ``hands=``, ``frame_policy=``, ``anatomical_clamp=``, ``keep_contacts=``, ``semantic_refinement=``),
@@ -203,9 +206,9 @@ class S2HClient(_Base):
     # -- jobs ----------------------------------------------------------------------------------------------
     def submit_job(
         self,
-        source_rig: RigRef,
+        source_rig: RigRef | Landmarks,
         target_rig: RigRef,
-        motion: MotionLike,
+        motion: MotionLike | None = None,
         *,
         options: RetargetOptions | None = None,
         idempotency_key: str | None = None,
@@ -333,9 +336,9 @@ class AsyncS2HClient(_Base):
     @overload
     async def retarget(
         self,
-        source_rig: RigRef,
+        source_rig: RigRef | Landmarks,
         target_rig: RigRef,
-        motion: MotionLike,
+        motion: MotionLike | None = None,
         *,
         options: RetargetOptions | None = ...,
         accept: Literal["json"] = ...,
@@ -344,9 +347,9 @@ class AsyncS2HClient(_Base):
     @overload
     async def retarget(
         self,
-        source_rig: RigRef,
+        source_rig: RigRef | Landmarks,
         target_rig: RigRef,
-        motion: MotionLike,
+        motion: MotionLike | None = None,
         *,
         options: RetargetOptions | None = ...,
         accept: Literal["glb"],
@@ -354,9 +357,9 @@ class AsyncS2HClient(_Base):
     ) -> bytes: ...
     async def retarget(
         self,
-        source_rig: RigRef,
+        source_rig: RigRef | Landmarks,
         target_rig: RigRef,
-        motion: MotionLike,
+        motion: MotionLike | None = None,
         *,
         options: RetargetOptions | None = None,
         accept: Accept = "json",
@@ -369,9 +372,9 @@ class AsyncS2HClient(_Base):
     # -- jobs ----------------------------------------------------------------------------------------------
     async def submit_job(
         self,
-        source_rig: RigRef,
+        source_rig: RigRef | Landmarks,
         target_rig: RigRef,
-        motion: MotionLike,
+        motion: MotionLike | None = None,
         *,
         options: RetargetOptions | None = None,
         idempotency_key: str | None = None,

@@ -24,6 +24,8 @@ __all__ = [
     "Hands",
     "Job",
     "JobStatus",
+    "LandmarkLayout",
+    "Landmarks",
     "Mat3",
     "Mode",
     "Motion",
@@ -50,6 +52,8 @@ Mode: TypeAlias = Literal["asrn", "tbs_copy", "copy", "direction_copy"]
 #: How mode asrn handles the frame rate: the clip's own frames, or resampled to the 5 fps training rate.
 FramePolicy: TypeAlias = Literal["native", "resample"]
 JobStatus: TypeAlias = Literal["queued", "running", "succeeded", "failed"]
+#: Landmark layouts: MediaPipe Hands' 21 landmarks, or WebXR ``XRHand``'s 25 joints, each in its own order.
+LandmarkLayout: TypeAlias = Literal["mediapipe-21", "webxr-25"]
 
 
 class _Response(BaseModel):
@@ -159,6 +163,49 @@ class MotionAnimation(_Request):
     animation: str | int
 
 
+class Landmarks(_Request):
+    """Tracked joint positions of one hand: a source without a rig (``source_landmarks`` on the wire).
+
+    ``positions``: T frames, each the layout's points ``(x, y, z)`` in its order (``mediapipe-21``: 0 wrist,
+    1–4 thumb CMC…tip, 5–8 index MCP…tip, 9–12 middle, 13–16 ring, 17–20 pinky; ``webxr-25``: XRHand's
+    joints, the positions of the joint poses), or None where tracking was lost; any units and placement.
+    ``side`` is the hand's anatomical side. ``smoothing`` (the service's default: on) filters tracking jitter;
+    False sends the frames as they are.
+    """
+
+    layout: LandmarkLayout
+    side: Side
+    fps: float = Field(gt=0)
+    positions: list[list[Vec3] | None] = Field(min_length=1)
+    smoothing: bool | None = None
+
+    @classmethod
+    def mediapipe(
+        cls, frames: Sequence[Sequence[Sequence[float]] | None], side: Side, fps: float = 30.0, **kw: Any
+    ) -> Landmarks:
+        """MediaPipe Hands landmarks: T frames of 21 points (None for a frame without a hand)."""
+        return cls(layout="mediapipe-21", side=side, fps=fps, positions=_frames(frames), **kw)
+
+    @classmethod
+    def webxr(
+        cls, frames: Sequence[Sequence[Sequence[float]] | None], side: Side, fps: float = 72.0, **kw: Any
+    ) -> Landmarks:
+        """WebXR ``XRHand`` joint positions: T frames of 25 points in the XRHand order."""
+        return cls(layout="webxr-25", side=side, fps=fps, positions=_frames(frames), **kw)
+
+    @property
+    def frames(self) -> int:
+        return len(self.positions)
+
+
+def _frames(frames: Sequence[Sequence[Sequence[float]] | None]) -> list[list[Vec3] | None]:
+    """Plain float triples (numpy arrays and tuples become lists of floats)."""
+    out: list[list[Vec3] | None] = []
+    for frame in frames:
+        out.append(None if frame is None else [(float(p[0]), float(p[1]), float(p[2])) for p in frame])
+    return out
+
+
 #: What ``retarget``/``submit_job`` take as ``motion`` (a plain JSON-shaped mapping works too).
 Motion: TypeAlias = MotionTracks | MotionAnimation
 
@@ -223,6 +270,11 @@ class Job(_Response):
     def done(self) -> bool:
         """True once the job has succeeded or failed."""
         return self.status in ("succeeded", "failed")
+
+
+def dump_landmarks(landmarks: Landmarks) -> dict[str, Any]:
+    """The JSON body member for ``source_landmarks`` (``smoothing`` only when set)."""
+    return landmarks.model_dump(mode="json", exclude_none=True)
 
 
 def dump_motion(motion: Motion | Mapping[str, Any]) -> dict[str, Any]:
