@@ -1,4 +1,5 @@
-"""``s2h retarget SOURCE_RIG TARGET_RIG (--motion CLIP.json [--pose NAME] | --animation NAME) -o OUT``.
+"""``s2h retarget SOURCE_RIG TARGET_RIG (--motion CLIP.json [--pose NAME] | --animation NAME) -o OUT``, or
+``s2h retarget TARGET_RIG --landmarks FILE [--pose NAME] [--side SIDE] -o OUT`` (tracked joint positions).
 
 Offline by default: the two files are registered in process and the clip retargeted with the same code the
 service's workers run (:mod:`service.tasks`), the ASRN from ``models/asrn.onnx`` (or ``S2H_MODEL``).
@@ -42,12 +43,17 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p: argparse.ArgumentParser = sub.add_parser(
         "retarget",
         help="retarget a clip from one rig onto another (offline, or on a server with --server)",
-        description="Retarget the finger motion of SOURCE_RIG onto TARGET_RIG. Offline (in process) by "
-        "default; --server sends the same request to a running s2h service.",
+        description="Retarget the finger motion of SOURCE_RIG onto TARGET_RIG, or of tracked landmarks "
+        "(--landmarks, then only TARGET_RIG). Offline (in process) by default; --server sends the same "
+        "request to a running s2h service.",
         epilog="exit codes: 0 ok, 1 bad input, 2 usage, 3 server/network/model unavailable",
     )
-    p.add_argument("source", metavar="SOURCE_RIG", help="rig the motion was made for (GLB, glTF, VRM, FBX)")
-    p.add_argument("target", metavar="TARGET_RIG", help="rig to retarget onto")
+    p.add_argument(
+        "source",
+        metavar="SOURCE_RIG",
+        help="rig the motion was made for (GLB, glTF, VRM, FBX); with --landmarks, the target rig",
+    )
+    p.add_argument("target", metavar="TARGET_RIG", nargs="?", help="rig to retarget onto")
     motion = p.add_mutually_exclusive_group(required=True)
     motion.add_argument(
         "--motion",
@@ -57,10 +63,30 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     motion.add_argument(
         "--animation", metavar="NAME", help="an animation stored in the source file (name, or index)"
     )
+    motion.add_argument(
+        "--landmarks",
+        metavar="FILE",
+        help='tracked joint positions instead of a source rig: {"layout": "mediapipe-21" | "webxr-25", '
+        '"side", "fps", "positions": [[[x, y, z], ...] | null, ...]}, or WebXR joint poses (4x4 matrices, '
+        "as the iwer fixture) with --pose",
+    )
     p.add_argument(
         "--pose",
         metavar="[SIDE/]NAME",
-        help="with --motion naming a pose file (the godot-xr fixture poses.json): retarget that one pose",
+        help="with --motion naming a pose file (the godot-xr fixture poses.json): retarget that one pose; "
+        "with --landmarks naming a WebXR joint-pose file: that pose",
+    )
+    p.add_argument(
+        "--side",
+        choices=SIDES,
+        help="with --landmarks: the hand's anatomical side (required for a joint-pose file; overrides the "
+        "file's)",
+    )
+    p.add_argument(
+        "--no-smoothing",
+        dest="smoothing",
+        action="store_false",
+        help="with --landmarks: send the positions as they are (default: tracking jitter is filtered out)",
     )
     p.add_argument(
         "-o", "--output", required=True, metavar="OUT", help="out.glb (target rig animated) or out.json"
@@ -172,7 +198,8 @@ def _pose(poses: dict[str, Any], wanted: str | None, path: Path) -> dict[str, An
     if _joint_matrices(poses):
         raise CliError(
             f"--motion {path} holds WebXR joint poses (4x4 joint matrices, as the iwer fixture), not node "
-            "rotations: s2h retarget takes node-local quaternions [x, y, z, w] per node, as in "
+            "rotations: retarget them as tracked landmarks with --landmarks {path} --pose NAME --side SIDE "
+            "TARGET_RIG, or give --motion node-local quaternions [x, y, z, w] per node, as in "
             "fixtures/motions/godot-xr-hand-poses/poses.json ({side: {name: {node: [x, y, z, w]}}})"
         )
     names = [f"{side}/{name}" for side, group in poses.items() if isinstance(group, dict) for name in group]
@@ -194,6 +221,73 @@ def _joint_matrices(poses: dict[str, Any]) -> bool:
                 if isinstance(joint, dict) and "matrix" in joint:
                     return True
     return False
+
+
+#: the 25 XRHand joints in their order (the ``webxr-25`` layout)
+WEBXR_JOINTS = (
+    "wrist",
+    *(f"thumb-{j}" for j in ("metacarpal", "phalanx-proximal", "phalanx-distal", "tip")),
+    *(
+        f"{f}-finger-{j}"
+        for f in ("index", "middle", "ring", "pinky")
+        for j in ("metacarpal", "phalanx-proximal", "phalanx-intermediate", "phalanx-distal", "tip")
+    ),
+)
+
+
+def _landmarks(args: argparse.Namespace) -> dict[str, Any]:
+    """The ``source_landmarks`` member from ``--landmarks FILE``: the object itself (or a request body that
+    holds one), or one pose of a WebXR joint-pose file (``--pose``; the translations of its 4x4 matrices)."""
+    path = Path(args.landmarks)
+    try:
+        raw = json.loads(path.read_bytes())
+    except FileNotFoundError:
+        raise CliError(f"--landmarks {path}: no such file") from None
+    except (OSError, ValueError) as exc:
+        raise CliError(f"--landmarks {path}: not a JSON file ({exc})") from None
+    if isinstance(raw, dict) and isinstance(raw.get("source_landmarks"), dict):
+        raw = raw["source_landmarks"]  # a whole retarget request body is fine too
+    if isinstance(raw, dict) and isinstance(raw.get("poses"), dict) and _joint_matrices(raw["poses"]):
+        raw = _joint_pose(raw["poses"], args.pose, args.side, path)
+    elif args.pose:
+        raise CliError(f"--pose: {path} is not a WebXR joint-pose file (no 'poses' of 4x4 matrices)")
+    if not isinstance(raw, dict):
+        raise CliError(f'--landmarks {path}: expected {{"layout", "side", "fps", "positions"}}')
+    if args.side:
+        raw = {**raw, "side": args.side}
+    if not args.smoothing:
+        raw = {**raw, "smoothing": False}
+    from pydantic import ValidationError
+
+    from service.api.schemas import SourceLandmarks
+
+    try:
+        landmarks = SourceLandmarks.model_validate(raw)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first.get("loc", ()))
+        raise CliError(f"--landmarks {path}: {where + ': ' if where else ''}{first['msg']}") from None
+    dumped: dict[str, Any] = landmarks.model_dump(mode="json")
+    return dumped
+
+
+def _joint_pose(poses: dict[str, Any], wanted: str | None, side: str | None, path: Path) -> dict[str, Any]:
+    """One WebXR joint pose (``{name: {joint: {"matrix": [16 numbers, column-major]}}}``) as a one-frame
+    ``webxr-25`` clip: each joint's position is its matrix's translation."""
+    names = [name for name, pose in poses.items() if isinstance(pose, dict)]
+    if not wanted:
+        shown = ", ".join(names[:12])
+        raise CliError(f"--landmarks {path} holds joint poses: pick one with --pose ({shown})")
+    if wanted not in names:
+        raise CliError(f"--pose {wanted}: not in {path} (it has {', '.join(names[:12])})")
+    if side is None:
+        raise CliError(f"--landmarks {path}: joint poses do not say which hand they are: pass --side")
+    pose = poses[wanted]
+    try:
+        frame = [[float(v) for v in pose[joint]["matrix"][12:15]] for joint in WEBXR_JOINTS]
+    except (KeyError, TypeError, ValueError, IndexError):
+        raise CliError(f"--pose {wanted}: needs the 25 XRHand joints, each a 16-number matrix") from None
+    return {"layout": "webxr-25", "side": side, "fps": 30, "positions": [frame]}
 
 
 def _read(path_text: str, what: str) -> tuple[bytes, str]:
@@ -294,25 +388,25 @@ def _problem_exit(exc: BaseException) -> CliError | None:
 
 
 def _offline(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, report: Reporter) -> int:
+    from service.retarget.landmarks import POINTS, positions_array
     from service.settings import Settings
     from service.tasks.registry import init_worker
     from service.tasks.retarget import RetargetTask, RigRef, retarget
     from service.tasks.rigs import register
 
     logging.getLogger("s2h").setLevel(logging.ERROR)  # what matters is printed below, or in the error
-    motion = _motion(args)
-    source_bytes, source_name = _read(args.source, "SOURCE_RIG")
-    target_bytes, target_name = _read(args.target, "TARGET_RIG")
+    landmarks = _landmarks(args) if args.landmarks else None
+    motion = _motion(args) if landmarks is None else None
+    rigs = [("target", *_read(args.source, "TARGET_RIG"))]  # with --landmarks, the one rig is the target
+    if landmarks is None:
+        rigs = [("source", *_read(args.source, "SOURCE_RIG")), ("target", *_read(args.target, "TARGET_RIG"))]
     settings = Settings()
     try:
         with report.running():
             report.step("loading the ASRN model")
             state = init_worker(str(settings.model), settings.intra_op_threads)
             sides = []
-            for what, data, name in (
-                ("source", source_bytes, source_name),
-                ("target", target_bytes, target_name),
-            ):
+            for what, data, name in rigs:
                 report.step(f"registering the {what} rig ({name})")
                 try:
                     record = register(state, data, name)["record"]
@@ -331,16 +425,29 @@ def _offline(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, r
                 "keep_contacts": args.keep_contacts,
                 "semantic_refinement": args.semantic_refinement,
             }
+            source = None if landmarks is not None else sides[0]
+            target = sides[-1]
+            if landmarks is not None:
+                points = positions_array(landmarks["positions"], POINTS[landmarks["layout"]])
+                landmarks = {**landmarks, "positions": points}
             task = RetargetTask(
-                source=sides[0][0],
-                target=sides[1][0],
+                source=None if source is None else source[0],
+                target=target[0],
                 motion=motion,
                 outputs=("json", "glb") if fmt == "glb" else ("json",),
                 max_frames=settings.max_frames(sync=False),
                 sync=False,
+                source_landmarks=landmarks,
                 **RetargetTask.options(options),
             )
-            out = retarget(state, task, sides[0][1], sides[1][1], sides[0][2], sides[1][2])
+            out = retarget(
+                state,
+                task,
+                None if source is None else source[1],
+                target[1],
+                None if source is None else source[2],
+                target[2],
+            )
             report.step("writing")
             data = out[fmt]
             _write(Path(args.output), data)
@@ -364,10 +471,14 @@ def _remote(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, re
     registered (``POST /v1/rigs``), then ``POST /v1/retarget``, or ``/v1/jobs`` for a clip over the server's
     synchronous limit."""
     import httpx
-    from s2h_client import JobFailed, JobTimeout, PayloadTooLarge, S2HClient, S2HError, Unreachable
+    from s2h_client import JobFailed, JobTimeout, Landmarks, PayloadTooLarge, S2HClient, S2HError, Unreachable
 
-    motion = _motion(args)
-    files = [_read(args.source, "SOURCE_RIG"), _read(args.target, "TARGET_RIG")]
+    landmarks = _landmarks(args) if args.landmarks else None
+    motion = _motion(args) if landmarks is None else None
+    whats = ("target",) if landmarks is not None else ("source", "target")
+    files = [_read(args.source, "TARGET_RIG")]
+    if landmarks is None:
+        files = [_read(args.source, "SOURCE_RIG"), _read(args.target, "TARGET_RIG")]
     key = args.api_key if args.api_key is not None else os.environ.get("S2H_API_KEY", "")
     accept = "glb" if fmt == "glb" else "json"
     fields: dict[str, Any] = {
@@ -389,7 +500,7 @@ def _remote(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, re
     try:
         with report.running(), http, S2HClient(http=http, api_key=key or None) as client:
             ids = []
-            for what, (data, name) in zip(("source", "target"), files, strict=True):
+            for what, (data, name) in zip(whats, files, strict=True):
                 report.step(f"uploading the {what} rig ({name})")
                 try:
                     ids.append(client.register_rig(data, filename=name).id)
@@ -398,16 +509,18 @@ def _remote(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, re
                 except S2HError as exc:
                     raise CliError(f"{what} rig {name}: {_problem_text(exc)}", _code(exc)) from None
             report.step(f"retargeting ({args.mode})")
+            source: Any = Landmarks.model_validate(landmarks) if landmarks is not None else ids[0]
+            fps = (landmarks or motion or {}).get("fps")
             try:
-                out = client.retarget(ids[0], ids[1], motion, accept=accept, **fields)  # type: ignore[call-overload]
+                out = client.retarget(source, ids[-1], motion, accept=accept, **fields)  # type: ignore[call-overload]
                 info = _answer_info(last[-1], out)
                 if isinstance(out, bytes):  # what the GLB does not say: the request's mode and rate
                     info["mode"] = args.mode
-                    info["fps"] = motion.get("fps") or info.get("fps")
+                    info["fps"] = fps or info.get("fps")
             except PayloadTooLarge as exc:
                 if not exc.problem.get("jobs"):
                     raise
-                job = client.submit_job(ids[0], ids[1], motion, **fields)
+                job = client.submit_job(source, ids[-1], motion, **fields)
                 report.step(f"job {job.id[:8]}… {job.status}")
                 client.wait_job(job, timeout=args.timeout)
                 result = client.job_result(job)  # the stored JSON: the summary for a GLB too
@@ -471,6 +584,12 @@ def run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     def usage(message: str) -> None:
         parser.error(message)  # exits with 2
 
+    if args.landmarks and args.target is not None:
+        usage("with --landmarks, give only TARGET_RIG (the landmarks are the source)")
+    if not args.landmarks and args.target is None:
+        usage("the following arguments are required: TARGET_RIG")
+    if not args.landmarks and (args.side or not args.smoothing):
+        usage("--side and --no-smoothing go with --landmarks")
     hands = _hands(args.hands, usage)
     fmt = _output_format(args, usage)
     report = Reporter(args.quiet)

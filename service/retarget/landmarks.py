@@ -228,7 +228,8 @@ def opposition_axis(model: HandModel) -> Array:
     tilt = np.radians(OPPOSITION_TILT_DEG)
     n_palm = palm_normal(model.rest_pos, model.side)
     forward = _in_plane(model.rest_pos[FINGER_ROOTS[0]], n_palm)
-    return np.cos(tilt) * forward - np.sin(tilt) * n_palm
+    axis: Array = np.cos(tilt) * forward - np.sin(tilt) * n_palm
+    return axis
 
 
 def _about(axis: Array, angle: Array) -> Array:
