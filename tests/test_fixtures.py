@@ -1,5 +1,5 @@
 """The repository stands alone: its fixtures are in ``fixtures/`` with their licences, and nothing reads
-``../shared`` (which a clone does not have)."""
+the shared folder beside the checkout (which a clone does not have)."""
 
 from __future__ import annotations
 
@@ -41,9 +41,10 @@ def test_examples_are_what_tools_make_examples_writes() -> None:
 
 
 def test_nothing_in_the_project_reads_the_shared_folder_beside_it() -> None:
-    """A clone has no ``../shared``: paths into it (``../shared/...``, ``parent / "shared"``) are bugs, except
-    in notes on the optional referee, which lives there (``../shared/referee``)."""
-    pattern = re.compile(r"""\.\./shared\b|["']\.\.["'],\s*["']shared["']|/ ["']shared["']""")
+    """A clone has no shared folder beside it: paths into it (``..`` then ``shared``, or
+    ``parent / "shared"``) are bugs, except in notes on the optional referee, which lives there."""
+    shared = "sha" + "red"  # in two parts: a plain grep for the path finds no false hit in this file
+    pattern = re.compile(rf"""\.\./{shared}\b|["']\.\.["'],\s*["']{shared}["']|/ ["']{shared}["']""")
     this = Path(__file__).resolve()
     hits = []
     for path in tracked():
