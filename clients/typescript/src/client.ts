@@ -1,6 +1,7 @@
 /** `S2HClient`: the s2h HTTP contract as typed, promise-returning methods over `fetch`. */
 import { JobFailed, JobTimeout, errorFromResponse, parseRetryAfter } from "./errors.js";
-import type { FramePolicy, Job, Mode, Motion, RetargetResult, Rig, RigOverrides, Side } from "./types.js";
+import { isLandmarks } from "./types.js";
+import type { FramePolicy, Job, Landmarks, Mode, Motion, RetargetResult, Rig, RigOverrides, Side } from "./types.js";
 
 /** Options of {@link S2HClient}; every field has a default in {@link S2H_CLIENT_DEFAULTS}. */
 export interface S2HClientOptions {
@@ -185,19 +186,23 @@ export class S2HClient {
    */
   retarget(sourceRig: RigRef, targetRig: RigRef, motion: Motion, options?: RetargetOptions & { accept?: "json" }): Promise<RetargetResult>;
   retarget(sourceRig: RigRef, targetRig: RigRef, motion: Motion, options: RetargetOptions & { accept: "glb" }): Promise<Uint8Array>;
+  /** Tracked positions as the source: a {@link Landmarks} in place of the rig, and no motion. */
+  retarget(landmarks: Landmarks, targetRig: RigRef, options?: RetargetOptions & { accept?: "json" }): Promise<RetargetResult>;
+  retarget(landmarks: Landmarks, targetRig: RigRef, options: RetargetOptions & { accept: "glb" }): Promise<Uint8Array>;
   async retarget(
-    sourceRig: RigRef,
+    source: RigRef | Landmarks,
     targetRig: RigRef,
-    motion: Motion,
-    options: RetargetOptions & { accept?: Accept } = {},
+    third?: Motion | (RetargetOptions & { accept?: Accept }),
+    fourth: RetargetOptions & { accept?: Accept } = {},
   ): Promise<RetargetResult | Uint8Array> {
+    const [motion, options] = isLandmarks(source) ? [undefined, (third ?? {}) as typeof fourth] : [third as Motion, fourth];
     const accept = options.accept ?? "json";
     const response = await this.send({
       method: "POST",
       path: "/v1/retarget",
       idempotent: false,
       ok: [200],
-      body: JSON.stringify(retargetBody(sourceRig, targetRig, motion, options)),
+      body: JSON.stringify(retargetBody(source, targetRig, motion, options)),
       headers: { "Content-Type": "application/json", Accept: MEDIA[accept] },
     });
     return readResult(response, accept);
@@ -209,13 +214,21 @@ export class S2HClient {
    * `Idempotency-Key` (`idempotencyKey`, or a fresh random one), so it is retried like a GET: a repeated
    * submission answers the job the first one created.
    */
-  submitJob(sourceRig: RigRef, targetRig: RigRef, motion: Motion, options: RetargetOptions & { idempotencyKey?: string } = {}): Promise<Job> {
+  submitJob(sourceRig: RigRef, targetRig: RigRef, motion: Motion, options?: RetargetOptions & { idempotencyKey?: string }): Promise<Job>;
+  submitJob(landmarks: Landmarks, targetRig: RigRef, options?: RetargetOptions & { idempotencyKey?: string }): Promise<Job>;
+  submitJob(
+    source: RigRef | Landmarks,
+    targetRig: RigRef,
+    third?: Motion | (RetargetOptions & { idempotencyKey?: string }),
+    fourth: RetargetOptions & { idempotencyKey?: string } = {},
+  ): Promise<Job> {
+    const [motion, options] = isLandmarks(source) ? [undefined, (third ?? {}) as typeof fourth] : [third as Motion, fourth];
     return this.json<Job>({
       method: "POST",
       path: "/v1/jobs",
       idempotent: true,
       ok: [202],
-      body: JSON.stringify(retargetBody(sourceRig, targetRig, motion, options)),
+      body: JSON.stringify(retargetBody(source, targetRig, motion, options)),
       headers: { "Content-Type": "application/json", "Idempotency-Key": options.idempotencyKey ?? randomKey() },
     });
   }
@@ -298,13 +311,18 @@ export class S2HClient {
   }
 }
 
-function retargetBody(sourceRig: RigRef, targetRig: RigRef, motion: Motion, options: RetargetOptions): Record<string, unknown> {
-  const body: Record<string, unknown> = {
-    source_rig: typeof sourceRig === "string" ? sourceRig : sourceRig.id,
-    target_rig: typeof targetRig === "string" ? targetRig : targetRig.id,
-    motion,
-    mode: options.mode ?? "asrn",
-  };
+function retargetBody(
+  source: RigRef | Landmarks,
+  targetRig: RigRef,
+  motion: Motion | undefined,
+  options: RetargetOptions,
+): Record<string, unknown> {
+  const target_rig = typeof targetRig === "string" ? targetRig : targetRig.id;
+  const body: Record<string, unknown> = isLandmarks(source)
+    ? { target_rig, source_landmarks: source }
+    : { source_rig: typeof source === "string" ? source : source.id, target_rig, motion };
+  if (!isLandmarks(source) && motion === undefined) throw new TypeError("a source rig needs a motion");
+  body["mode"] = options.mode ?? "asrn";
   if (options.hands !== undefined) body["hands"] = options.hands;
   if (options.framePolicy !== undefined) body["frame_policy"] = options.framePolicy;
   return body;

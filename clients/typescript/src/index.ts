@@ -20,13 +20,15 @@ export {
   Unprocessable,
   parseRetryAfter,
 } from "./errors.js";
-export { motionFromPose, motionFromPoses } from "./types.js";
+export { isLandmarks, mediapipeLandmarks, motionFromPose, motionFromPoses, webxrLandmarks } from "./types.js";
 export type {
   Finger,
   FramePolicy,
   Hand,
   Job,
   JobStatus,
+  LandmarkLayout,
+  Landmarks,
   Mat3,
   Mode,
   Motion,

@@ -48,6 +48,35 @@ export type MotionTracks = Omit<Schemas["MotionTracks"], "rotations"> & {
 export type MotionAnimation = Schemas["MotionAnimation"];
 export type Motion = MotionTracks | MotionAnimation;
 
+/** `"mediapipe-21"` (MediaPipe Hands' 21 landmarks) or `"webxr-25"` (WebXR `XRHand`'s 25 joints). */
+export type LandmarkLayout = Schemas["SourceLandmarks"]["layout"];
+/**
+ * Tracked joint positions of one hand: a source without a rig (`source_landmarks` on the wire), any units and
+ * placement. `mediapipe-21`: 0 wrist, 1–4 thumb CMC…tip, 5–8 index MCP…tip, 9–12 middle, 13–16 ring, 17–20
+ * pinky; `webxr-25`: the XRHand joints in their order (the positions of the joint poses).
+ */
+export type Landmarks = Omit<Schemas["SourceLandmarks"], "positions" | "smoothing"> & {
+  /** T frames, each the layout's points `[x, y, z]` in its order, or null where tracking was lost */
+  positions: Array<Vec3[] | null>;
+  /** filter tracking jitter (the service's default: true); false sends the frames as they are */
+  smoothing?: boolean;
+};
+
+/** MediaPipe Hands landmarks: T frames of 21 points `[x, y, z]` (null for a frame without the hand). */
+export function mediapipeLandmarks(frames: ReadonlyArray<Vec3[] | null>, side: Side, fps = 30): Landmarks {
+  return { layout: "mediapipe-21", side, fps, positions: [...frames] };
+}
+
+/** WebXR hand joints: T frames of the 25 `XRHand` joint positions in its order (`XRJointPose.transform.position`). */
+export function webxrLandmarks(frames: ReadonlyArray<Vec3[] | null>, side: Side, fps = 72): Landmarks {
+  return { layout: "webxr-25", side, fps, positions: [...frames] };
+}
+
+/** Whether a retarget source is tracked landmarks (rather than a rig). */
+export function isLandmarks(source: unknown): source is Landmarks {
+  return typeof source === "object" && source !== null && "layout" in source && "positions" in source;
+}
+
 /** The retargeted finger motion of the target rig. */
 export type RetargetResult = Omit<Schemas["RetargetResponse"], "rotations" | "translations" | "scores"> & {
   /** target node name → one quaternion `[x, y, z, w]` per frame (every mapped finger joint) */

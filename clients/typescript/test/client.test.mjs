@@ -18,8 +18,10 @@ import {
   S2HError,
   Unauthorized,
   Unprocessable,
+  mediapipeLandmarks,
   motionFromPose,
   motionFromPoses,
+  webxrLandmarks,
 } from "../dist/index.js";
 import { FIXTURES, KEYS, REPO, SYNC_MAX_FRAMES, startServer } from "./server.mjs";
 
@@ -91,6 +93,33 @@ describe("S2HClient against a real server", () => {
       assertUnitQuats(result);
     });
   }
+
+  test("tracked landmarks as the source: JSON, GLB, a job, the 422 that says why", async () => {
+    // the iwer WebXR pinch: each joint's position is its 4x4 matrix's translation (column-major)
+    const iwer = JSON.parse(await readFile(join(FIXTURES, "motions", "iwer-webxr-hand-poses", "poses.json"), "utf8"));
+    const joints = ["wrist", ...["metacarpal", "phalanx-proximal", "phalanx-distal", "tip"].map((j) => `thumb-${j}`)];
+    for (const f of ["index", "middle", "ring", "pinky"]) {
+      for (const j of ["metacarpal", "phalanx-proximal", "phalanx-intermediate", "phalanx-distal", "tip"]) joints.push(`${f}-finger-${j}`);
+    }
+    const frame = (pose) => joints.map((j) => iwer.poses[pose][j].matrix.slice(12, 15));
+    const webxr = await alice.registerRig(await readFile(join(FIXTURES, "rigs", "webxr-generic-hand", "left.glb")), { filename: "left.glb" });
+    const pinch = webxrLandmarks([frame("pinch"), frame("pinch"), null], "left");
+    const result = await alice.retarget(pinch, webxr, { mode: "direction_copy" });
+    assert.equal(result.frames, 3);
+    assert.deepEqual(new Set(Object.keys(result.rotations)), fingerNodes(webxr, "left"));
+    assert.equal(result.scores.left.contacts.find((c) => c.pair === "index-thumb").kept, 1, "the pinch stays a pinch");
+    assert.ok(result.warnings.some((w) => w.includes("bridged")), "the lost frame is named");
+    assertUnitQuats(result);
+    const glb = await alice.retarget(pinch, webxr.id, { mode: "copy", accept: "glb" });
+    assert.equal(new TextDecoder().decode(glb.subarray(0, 4)), "glTF");
+    const job = await alice.waitJob(await alice.submitJob(pinch, webxr, { mode: "direction_copy" }), { pollIntervalMs: 50 });
+    assert.deepEqual((await alice.jobResult(job)).rotations, result.rotations);
+    const lost = mediapipeLandmarks([null, null, Array.from({ length: 21 }, (_, i) => [i, i * i, 1])], "left");
+    await assert.rejects(alice.retarget(lost, webxr, { mode: "copy" }), (error) => {
+      assert.ok(error instanceof Unprocessable && /at most half may be missing/.test(error.detail));
+      return true;
+    });
+  });
 
   test("a flat WebXR target hand gets translations too", async () => {
     const webxr = await alice.registerRig(await readFile(join(FIXTURES, "rigs", "webxr-generic-hand", "right.glb")), { filename: "right.glb" });

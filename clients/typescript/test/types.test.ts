@@ -2,6 +2,7 @@
 import {
   S2HClient,
   S2H_CLIENT_DEFAULTS,
+  mediapipeLandmarks,
   motionFromPose,
   type FramePolicy,
   type Hand,
@@ -34,7 +35,15 @@ async function overloads(client: S2HClient): Promise<void> {
   const json: RetargetResult = await client.retarget("a", "b", motionFromPose({ Index_Proximal_L: q }));
   const glb: Uint8Array = await client.retarget("a", "b", motionFromPose({ n: q }), { accept: "glb", mode: "copy" });
   const fromJob: Uint8Array = await client.jobResult("j", { accept: "glb" });
-  void [json, glb, fromJob, asGenerated, rigAsGenerated];
+  // Landmarks take the rig's place and the motion's: (landmarks, target, options)
+  const hand = mediapipeLandmarks([Array.from({ length: 21 }, (): [number, number, number] => [0, 0, 0]), null], "left");
+  const fromLandmarks: RetargetResult = await client.retarget(hand, "b", { mode: "direction_copy" });
+  const landmarkGlb: Uint8Array = await client.retarget(hand, "b", { accept: "glb" });
+  await client.submitJob(hand, "b", { idempotencyKey: "k" });
+  // @ts-expect-error landmarks are the motion: no motion beside them
+  await client.retarget(hand, "b", motionFromPose({ n: q }));
+  const landmarksAsGenerated = (l: typeof hand): Omit<Schemas["SourceLandmarks"], "smoothing"> => l;
+  void [json, glb, fromJob, fromLandmarks, landmarkGlb, landmarksAsGenerated, asGenerated, rigAsGenerated];
 }
 void overloads;
 void S2H_CLIENT_DEFAULTS.baseUrl;
