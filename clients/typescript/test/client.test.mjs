@@ -207,9 +207,9 @@ describe("S2HClient against a real server", () => {
     const readme = await readFile(join(REPO, "README.md"), "utf8");
     const code = readme
       .split("## Clients")[1]
-      .split("```ts\n")[1]
+      .split("```js\n")[1]
       .split("```")[0]
-      .replace('"@s2h/client"', JSON.stringify(fileURLToPath(new URL("../dist/index.js", import.meta.url))))
+      .replace('"./clients/typescript/dist/index.js"', JSON.stringify(fileURLToPath(new URL("../dist/index.js", import.meta.url))))
       .replace('{ baseUrl: "http://127.0.0.1:8000" }', JSON.stringify({ baseUrl: server.baseUrl, apiKey: KEYS.alice }));
     const dir = await mkdtemp(join(tmpdir(), "s2h-readme-"));
     try {
