@@ -7,10 +7,10 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from api_support import KEYS, assert_problem, client_for
 from fastapi import FastAPI
 
 from service.api.schemas import Rig
+from tests.api.api_support import KEYS, assert_problem, client_for
 
 pytestmark = pytest.mark.anyio
 
