@@ -70,8 +70,8 @@ def _left_in(tmp: Path) -> list[str]:
 
 
 def _processes_in(tmp: Path) -> list[str]:
-    """Command lines of the processes whose working directory is inside ``tmp`` (assimp runs in its
-    conversion folder)."""
+    """Command lines of the live processes whose working directory is inside ``tmp`` (assimp runs in its
+    conversion folder); zombies are not live."""
     found = []
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
@@ -79,7 +79,10 @@ def _processes_in(tmp: Path) -> list[str]:
         try:
             cwd = os.readlink(entry / "cwd")
             cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
         except OSError:
+            continue
+        if state == "Z":  # killed and exited, waiting for init to reap it: nothing runs or holds files
             continue
         if cwd.startswith(str(tmp)):
             found.append(f"{entry.name}: {cmdline}")
@@ -104,9 +107,12 @@ def test_a_timed_out_conversion_leaves_no_file_and_no_process(tmp_path: Path, ti
             elapsed = time.monotonic() - t0
             assert r.status_code == 504, r.text
             assert r.json()["type"] == "urn:s2h:problem:timeout"
-            left, running = _left_in(tmp), _processes_in(tmp)
+            left = _left_in(tmp)
             # the worker was replaced before the answer: only the new worker's empty folder is there
             assert all(name.startswith("s2h-worker-") and "/" not in name for name in left), left
+            deadline = time.monotonic() + 5.0  # the killed group may still be exiting (no cmdline left)
+            while (running := _processes_in(tmp)) and time.monotonic() < deadline:
+                time.sleep(0.05)
             assert running == [], running
             assert not any("assimp" in p for p in _processes_in(Path("/"))), "an assimp is still running"
             # the service goes on: a real FBX registers, and its conversion folder is gone after it

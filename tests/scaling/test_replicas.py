@@ -36,7 +36,7 @@ from tests.scaling.servers import (
 )
 
 SUPERHERO = FIXTURES / "rigs" / "quaternius-superhero-male" / "Superhero_Male_FullBody.glb"
-JOB_FRAMES = 4000  # a few seconds of work on these machines: long enough to interrupt
+JOB_FRAMES = 12_000  # several seconds of work on these machines: long enough to interrupt
 
 
 @pytest.fixture(scope="module")
