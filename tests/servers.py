@@ -1,6 +1,6 @@
 """The real service (``python -m service serve``) as tests start it: one way to pick a loopback port, build
-the server's environment, spawn it and wait until it answers. Lifecycles (stop, kill, restart) stay with the
-callers, which differ in what they test."""
+the server's environment, spawn it and wait until it answers; :func:`serving` for the callers that only need
+it running. Other lifecycles (kill, restart) stay with the callers, which differ in what they test."""
 
 from __future__ import annotations
 
@@ -9,7 +9,9 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
 from typing import IO, Any
 
 import httpx
@@ -48,6 +50,11 @@ def _answers_200(r: httpx.Response) -> bool:
     return r.status_code == 200
 
 
+def pool_ready(r: httpx.Response) -> bool:
+    """A ``/readyz`` answer whose worker pool is up (the store may still report otherwise)."""
+    return bool(r.json()["checks"]["pool"])
+
+
 def wait_ready(
     base: str,
     proc: subprocess.Popen[bytes],
@@ -70,3 +77,23 @@ def wait_ready(
         assert proc.poll() is None, f"the server exited early:\n{log()[-3000:]}"
         assert time.monotonic() < deadline, f"the server was not ready in {timeout_s:.0f} s:\n{log()[-3000:]}"
         time.sleep(poll_s)
+
+
+@contextmanager
+def serving(env: dict[str, str], log: Path, **wait: Any) -> Iterator[str]:
+    """The service on a free loopback port with ``env``, its output in ``log``, ready as
+    ``wait_ready(**wait)`` says: yields its base URL, then stops it (terminate, kill after 20 s)."""
+    port = free_port()
+    with log.open("wb") as sink:
+        proc = spawn_service(port, env, sink)
+        url = f"http://127.0.0.1:{port}"
+        try:
+            wait_ready(url, proc, log.read_text, **wait)
+            yield url
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()

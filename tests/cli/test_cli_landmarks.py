@@ -4,7 +4,6 @@ uvicorn, in a subprocess as users run it; the usage and input errors (exit 2 and
 from __future__ import annotations
 
 import json
-import subprocess
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -13,7 +12,7 @@ import pytest
 from tests.cli.test_cli_retarget import KEY, SUPERHERO, animation_rotations, s2h
 from tests.conftest import FIXTURES
 from tests.retarget.landmark_support import godot_hand_positions, to_layout
-from tests.servers import free_port, service_env, spawn_service, wait_ready
+from tests.servers import pool_ready, service_env, serving
 
 IWER = FIXTURES / "motions/iwer-webxr-hand-poses/poses.json"
 WEBXR_L = FIXTURES / "rigs/webxr-generic-hand/left.glb"
@@ -72,7 +71,6 @@ def test_usage_and_input_errors(tmp_path: Path, landmark_file: Path) -> None:
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> Iterator[str]:
     """A real uvicorn with an API key and a 4-frame synchronous limit."""
-    port = free_port()
     env = service_env(
         S2H_DATA_DIR=str(tmp_path_factory.mktemp("data")),
         S2H_MODEL=str(tiny_model),
@@ -81,19 +79,8 @@ def server(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> Iterat
         S2H_SYNC_MAX_FRAMES="4",
     )
     log = tmp_path_factory.mktemp("log") / "serve.log"
-    with log.open("wb") as sink:
-        proc = spawn_service(port, env, sink)
-        url = f"http://127.0.0.1:{port}"
-        try:
-            wait_ready(url, proc, log.read_text, ready=lambda r: bool(r.json()["checks"]["pool"]), poll_s=0.3)
-            yield url
-        finally:
-            proc.terminate()
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+    with serving(env, log, ready=pool_ready, poll_s=0.3) as url:
+        yield url
 
 
 def test_remote_pinch_and_a_long_clip_through_a_job(server: str, tmp_path: Path, landmark_file: Path) -> None:

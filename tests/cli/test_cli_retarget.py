@@ -15,7 +15,7 @@ import pytest
 
 from service.rigs.readers import read_rig
 from tests.conftest import FIXTURES, REPO
-from tests.servers import free_port, service_env, spawn_service, wait_ready
+from tests.servers import free_port, pool_ready, service_env, serving
 
 HAND_L = FIXTURES / "rigs/godot-xr-hand/hand_l.gltf"
 LOPOLY_L = FIXTURES / "rigs/ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Left.assimp.glb"
@@ -190,7 +190,6 @@ def test_asrn_without_a_model_is_exit_3(tmp_path: Path, motion_file: Path) -> No
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> Iterator[str]:
     """A real uvicorn (``python -m service serve``) with API keys and a 2-frame synchronous limit."""
-    port = free_port()
     env = service_env(
         S2H_DATA_DIR=str(tmp_path_factory.mktemp("data")),
         S2H_MODEL=str(tiny_model),
@@ -199,19 +198,8 @@ def server(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> Iterat
         S2H_SYNC_MAX_FRAMES="2",
     )
     log = tmp_path_factory.mktemp("log") / "serve.log"
-    with log.open("wb") as sink:
-        proc = spawn_service(port, env, sink)
-        url = f"http://127.0.0.1:{port}"
-        try:
-            wait_ready(url, proc, log.read_text, ready=lambda r: bool(r.json()["checks"]["pool"]), poll_s=0.3)
-            yield url
-        finally:
-            proc.terminate()
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+    with serving(env, log, ready=pool_ready, poll_s=0.3) as url:
+        yield url
 
 
 def test_remote_json_and_glb(server: str, tmp_path: Path) -> None:

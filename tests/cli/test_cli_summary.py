@@ -13,7 +13,7 @@ import pytest
 
 from tests.cli.test_cli_retarget import HAND_L, LOPOLY_L, s2h
 from tests.conftest import FIXTURES
-from tests.servers import free_port, service_env, spawn_service, wait_ready
+from tests.servers import pool_ready, service_env, serving
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -29,24 +29,12 @@ def _summary(stdout: str) -> list[str]:
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> Iterator[str]:
-    port = free_port()
     env = service_env(
         S2H_DATA_DIR=str(tmp_path_factory.mktemp("data")), S2H_MODEL=str(tiny_model), S2H_WORKERS="1"
     )
     log = tmp_path_factory.mktemp("log") / "serve.log"
-    with log.open("wb") as sink:
-        proc = spawn_service(port, env, sink)
-        url = f"http://127.0.0.1:{port}"
-        try:
-            wait_ready(url, proc, log.read_text, ready=lambda r: bool(r.json()["checks"]["pool"]), poll_s=0.3)
-            yield url
-        finally:
-            proc.terminate()
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+    with serving(env, log, ready=pool_ready, poll_s=0.3) as url:
+        yield url
 
 
 def test_glb_and_json_print_the_same_summary_offline_and_online(server: str, tmp_path: Path) -> None:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import subprocess
 import warnings
 from collections.abc import AsyncIterator, Iterator
 from pathlib import Path
@@ -45,7 +44,7 @@ from starlette.exceptions import StarletteDeprecationWarning
 from service.main import create_app
 from service.settings import Settings
 from tests.conftest import FIXTURES, REPO
-from tests.servers import free_port, service_env, spawn_service, wait_ready
+from tests.servers import service_env, serving
 
 with warnings.catch_warnings():  # starlette asks for httpx2; with httpx it is still an httpx.Client
     warnings.simplefilter("ignore", StarletteDeprecationWarning)
@@ -442,29 +441,11 @@ async def test_async_client_end_to_end(async_alice: AsyncS2HClient) -> None:
 def server(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> Iterator[str]:
     """``python -m service serve`` on a free loopback port; yields its base URL."""
     tmp = tmp_path_factory.mktemp("server")
-    port = free_port()
     env = service_env(
         S2H_DATA_DIR=str(tmp / "data"), S2H_MODEL=str(tiny_model), S2H_WORKERS="1", S2H_API_KEYS=API_KEYS
     )
-    log = (tmp / "server.log").open("w+")
-    proc = spawn_service(port, env, log)
-    base = f"http://127.0.0.1:{port}"
-
-    def log_text() -> str:
-        log.seek(0)
-        return log.read()
-
-    try:
-        wait_ready(base, proc, log_text, path="/healthz")
+    with serving(env, tmp / "server.log", path="/healthz") as base:
         yield base
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(30)
-        except subprocess.TimeoutExpired:  # pragma: no cover
-            proc.kill()
-            proc.wait()
-        log.close()
 
 
 def test_sync_client_over_loopback(server: str) -> None:
