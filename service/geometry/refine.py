@@ -369,18 +369,14 @@ def constrain_hands(
     split = np.cumsum([len(q) for q in qs])[:-1]
     src = limit_angles(_joined([np.asarray(h.source_tbs, dtype=np.float64) for h in hands]))
     src_angles = np.split(src, split)
+    # the semantic pass's key frames, where the start is chosen too (every frame without the pass)
     key_fps, same_pose = (semantics.key_fps, semantics.same_pose) if semantics else (np.inf, np.inf)
-    start = _joined(
-        [
-            _start_angles(h, q, key_frames(a, fps, key_fps, same_pose))
-            for h, q, a in zip(hands, qs, src_angles, strict=True)
-        ]
-    )
-    if clamp:  # the anatomical limits, widened where the source goes
-        low, high = limit_bounds(PLAUSIBLE_LIMITS, allow_angles=src)
+    keys = [key_frames(a, fps, key_fps, same_pose) for a in src_angles]
+    start = _joined([_start_angles(h, q, k) for h, q, k in zip(hands, qs, keys, strict=True)])
+    low, high = limit_bounds(PLAUSIBLE_LIMITS, allow_angles=src)  # the limits, widened where the source goes
+    if clamp:
         start = np.clip(start, low, high)
-    else:  # the limits widened to wherever the source or the start go: the solves never make a joint worse
-        low, high = limit_bounds(PLAUSIBLE_LIMITS, allow_angles=src)
+    else:  # ... and wherever the start goes: the solves never make a joint worse
         low, high = np.minimum(low, start), np.maximum(high, start)
     bounds = list(zip(np.split(low, split), np.split(high, split), strict=True))
     angles = np.split(start, split)
@@ -396,7 +392,7 @@ def constrain_hands(
 
         if semantics is not None:
             near = None if contacts is None else contacts.pair_near()
-            solved = _optimise_hands(hands, angles, bounds, src_angles, fps, semantics, near)
+            solved = _optimise_hands(hands, angles, bounds, keys, semantics, near)
             angles = smoothed(solved, semantics)
         if contacts is not None:
             problems = [
@@ -444,16 +440,14 @@ def _optimise_hands(
     hands: Sequence[HandToConstrain],
     angles: list[FloatArray],
     bounds: list[tuple[FloatArray, FloatArray]],
-    src_angles: list[FloatArray],
-    fps: float,
+    keys: list[IntArray],
     settings: SemanticRefinement,
     near: FloatArray | None,
 ) -> list[FloatArray]:
-    """:func:`~service.geometry.semantic.optimise_asm` of several hands' key frames
+    """:func:`~service.geometry.semantic.optimise_asm` of several hands' key frames ``keys``
     (:func:`~service.geometry.semantic.key_frames`) in one solve, the corrections interpolated in between."""
     if any(h.source_asm is None for h in hands):
         raise ValueError("the semantic refinement needs source_asm")
-    keys = [key_frames(a, fps, settings.key_fps, settings.same_pose) for a in src_angles]
     model = hands_of([h.model for h in hands], np.repeat(np.arange(len(hands)), [len(k) for k in keys]))
     low, high = (np.concatenate([b[j][k] for b, k in zip(bounds, keys, strict=True)]) for j in (0, 1))
     start = np.concatenate([a[k] for a, k in zip(angles, keys, strict=True)])
