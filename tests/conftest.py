@@ -17,6 +17,20 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 REPO = Path(__file__).resolve().parents[1]
 FIXTURES = REPO / "fixtures"
+FIXTURE_TARGETS = [
+    "godot-xr-hand/hand_l.gltf",
+    "godot-xr-hand/hand_r.gltf",
+    "quaternius-superhero-male/Superhero_Male_FullBody.glb",
+    "rocketbox-male-adult-01/Male_Adult_01.fbx",
+    "rocketbox-male-adult-01/Male_Adult_01.assimp.glb",
+    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Left.fbx",
+    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Left.assimp.glb",
+    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Right.fbx",
+    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Right.assimp.glb",
+    "webxr-generic-hand/left.glb",
+    "webxr-generic-hand/right.glb",
+]
+"""Every fixture rig file a retarget can target, as paths under ``fixtures/rigs``."""
 
 
 @pytest.fixture(scope="session")

@@ -15,25 +15,13 @@ from service.main import create_app
 from service.rigs.gltf_reader import read_gltf
 from service.settings import Settings
 from tests.api.api_support import client_for
-from tests.conftest import FIXTURES, REPO
+from tests.conftest import FIXTURE_TARGETS, FIXTURES, REPO
 from tests.rigs.gltf_validator import errors_of, validate_many
 
 pytestmark = pytest.mark.anyio
 
 SOURCE = "godot-xr-hand/hand_l.gltf"
-TARGETS = [
-    "godot-xr-hand/hand_l.gltf",
-    "godot-xr-hand/hand_r.gltf",
-    "quaternius-superhero-male/Superhero_Male_FullBody.glb",
-    "rocketbox-male-adult-01/Male_Adult_01.fbx",
-    "rocketbox-male-adult-01/Male_Adult_01.assimp.glb",
-    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Left.fbx",
-    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Left.assimp.glb",
-    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Right.fbx",
-    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Right.assimp.glb",
-    "webxr-generic-hand/left.glb",
-    "webxr-generic-hand/right.glb",
-]
+TARGETS = FIXTURE_TARGETS
 MODES = ["asrn", "tbs_copy", "copy", "direction_copy"]
 
 

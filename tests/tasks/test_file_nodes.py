@@ -25,23 +25,11 @@ from service.retarget import retarget as run_retarget
 from service.rigs.register import RigRecord, register_rig
 from service.tasks.retarget import RetargetTask, RigRef, retarget
 from service.tasks.state import WorkerState
-from tests.conftest import FIXTURES, REPO
+from tests.conftest import FIXTURE_TARGETS, FIXTURES, REPO
 
 RIGS = FIXTURES / "rigs"
 SOURCE = "godot-xr-hand/hand_l.gltf"
-TARGETS = [
-    "godot-xr-hand/hand_l.gltf",
-    "godot-xr-hand/hand_r.gltf",
-    "quaternius-superhero-male/Superhero_Male_FullBody.glb",
-    "rocketbox-male-adult-01/Male_Adult_01.fbx",
-    "rocketbox-male-adult-01/Male_Adult_01.assimp.glb",
-    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Left.fbx",
-    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Left.assimp.glb",
-    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Right.fbx",
-    "ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Right.assimp.glb",
-    "webxr-generic-hand/left.glb",
-    "webxr-generic-hand/right.glb",
-]
+TARGETS = FIXTURE_TARGETS
 PIVOTED = [t for t in TARGETS if "ultraleap" in t or "rocketbox" in t]
 TOL = 1e-4  # σ
 
