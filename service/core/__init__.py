@@ -1,1 +1,2 @@
-"""Shared at the bottom of every layer: the typed errors (problem+json) and the byte-bounded LRU."""
+"""Shared at the bottom of every layer: the typed errors (problem+json), the byte-bounded LRU and the
+per-process temporary folders."""

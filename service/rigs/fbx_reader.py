@@ -17,12 +17,12 @@ import re
 import shutil
 import struct
 import subprocess
-import tempfile
 import zlib
 from typing import Any, Literal
 
 import numpy as np
 
+from service.core.scratch import temporary_folder
 from service.rigs.errors import RigConversionError, RigFormatError, RigLimitError
 from service.rigs.gltf_reader import read_gltf
 from service.rigs.limits import DEFAULT_LIMITS, ReadLimits
@@ -94,7 +94,7 @@ def convert_fbx(data: bytes, limits: ReadLimits = DEFAULT_LIMITS) -> bytes:
 
 
 def _run_assimp(exe: str, data: bytes, limits: ReadLimits) -> bytes:
-    with tempfile.TemporaryDirectory(prefix="s2h-fbx-") as tmp:
+    with temporary_folder("fbx") as tmp:
         src = os.path.join(tmp, "in.fbx")
         dst = os.path.join(tmp, "out.glb")
         with open(src, "wb") as fh:
@@ -110,7 +110,7 @@ def _run_assimp(exe: str, data: bytes, limits: ReadLimits) -> bytes:
                 stdin=subprocess.DEVNULL,
                 capture_output=True,
                 timeout=limits.fbx_timeout_s,
-                env={"PATH": "/usr/bin:/bin", "HOME": tmp, "LC_ALL": "C"},
+                env={"PATH": "/usr/bin:/bin", "HOME": tmp, "TMPDIR": tmp, "LC_ALL": "C"},
                 check=False,
             )
         except subprocess.TimeoutExpired:

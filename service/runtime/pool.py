@@ -24,9 +24,10 @@ Design (one slot per worker)::
 * A worker that dies mid-task (killed, segfault, OOM) fails exactly that task with :class:`WorkerCrashed`
   (503); a task past its timeout has its worker killed and fails with :class:`TaskTimeout` (504). Either way
   the slot spawns a fresh worker before taking the next task.
-* A worker leads a process group and keeps its temporary files in a folder of its own: whenever it ends
-  (stopped, crashed, killed for a timeout) the pool kills the group (a converter it started, e.g. assimp for
-  an FBX, dies with it) and removes the folder (the upload the converter was reading goes with it).
+* A worker leads a process group and names its temporary folders after its pid
+  (:mod:`service.core.scratch`): whenever it ends (stopped, crashed, killed for a timeout) the pool kills the
+  group (a converter it started, e.g. assimp for an FBX, dies with it) and removes those folders (the upload
+  the converter was reading goes with them). Between tasks a worker keeps nothing in the temp dir.
 * Errors a task raises never cross the pipe as pickled exceptions: the worker turns anything with integer
   ``status`` + ``title`` into a problem dict (4xx, re-raised in the server as :class:`TaskError`) and
   anything else into a logged 500 with no traceback in the reply.
@@ -39,9 +40,7 @@ import concurrent.futures
 import logging
 import multiprocessing
 import os
-import shutil
 import signal
-import tempfile
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -51,6 +50,7 @@ from typing import Any
 
 from service.core.errors import S2HError, TaskTimeout, WorkerCrashed, problem_of
 from service.core.lru import BytesLRU
+from service.core.scratch import remove_temporary_folders_of
 from service.runtime.admission import DEFAULT_TENANT, Admission, TenantLimits
 from service.runtime.heap import heap_trimmer
 from service.runtime.shared import Sent, held_arguments, with_shared
@@ -91,20 +91,16 @@ def _worker_main(
     tasks: Mapping[str, Task],
     initializer: Task | None,
     init_args: tuple[Any, ...],
-    scratch: str | None = None,
 ) -> None:
     """A worker process: init once, then serve ``(task name, args)`` messages until EOF or None.
 
     The worker leads a process group of its own (what it starts, e.g. the FBX converter, is in it and is
-    killed with it) and keeps its temporary files in ``scratch``, which the pool removes when it ends."""
+    killed with it)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server handles Ctrl-C and stops us
     try:
         os.setpgid(0, 0)
     except OSError:  # pragma: no cover - already a group leader
         pass
-    if scratch is not None:
-        os.environ["TMPDIR"] = scratch
-        tempfile.tempdir = scratch
     try:
         state = initializer(*init_args) if initializer else None
         info: dict[str, Any] = getattr(state, "info", dict)()
@@ -194,7 +190,6 @@ class _Worker:
     conn: Connection
     info: dict[str, Any] = field(default_factory=dict)
     shared: BytesLRU[None] = field(default_factory=held_arguments)  # the keys of what it holds
-    scratch: str | None = None  # its temporary directory
 
 
 class WorkerPool:
@@ -343,16 +338,15 @@ class WorkerPool:
     # -- slots ------------------------------------------------------------------------------------------
     def _spawn(self, k: int) -> _Worker | None:
         parent, child = _CTX.Pipe(duplex=True)
-        scratch = tempfile.mkdtemp(prefix=f"s2h-worker-{k}-")
         process = _CTX.Process(
             target=_worker_main,
-            args=(child, self.tasks, self.initializer, self.init_args, scratch),
+            args=(child, self.tasks, self.initializer, self.init_args),
             name=f"s2h-worker-{k}",
             daemon=True,
         )
         process.start()
         child.close()
-        worker = _Worker(process, parent, scratch=scratch)
+        worker = _Worker(process, parent)
         ready = wait([parent, process.sentinel], timeout=_START_TIMEOUT_S)
         if parent in ready:
             try:
@@ -382,8 +376,7 @@ class WorkerPool:
         worker.process.join(5)
         worker.conn.close()
         _kill_group(worker.process.pid)  # whatever it started and left running
-        if worker.scratch is not None:
-            shutil.rmtree(worker.scratch, ignore_errors=True)  # whatever it left in its temporary folder
+        remove_temporary_folders_of(worker.process.pid)  # whatever its killed work left
 
     def _slot(self, k: int) -> None:
         backoff = 0.5

@@ -3,9 +3,9 @@
 Before: after a 504 the ``s2h-fbx-*`` temporary folder with the upload stayed in the temp dir, and once the
 converter (assimp) kept running, orphaned: the pool SIGKILLs a worker past its timeout, so neither the
 worker's ``TemporaryDirectory`` cleanup nor ``subprocess.run``'s kill ran. Now each worker leads a process
-group and keeps its temporary files in a folder of its own; the pool kills the group and removes the folder
-whenever a worker ends. The server runs with ``TMPDIR`` set to a folder of the test's, so that what is left
-in it can be listed.
+group and names its temporary folders after its pid; the pool kills the group and removes those folders
+whenever a worker ends, and nothing is kept in the temp dir between tasks. The server runs with ``TMPDIR``
+set to a folder of the test's, so that what is left in it can be listed.
 """
 
 from __future__ import annotations
@@ -108,8 +108,7 @@ def test_a_timed_out_conversion_leaves_no_file_and_no_process(tmp_path: Path, ti
             assert r.status_code == 504, r.text
             assert r.json()["type"] == "urn:s2h:problem:timeout"
             left = _left_in(tmp)
-            # the worker was replaced before the answer: only the new worker's empty folder is there
-            assert all(name.startswith("s2h-worker-") and "/" not in name for name in left), left
+            assert left == [], left  # the killed worker's conversion folder went with it
             deadline = time.monotonic() + 5.0  # the killed group may still be exiting (no cmdline left)
             while (running := _processes_in(tmp)) and time.monotonic() < deadline:
                 time.sleep(0.05)
@@ -120,8 +119,8 @@ def test_a_timed_out_conversion_leaves_no_file_and_no_process(tmp_path: Path, ti
             server.wait_ready()
             ok = client.post("/v1/rigs", files={"file": (fbx.name, fbx.read_bytes())})
             assert ok.status_code == 201, ok.text
-            assert all("/" not in name for name in _left_in(tmp)), _left_in(tmp)
+            assert _left_in(tmp) == [], _left_in(tmp)
     finally:
         server.stop()
-    assert _left_in(tmp) == [], _left_in(tmp)  # a stopped server removes its workers' folders too
+    assert _left_in(tmp) == [], _left_in(tmp)
     print(f"\n504 after {elapsed:.2f} s for a {len(data) / 2**20:.1f} MiB FBX; nothing left in TMPDIR")
