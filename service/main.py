@@ -20,6 +20,7 @@ from starlette.middleware.cors import CORSMiddleware
 
 from service import __version__
 from service.api.body import document_request_bodies
+from service.api.body_process import BodyParser
 from service.api.deps import get_tenant, key_digest
 from service.api.errors import install_error_handlers
 from service.api.metrics import Metrics
@@ -79,6 +80,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             tenant_limits=TenantLimits(settings.tenant_max_tasks, settings.tenant_max_frames),
         )
         pool.start()
+        parser = BodyParser()
+        parser.start()
+        app.state.body_parser = parser
         app.state.store = store
         app.state.pool = pool
         metrics.bind_pool(pool)
@@ -113,6 +117,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         finally:
             await runner.stop()
             await run_in_threadpool(pool.stop)
+            await run_in_threadpool(parser.stop)
             await run_in_threadpool(store.close)
 
     app = FastAPI(

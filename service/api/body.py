@@ -28,7 +28,7 @@ from __future__ import annotations
 import email.message
 import json
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import orjson
@@ -41,6 +41,13 @@ from pydantic import ValidationError
 from service.api.schemas import RetargetRequest
 from service.retarget.landmarks import POINTS, positions_array
 from service.runtime.gcpause import gc_paused
+
+if TYPE_CHECKING:
+    from service.api.body_process import BodyParser
+
+#: bodies from this size on are parsed in the parser process (orjson holds the GIL: ≈ 40 ms per MiB of
+#: frames, which on the event loop would stall every other request, ``/healthz`` included)
+OFFLOAD_BYTES = 1 << 20
 
 #: one valid frame: what each track is replaced by while pydantic validates the envelope
 _PLACEHOLDER_FRAME = [0.0, 0.0, 0.0, 1.0]
@@ -89,15 +96,27 @@ class RetargetBody:
         return {**self.request, "motion": {**motion, "rotations": lists}}
 
 
-async def retarget_body(request: Request) -> RetargetBody:
-    """Read and validate the body of ``request`` (raises what FastAPI would raise for an invalid one)."""
+async def retarget_body(
+    request: Request, parser: BodyParser | None = None, *, max_frames: int | None = None, sync: bool = True
+) -> RetargetBody:
+    """Read and validate the body of ``request`` (raises what FastAPI would raise for an invalid one).
+
+    With a ``parser``, a body of :data:`OFFLOAD_BYTES` or more is parsed in its
+    process, off the event loop, and one of more than ``max_frames`` frames is refused there (413) instead
+    of being sent back."""
     raw = await request.body()
     content_type = request.headers.get("content-type")
+    if parser is not None and len(raw) >= OFFLOAD_BYTES:
+        return await parser.parse(raw, content_type, max_frames=max_frames, sync=sync)
+    return parse_body(raw, content_type)
+
+
+def parse_body(raw: bytes, content_type: str | None) -> RetargetBody:
+    """The validated body: the fast path, else the reference path (which raises for an invalid one)."""
     fast = parse_fast(raw, content_type)
     if fast is not None:
         return fast
-    model = reference_parse(raw, content_type)
-    return _from_model(model)
+    return _from_model(reference_parse(raw, content_type))
 
 
 def is_json(content_type: str | None) -> bool:

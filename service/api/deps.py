@@ -1,4 +1,5 @@
-"""Dependencies: typed aliases over ``app.state`` (settings, store, pool, metrics) and the tenant (auth).
+"""Dependencies: typed aliases over ``app.state`` (settings, store, pool, body parser, metrics) and the tenant
+(auth).
 
 All are ``async``: none blocks, and FastAPI runs a plain ``def`` dependency in its thread pool, a thread hop
 each (five per request, each adding to the time before the route is entered; CHANGELOG.md).
@@ -16,6 +17,7 @@ from fastapi import Depends, Request, Security
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from starlette.concurrency import run_in_threadpool
 
+from service.api.body_process import BodyParser
 from service.api.metrics import Metrics
 from service.core.errors import Unauthorized
 from service.runtime.admission import DEFAULT_TENANT, RequestRate
@@ -41,6 +43,11 @@ async def get_store(request: Request) -> Store:
 async def get_pool(request: Request) -> WorkerPool:
     pool: WorkerPool = request.app.state.pool
     return pool
+
+
+async def get_body_parser(request: Request) -> BodyParser:
+    parser: BodyParser = request.app.state.body_parser
+    return parser
 
 
 async def get_metrics(request: Request) -> Metrics:
@@ -117,6 +124,7 @@ SettingsDep = Annotated[Settings, Depends(get_settings)]
 StoreDep = Annotated[Store, Depends(get_store)]
 PoolDep = Annotated[WorkerPool, Depends(get_pool)]
 MetricsDep = Annotated[Metrics, Depends(get_metrics)]
+BodyParserDep = Annotated[BodyParser, Depends(get_body_parser)]
 TenantDep = Annotated[str, Depends(get_tenant)]
 
 

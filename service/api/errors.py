@@ -111,7 +111,11 @@ def _not_json(request: Request, errors: list[dict[str, Any]]) -> dict[str, Any] 
     }
 
 
-def _unwrapped_pose(body: Any) -> str | None:
+#: the validation errors a 422 lists
+SHOWN_ERRORS = 20
+
+
+def unwrapped_pose(body: Any) -> str | None:
     """The detail for a pose sent as ``{node: [x, y, z, w]}`` (the form of a pose file) instead of tracks."""
     motion = body.get("motion") if isinstance(body, dict) else None
     rotations = motion.get("rotations") if isinstance(motion, dict) else None
@@ -153,14 +157,14 @@ def install_error_handlers(app: FastAPI) -> None:
         if wrong_type is not None:
             return problem_response(wrong_type, instance=request.url.path)
         errors = []
-        for err in raw[:20]:
+        for err in raw[:SHOWN_ERRORS]:
             loc = err.get("loc", ())
             errors.append({"field": _field_path(loc), "message": str(err.get("msg", "invalid"))})
         first = errors[0] if errors else {"field": "body", "message": "invalid request"}
         detail = f"{first['field']}: {first['message']}"
         if len(errors) > 1:
-            detail += f" (and {len(raw) - 1} more)"
-        detail = _unwrapped_pose(exc.body) or detail
+            detail += f" (and {getattr(exc, 'total', len(raw)) - 1} more)"
+        detail = getattr(exc, "hint", None) or unwrapped_pose(exc.body) or detail
         body = {
             "type": TYPE_PREFIX + "validation",
             "title": "Request validation failed",

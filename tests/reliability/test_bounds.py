@@ -145,3 +145,71 @@ def test_motion_parse_bounds_fps_for_every_caller() -> None:
     for fps in (1e9, 1e308, float("inf"), 0.0):
         with pytest.raises(RetargetInputError, match="fps"):
             Motion.parse(fps, track)
+
+
+def _healthz_worst_while(client: httpx.Client, base: str, send: Any) -> tuple[httpx.Response, float, float]:
+    """Run ``send()`` in a thread while ``/healthz`` is polled: its answer, its duration and the worst
+    ``/healthz`` latency meanwhile (s)."""
+    import threading
+
+    answer: list[httpx.Response] = []
+    thread = threading.Thread(target=lambda: answer.append(send()))
+    worst = 0.0
+    with http_client(base) as poller:
+        t0 = time.monotonic()
+        thread.start()
+        while thread.is_alive():
+            t = time.monotonic()
+            assert poller.get("/healthz").status_code == 200
+            worst = max(worst, time.monotonic() - t)
+            time.sleep(0.01)
+        duration = time.monotonic() - t0
+    thread.join()
+    return answer[0], duration, worst
+
+
+@pytest.mark.parametrize("route", ["/v1/retarget", "/v1/jobs"])
+def test_a_huge_body_is_parsed_off_the_event_loop(server: Server, client: httpx.Client, route: str) -> None:
+    """A 27 MiB body of 1.6 M frames (its parse holds the GIL for about a second) is a 413 naming the
+    frame limit, and ``/healthz`` answers meanwhile: before, it waited for the whole parse."""
+    rig = _rig(client, GODOT_R)
+    node = next(iter(clip(rig, 1)["rotations"]))
+    frames = 1_600_000
+    raw = (
+        f'{{"source_rig": "{rig["id"]}", "target_rig": "{rig["id"]}", "motion": {{"fps": 30, "rotations": '
+        f'{{"{node}": [' + ",".join(["[0.01, 0.02, 0.03, 0.99]"] * frames) + "]}}}"
+    ).encode()
+    assert len(raw) > 27 * 2**20
+
+    def send() -> httpx.Response:
+        return client.post(route, content=raw, headers={"content-type": "application/json"})
+
+    r, duration, worst = _healthz_worst_while(client, server.base, send)
+    assert r.status_code == 413, r.text
+    assert r.json()["frames"] == frames, r.json()
+    # on the event loop the parse stalled /healthz for most of the request (0.8-1.1 of it)
+    assert worst < 0.5 * duration, f"/healthz waited {worst:.2f} s during a {duration:.2f} s request"
+    print(f"\n{route}: 413 after {duration:.2f} s; /healthz worst {worst * 1000:.0f} ms meanwhile")
+
+
+def test_a_big_invalid_body_gets_the_same_problem_as_a_small_one(client: httpx.Client) -> None:
+    """A body parsed in the parser process names its first error, their count and the pose-form hint as
+    the event loop's parse does."""
+    rig = _rig(client, GODOT_R)
+    motion = clip(rig, 4000)
+    nodes = list(motion["rotations"])
+    for node in nodes[:3]:
+        motion["rotations"][node][-1] = [0.0, 0.0, 0.0, "x"]
+    big = {"source_rig": rig["id"], "target_rig": rig["id"], "motion": motion}
+    small = {**big, "motion": {"fps": 30, "rotations": {n: [[0.0, 0.0, 0.0, "x"]] for n in nodes[:3]}}}
+    answers = [client.post("/v1/retarget", json=body).json() for body in (big, small)]
+    assert len(httpx.Request("POST", "/", json=big).content) > 2**20
+    for problem in answers:
+        assert problem["status"] == 422 and problem["detail"].endswith("(and 2 more)"), problem
+    assert [e["message"] for e in answers[0]["errors"]] == [e["message"] for e in answers[1]["errors"]]
+    pose = {**big, "motion": {"fps": 30, "rotations": {**motion["rotations"], nodes[0]: [0.0, 0.0, 0.0, 1.0]}}}
+    assert "is one quaternion" in client.post("/v1/retarget", json=pose).json()["detail"]
+    broken = httpx.Request("POST", "/", json=big).content[:-100]
+    r = client.post("/v1/retarget", content=broken, headers={"content-type": "application/json"})
+    assert r.status_code == 400 and r.json()["line"] == 1, r.text
+    assert r.json()["column"] == len(broken) + 1, r.json()

@@ -9,7 +9,7 @@ import orjson
 from fastapi import APIRouter, Header, Request, Response
 
 from service.api.body import OPENAPI_BODY, retarget_body
-from service.api.deps import SettingsDep, StoreDep, TenantDep, in_thread
+from service.api.deps import BodyParserDep, SettingsDep, StoreDep, TenantDep, in_thread
 from service.api.negotiation import GLB, choose
 from service.api.responses import PROBLEMS, RESULT_CONTENT
 from service.api.schemas import Job
@@ -47,6 +47,7 @@ async def create_job(
     tenant: TenantDep,
     store: StoreDep,
     settings: SettingsDep,
+    parser: BodyParserDep,
     idempotency_key: Annotated[
         str | None,
         Header(
@@ -60,7 +61,8 @@ async def create_job(
 
     With ``Idempotency-Key``, a retried submission (same key, same body, same tenant) answers the job it
     created the first time instead of starting another one, on any replica."""
-    body = await retarget_body(request)  # the RetargetRequest schema, without pydantic on every float
+    # the RetargetRequest schema, without pydantic on every float; a large body off the event loop
+    body = await retarget_body(request, parser, max_frames=settings.max_frames(sync=False), sync=False)
     row = await submit_job(
         store,
         settings,

@@ -7,7 +7,7 @@ import json
 from fastapi import APIRouter, Request, Response
 
 from service.api.body import OPENAPI_BODY, retarget_body
-from service.api.deps import MetricsDep, PoolDep, SettingsDep, StoreDep, TenantDep
+from service.api.deps import BodyParserDep, MetricsDep, PoolDep, SettingsDep, StoreDep, TenantDep
 from service.api.negotiation import GLB, choose
 from service.api.responses import PROBLEMS, RESULT_CONTENT
 from service.api.schemas import RetargetResponse
@@ -31,6 +31,7 @@ async def retarget(
     pool: PoolDep,
     settings: SettingsDep,
     metrics: MetricsDep,
+    parser: BodyParserDep,
 ) -> Response:
     """Retarget the source rig's finger motion onto the target rig.
 
@@ -40,7 +41,8 @@ async def retarget(
     """
     # a tenant over its share (429) or a full pool (503) is refused before the body is parsed
     with pool.reserve(tenant) as place:
-        body = await retarget_body(request)  # the RetargetRequest schema, without pydantic on every float
+        # the RetargetRequest schema, without pydantic on every float; a large body off the event loop
+        body = await retarget_body(request, parser, max_frames=settings.max_frames(sync=True))
         representation = choose(request.headers.get("accept"))
         out = await app_retarget.retarget(
             store,
