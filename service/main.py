@@ -78,6 +78,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             default_timeout_s=settings.request_timeout_s,
             hooks=metrics.pool_hooks(),
             tenant_limits=TenantLimits(settings.tenant_max_tasks, settings.tenant_max_frames),
+            express=settings.express_workers,
         )
         pool.start()
         parser = BodyParser()

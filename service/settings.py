@@ -35,6 +35,14 @@ class Settings(BaseSettings):
     intra_op_threads: int = Field(
         default=1, ge=1, le=64, description="onnxruntime intra-op threads per worker"
     )
+    express_workers: int = Field(
+        default=1,
+        ge=0,
+        le=16,
+        description="worker processes beside S2H_WORKERS that run only synchronous retargets of at most "
+        "S2H_EXPRESS_MAX_FRAMES frames: a small request never waits for long clips",
+    )
+    express_max_frames: int = Field(default=300, ge=1, description="longest clip an express worker takes")
     queue_size: int = Field(default=8, ge=0, le=10_000, description="tasks waiting for a worker before 503")
     max_upload_mb: float = Field(
         default=64, gt=0, description="largest request body, checked while streaming"

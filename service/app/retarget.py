@@ -146,5 +146,6 @@ async def retarget(
         tenant=tenant,
         cost=frames or 0,
         reservation=reservation,
+        express=frames is not None and frames <= settings.express_max_frames,
     )
     return out

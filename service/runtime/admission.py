@@ -12,6 +12,9 @@ queued into unbounded latency. Each task belongs to a tenant, and the tenants sh
   twice the capacity in all), while one at or over it gets
   :class:`~service.core.errors.QuotaExceeded` (429 + ``Retry-After``, ``quota: "share"``).
 * Waiting tasks are served one tenant after the other (round robin), each tenant's in order.
+* **Express** tasks (small synchronous ones, marked so by the caller) may also be taken by the pool's
+  express workers (``take(express_only=True)``), which take nothing else and are outside the shares: a
+  small request never waits for long clips to finish, whoever sent them.
 * :class:`TenantLimits` adds fixed per-tenant caps (settings ``S2H_TENANT_*``; 0 = none, the defaults):
   tasks running or waiting, and frames of those tasks; over either: 429 naming the quota.
 
@@ -55,7 +58,7 @@ class TenantLimits:
 
 @dataclass
 class _Tenant(Generic[T]):
-    waiting: deque[tuple[T, int]] = field(default_factory=deque)
+    waiting: deque[tuple[T, int, bool]] = field(default_factory=deque)  # (item, cost, express)
     running: int = 0
     reserved: int = 0  # places taken by :meth:`Admission.reserve`, not submitted yet
     frames: int = 0
@@ -219,10 +222,19 @@ class Admission(Generic[T]):
             self._outstanding -= 1
             self._cond.notify_all()
 
-    def submit(self, item: T, tenant: str = DEFAULT_TENANT, cost: int = 0, *, reserved: bool = False) -> None:
+    def submit(
+        self,
+        item: T,
+        tenant: str = DEFAULT_TENANT,
+        cost: int = 0,
+        *,
+        reserved: bool = False,
+        express: bool = False,
+    ) -> None:
         """Admit ``item`` (a task of ``tenant`` worth ``cost`` frames) to wait for a worker, or raise
         :class:`Overloaded` (503) / :class:`QuotaExceeded` (429). ``reserved``: into the place a
-        :meth:`reserve` took (only the frame quota is checked; a refusal gives the place back)."""
+        :meth:`reserve` took (only the frame quota is checked; a refusal gives the place back).
+        ``express``: an express worker may take it too."""
         with self._cond:
             now = self._clock()
             if reserved:
@@ -235,7 +247,7 @@ class Admission(Generic[T]):
                 entry = self._tenants.setdefault(tenant, _Tenant())
                 if not entry.waiting:
                     self._turns.append(tenant)
-                entry.waiting.append((item, cost))
+                entry.waiting.append((item, cost, express))
                 entry.frames += cost
                 entry.last_admitted = now
                 self._outstanding += 1
@@ -243,9 +255,10 @@ class Admission(Generic[T]):
         if error is not None:
             raise self._refuse(error)
 
-    def take(self) -> tuple[T, str, int] | None:
+    def take(self, express_only: bool = False) -> tuple[T, str, int] | None:
         """The next task a worker may run, as ``(item, tenant, cost)``, counted running; blocks until there is
-        one. ``None`` once :meth:`close` was called."""
+        one. ``express_only``: the next express task (an express worker; no share applies). ``None`` once
+        :meth:`close` was called."""
         with self._cond:
             while not self._closed:
                 now = self._clock()
@@ -253,8 +266,13 @@ class Admission(Generic[T]):
                 for _ in range(len(self._turns)):
                     tenant = self._turns[0]
                     entry = self._tenants[tenant]
-                    if entry.running < self._worker_share(tenant, now):
-                        item, cost = entry.waiting.popleft()
+                    if express_only:
+                        index = next((i for i, w in enumerate(entry.waiting) if w[2]), None)
+                    else:
+                        index = 0 if entry.running < self._worker_share(tenant, now) else None
+                    if index is not None:
+                        item, cost, _ = entry.waiting[index]
+                        del entry.waiting[index]
                         self._turns.popleft()
                         if entry.waiting:
                             self._turns.append(tenant)  # its next task after the others' turn
@@ -262,7 +280,8 @@ class Admission(Generic[T]):
                         self._running += 1
                         return item, tenant, cost
                     self._turns.rotate(-1)
-                    wake_at = min(wake_at, self._share_grows_at(tenant, now))
+                    if not express_only:
+                        wake_at = min(wake_at, self._share_grows_at(tenant, now))
                 # nothing may run: wait for a submission, a finish, or another tenant going idle
                 self._cond.wait(None if wake_at == math.inf else max(0.001, wake_at - now))
             return None
@@ -299,10 +318,10 @@ class Admission(Generic[T]):
         (counted done)."""
         with self._cond:
             self._closed = True
-            left = [item for e in self._tenants.values() for item, _ in e.waiting]
+            left = [w[0] for e in self._tenants.values() for w in e.waiting]
             for entry in self._tenants.values():
                 self._outstanding -= len(entry.waiting)
-                entry.frames -= sum(cost for _, cost in entry.waiting)
+                entry.frames -= sum(w[1] for w in entry.waiting)
                 entry.waiting.clear()
             self._turns.clear()
             self._cond.notify_all()

@@ -21,6 +21,8 @@ Design (one slot per worker)::
   task has a tenant: the waiting tasks are served one tenant after the other, and while several tenants
   use the pool each runs at most its share of the workers and, once it is full, gets
   :class:`~service.core.errors.QuotaExceeded` (429) over its share of the queue (``admission``).
+* ``express`` more workers run only tasks submitted with ``express=True`` (the service: small synchronous
+  retargets), so that such a task starts at once even while long clips hold every other worker.
 * A worker that dies mid-task (killed, segfault, OOM) fails exactly that task with :class:`WorkerCrashed`
   (503); a task past its timeout has its worker killed and fails with :class:`TaskTimeout` (504). Either way
   the slot spawns a fresh worker before taking the next task.
@@ -60,6 +62,9 @@ log = logging.getLogger("s2h.workers")
 
 _CTX = multiprocessing.get_context("spawn")
 _START_TIMEOUT_S = 120.0
+#: how far below the server the workers of long work run (nice steps): the event loop and the express
+#: workers, which answer small requests, come first when the cores are all busy
+_NICENESS = 10
 
 
 class TaskError(S2HError):
@@ -91,16 +96,19 @@ def _worker_main(
     tasks: Mapping[str, Task],
     initializer: Task | None,
     init_args: tuple[Any, ...],
+    niceness: int = 0,
 ) -> None:
     """A worker process: init once, then serve ``(task name, args)`` messages until EOF or None.
 
     The worker leads a process group of its own (what it starts, e.g. the FBX converter, is in it and is
-    killed with it)."""
+    killed with it) and runs ``niceness`` steps below the server's CPU priority."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server handles Ctrl-C and stops us
     try:
         os.setpgid(0, 0)
     except OSError:  # pragma: no cover - already a group leader
         pass
+    if niceness:
+        os.nice(niceness)
     try:
         state = initializer(*init_args) if initializer else None
         info: dict[str, Any] = getattr(state, "info", dict)()
@@ -166,11 +174,11 @@ class Reservation:
         self.tenant = tenant
         self._open = True
 
-    def fill(self, task: _Task, cost: int) -> None:
+    def fill(self, task: _Task, cost: int, express: bool = False) -> None:
         if not self._open:
             raise RuntimeError("this reservation was already used")
         self._open = False
-        self._admission.submit(task, self.tenant, cost, reserved=True)
+        self._admission.submit(task, self.tenant, cost, reserved=True, express=express)
 
     def release(self) -> None:
         if self._open:
@@ -194,7 +202,8 @@ class _Worker:
 
 class WorkerPool:
     """``size`` spawned workers behind a queue of at most ``queue_size`` waiting tasks, running the tasks of
-    the registry ``tasks`` (name → module-level function)."""
+    the registry ``tasks`` (name → module-level function), and ``express`` more that run only the tasks
+    submitted with ``express=True``."""
 
     def __init__(
         self,
@@ -207,8 +216,10 @@ class WorkerPool:
         default_timeout_s: float = 120.0,
         hooks: PoolHooks | None = None,
         tenant_limits: TenantLimits | None = None,
+        express: int = 0,
     ) -> None:
         self.size = size
+        self.express = express
         self.tasks = dict(tasks)
         self.initializer = initializer
         self.init_args = init_args
@@ -217,9 +228,9 @@ class WorkerPool:
         self.admission: Admission[_Task] = Admission(
             size, queue_size, self.hooks.on_overload, limits=tenant_limits
         )
-        self._workers: list[_Worker | None] = [None] * size
+        self._workers: list[_Worker | None] = [None] * (size + express)  # the express ones last
         self._threads: list[threading.Thread] = []
-        self._ready = [threading.Event() for _ in range(size)]
+        self._ready = [threading.Event() for _ in range(size + express)]
         self._stopping = threading.Event()
         self.restarts = 0
         self.worker_info: dict[str, Any] = {}
@@ -228,7 +239,7 @@ class WorkerPool:
     # -- lifecycle --------------------------------------------------------------------------------------
     def start(self) -> None:
         """Start every slot (non-blocking); :meth:`wait_ready` waits for the workers' first ``ready``."""
-        for k in range(self.size):
+        for k in range(self.size + self.express):
             thread = threading.Thread(target=self._slot, args=(k,), name=f"s2h-worker-slot-{k}", daemon=True)
             thread.start()
             self._threads.append(thread)
@@ -295,10 +306,12 @@ class WorkerPool:
         tenant: str = DEFAULT_TENANT,
         cost: int = 0,
         reservation: Reservation | None = None,
+        express: bool = False,
     ) -> concurrent.futures.Future[Any]:
         """Queue the task ``name`` of ``tenant`` (worth ``cost`` frames) or raise :class:`Overloaded`;
         returns a concurrent future. ``prepare()`` (called in the slot thread just before the task is sent)
-        gives the last arguments. With ``reservation`` (of :meth:`reserve`) the task takes its place."""
+        gives the last arguments. With ``reservation`` (of :meth:`reserve`) the task takes its place.
+        ``express``: an express worker may run it (a small task that should not wait for long ones)."""
         if self._stopping.is_set():
             raise WorkerCrashed("the service is shutting down")
         if name not in self.tasks:
@@ -307,9 +320,9 @@ class WorkerPool:
         timeout = timeout_s or self.default_timeout_s
         task = _Task(future, name, args, timeout, time.monotonic(), prepare)
         if reservation is not None:
-            reservation.fill(task, cost)
+            reservation.fill(task, cost, express)
         else:
-            self.admission.submit(task, tenant, cost)
+            self.admission.submit(task, tenant, cost, express=express)
         return future
 
     async def run(
@@ -321,6 +334,7 @@ class WorkerPool:
         tenant: str = DEFAULT_TENANT,
         cost: int = 0,
         reservation: Reservation | None = None,
+        express: bool = False,
     ) -> Any:
         """Run ``tasks[name](state, *args, *prepare())`` in a worker for ``tenant`` and await its result
         (raises the task's error, or what ``prepare`` raised)."""
@@ -332,6 +346,7 @@ class WorkerPool:
             tenant=tenant,
             cost=cost,
             reservation=reservation,
+            express=express,
         )
         return await asyncio.wrap_future(future)
 
@@ -340,7 +355,7 @@ class WorkerPool:
         parent, child = _CTX.Pipe(duplex=True)
         process = _CTX.Process(
             target=_worker_main,
-            args=(child, self.tasks, self.initializer, self.init_args),
+            args=(child, self.tasks, self.initializer, self.init_args, 0 if k >= self.size else _NICENESS),
             name=f"s2h-worker-{k}",
             daemon=True,
         )
@@ -391,7 +406,7 @@ class WorkerPool:
                 backoff = 0.5
                 self._workers[k] = worker
                 self._ready[k].set()
-            taken = self.admission.take()
+            taken = self.admission.take(express_only=k >= self.size)
             if taken is None:
                 return
             task, tenant, cost = taken

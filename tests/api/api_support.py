@@ -120,6 +120,7 @@ def api_settings(data_dir: Path, model: Path, **overrides: object) -> Settings:
         "data_dir": data_dir,
         "model": model,
         "workers": 1,
+        "express_workers": 0,  # one worker to kill or time out; the express lane has tests of its own
         "queue_size": 8,
         "api_keys": ",".join(f"{t}:{k}" for t, k in KEYS.items()),
         "sync_max_frames": SYNC_MAX_FRAMES,

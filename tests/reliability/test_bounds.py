@@ -207,7 +207,8 @@ def test_a_big_invalid_body_gets_the_same_problem_as_a_small_one(client: httpx.C
     for problem in answers:
         assert problem["status"] == 422 and problem["detail"].endswith("(and 2 more)"), problem
     assert [e["message"] for e in answers[0]["errors"]] == [e["message"] for e in answers[1]["errors"]]
-    pose = {**big, "motion": {"fps": 30, "rotations": {**motion["rotations"], nodes[0]: [0.0, 0.0, 0.0, 1.0]}}}
+    rotations = {**motion["rotations"], nodes[0]: [0.0, 0.0, 0.0, 1.0]}
+    pose = {**big, "motion": {"fps": 30, "rotations": rotations}}
     assert "is one quaternion" in client.post("/v1/retarget", json=pose).json()["detail"]
     broken = httpx.Request("POST", "/", json=big).content[:-100]
     r = client.post("/v1/retarget", content=broken, headers={"content-type": "application/json"})

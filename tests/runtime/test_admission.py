@@ -84,6 +84,34 @@ def test_a_tenant_runs_its_share_of_the_workers_while_another_is_active() -> Non
     assert got == [("a1", "a", 0)]
 
 
+def test_an_express_worker_takes_only_express_tasks_in_tenant_turns() -> None:
+    a: Admission[str] = Admission(1, 10, clock=Clock())
+    _fill(a, "a", 3)  # long work
+    a.submit("a-small", "a", cost=30, express=True)
+    a.submit("b-small", "b", cost=30, express=True)
+    assert a.take() == ("a0", "a", 0)  # the one worker: a long task
+    # the express worker: b's small task (a just had its turn), then a's, outside a's share of one worker
+    assert a.take(express_only=True) == ("b-small", "b", 30)
+    assert a.take(express_only=True) == ("a-small", "a", 30)
+    got: list[object] = []
+    thread = threading.Thread(target=lambda: got.append(a.take(express_only=True)))
+    thread.start()
+    thread.join(0.2)
+    assert thread.is_alive() and not got  # long tasks wait for the worker, never for the express one
+    a.submit("b-small2", "b", cost=30, express=True)
+    thread.join(5)
+    assert got == [("b-small2", "b", 30)]
+    for cost in (0, 30):  # a's long task and its small one are done: a's turn on the worker again
+        a.finish("a", cost, 0.01)
+    assert a.take() == ("a1", "a", 0)
+
+
+def test_an_express_task_is_a_plain_task_for_the_other_workers() -> None:
+    a: Admission[str] = Admission(1, 10, clock=Clock())
+    a.submit("small", "a", cost=30, express=True)
+    assert a.take() == ("small", "a", 30)
+
+
 def test_fixed_per_tenant_caps() -> None:
     a: Admission[str] = Admission(4, 20, limits=TenantLimits(max_tasks=2, max_frames=100), clock=Clock())
     a.submit("a0", "a", cost=500)  # one task may be longer than the frame quota

@@ -165,3 +165,23 @@ async def test_timeout_kills_the_worker(pool: WorkerPool) -> None:
         await pool.run("sleep", 30.0, timeout_s=0.5)
     assert err.value.status == 504
     assert (await pool.run("echo", 1))["pid"] != pid
+
+
+async def test_an_express_task_runs_while_long_ones_hold_every_worker() -> None:
+    tasks = {f.__name__: f for f in (api_support.echo, api_support.sleep)}
+    pool = WorkerPool(
+        1, queue_size=4, tasks=tasks, initializer=api_support.init_state, init_args=("t",), express=1
+    )
+    pool.start()
+    try:
+        assert pool.wait_ready(120) and len(pool.pids()) == 2
+        long = [pool.submit_nowait("sleep", 3.0) for _ in range(2)]
+        await asyncio.sleep(0.3)  # the first long task is running, the second waits
+        small = await asyncio.wait_for(pool.run("echo", 1, express=True), 2.5)
+        assert small["value"] == 1 and not any(f.done() for f in long)
+        pids = {small["pid"], *[await asyncio.wrap_future(f) for f in long]}
+        assert len(pids) == 2  # the small task ran in the express worker, both long ones in the other
+        niceness = {pid: os.getpriority(os.PRIO_PROCESS, pid) for pid in pids}
+        assert niceness[small["pid"]] == os.getpriority(os.PRIO_PROCESS, 0) < max(niceness.values())
+    finally:
+        pool.stop()
