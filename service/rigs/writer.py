@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from service.rigs._transforms import sign_continuous
 from service.rigs.errors import RigError, malformed
+from service.rigs.file_animations import FileAnimation, kept_channels, read_file_animations
 from service.rigs.gltf_reader import (
     HARMLESS_REQUIRED,
     AccessorReader,
@@ -44,7 +45,7 @@ from service.rigs.gltf_reader import (
 from service.rigs.limits import DEFAULT_LIMITS, ReadLimits
 from service.rigs.scene import Scene, Skin
 
-F32, U8, U16, U32 = 5126, 5121, 5123, 5125
+F32, I8, U8, I16, U16, U32 = 5126, 5120, 5121, 5122, 5123, 5125
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
 TEXTURE_KEY = re.compile(r".*Texture$")
 _UNBOUNDED = 2**62
@@ -86,7 +87,7 @@ class _Bin:
         minmax: bool = False,
         normalized: bool = False,
     ) -> int:
-        dtype = {F32: "<f4", U8: "u1", U16: "<u2", U32: "<u4"}[ctype]
+        dtype = {F32: "<f4", I8: "i1", U8: "u1", I16: "<i2", U16: "<u2", U32: "<u4"}[ctype]
         a = np.ascontiguousarray(np.asarray(arr).reshape(len(arr), -1).astype(dtype))
         ncomp = a.shape[1]
         stride = None
@@ -143,8 +144,11 @@ def _animation_json(
     n_nodes: int,
     name: str,
     warnings: list[str],
+    times: NDArray[np.float64] | None = None,
 ) -> dict[str, Any] | None:
-    if not (np.isfinite(fps) and fps > 0):
+    """One LINEAR animation of the tracks (node → (T, 4) xyzw / (T, 3)), keyed at ``times (T,)`` seconds, or
+    at ``k / fps`` when ``times`` is None; None when there is no track."""
+    if times is None and not (np.isfinite(fps) and fps > 0):
         raise ValueError(f"fps must be a positive finite number, got {fps!r}")
     tracks: list[tuple[int, str, NDArray[np.float64]]] = []
     lengths: set[int] = set()
@@ -173,10 +177,15 @@ def _animation_json(
         if not 0 <= node < n_nodes:
             raise ValueError(f"animated node {node} is out of range (the rig has {n_nodes} nodes)")
     frames = lengths.pop()
-    times = (np.arange(frames, dtype=np.float64) / fps).astype(np.float32)
-    if frames > 1 and np.any(np.diff(times) <= 0):
-        raise ValueError("fps is too high for float32 key times to stay strictly increasing")
-    t_acc = b.accessor(times, F32, "SCALAR", minmax=True)
+    if times is None:
+        keys = (np.arange(frames, dtype=np.float64) / fps).astype(np.float32)
+    elif len(times) != frames:
+        raise ValueError(f"{len(times)} key times for tracks of {frames} frames")
+    else:
+        keys = np.asarray(times, dtype=np.float64).astype(np.float32)
+    if not np.all(np.isfinite(keys)) or (frames > 1 and np.any(np.diff(keys) <= 0)):
+        raise ValueError("the key times must be finite and strictly increasing as float32 (is fps too high?)")
+    t_acc = b.accessor(keys, F32, "SCALAR", minmax=True)
     samplers: list[dict[str, Any]] = []
     channels: list[dict[str, Any]] = []
     for node, path, values in tracks:
@@ -202,6 +211,7 @@ class GlbTemplate:
     bin: _Bin
     warnings: tuple[str, ...]  # the repairs made re-emitting the rig
     nodes: tuple[int, ...] | None = None  # the output node of each scene node; None: the same index
+    animations: tuple[FileAnimation, ...] = ()  # the file's animations, on the output's nodes
 
 
 def glb_template(original: bytes, fmt: str, scene: Scene, limits: ReadLimits = DEFAULT_LIMITS) -> GlbTemplate:
@@ -219,13 +229,13 @@ def glb_template(original: bytes, fmt: str, scene: Scene, limits: ReadLimits = D
     try:
         with np.errstate(all="ignore"):
             file_scene = scene if source is None else build_scene(doc, _counted_once(limits), scene.format)
-            gltf, b = _reemit(doc, file_scene, limits, warnings)
+            gltf, b, animations = _reemit(doc, file_scene, limits, warnings)
     except RigError:
         raise
     except (KeyError, TypeError, IndexError, AttributeError, ValueError, OverflowError) as exc:
         raise malformed(exc, "the rig's glTF structure") from None
     nodes = None if source is None else tuple(int(o) for o in source.tolist())
-    return GlbTemplate(gltf, b, tuple(warnings), nodes)
+    return GlbTemplate(gltf, b, tuple(warnings), nodes, animations)
 
 
 def write_animated_glb(
@@ -252,6 +262,8 @@ def write_animated_glb(
     """
     t = glb_template(original, fmt, scene, limits) if template is None else template
     warnings = list(t.warnings)
+    if t.animations:
+        warnings.append(f"removed the file's {len(t.animations)} existing animation(s)")
     gltf, b = dict(t.gltf), t.bin.copy()  # _finish and the animation change only the top level and the buffer
     n_nodes = len(scene.names)
     if t.nodes is not None:  # scene nodes → the file's nodes
@@ -262,6 +274,74 @@ def write_animated_glb(
         gltf["animations"] = [anim]
     _finish(gltf, b)
     return pack_glb(gltf, bytes(b.data)), warnings
+
+
+def write_fixed_animation_glb(
+    original: bytes,
+    fmt: str,
+    scene: Scene,
+    animation: int,
+    times: ArrayLike,
+    rotations: Mapping[int, ArrayLike],
+    translations: Mapping[int, ArrayLike] | None = None,
+    limits: ReadLimits = DEFAULT_LIMITS,
+    template: GlbTemplate | None = None,
+) -> tuple[bytes, list[str]]:
+    """The uploaded rig as a self-contained GLB holding only its stored animation number ``animation`` (in the
+    file's order), under its own name, with the channels of the nodes in ``rotations`` / ``translations``
+    replaced and every other channel kept exactly (times, values, interpolation, component type; morph
+    weights included).
+
+    ``times (K,)``: seconds, strictly increasing; ``rotations``: scene node → (K, 4) node-local xyzw at those
+    times; ``translations``: node → (K, 3), file units; on the scene's node tree, as in
+    :func:`write_animated_glb` (whose other arguments these are). The new channels are LINEAR.
+    Returns the GLB bytes and the repairs made. Raises :class:`ValueError` for bad arrays or an ``animation``
+    the file does not have, :class:`RigError` for an unreadable ``original``.
+    """
+    t = glb_template(original, fmt, scene, limits) if template is None else template
+    if not 0 <= animation < len(t.animations):
+        raise ValueError(f"animation {animation} is out of range (the file has {len(t.animations)})")
+    kept = t.animations[animation]
+    warnings = list(t.warnings)
+    if len(t.animations) > 1:
+        warnings.append(f"removed the file's {len(t.animations) - 1} other animation(s)")
+    gltf, b = dict(t.gltf), t.bin.copy()
+    n_nodes = len(scene.names)
+    if t.nodes is not None:
+        rotations, translations = _on_file_nodes(scene, t.nodes, rotations, translations or {})
+        n_nodes = len(gltf["nodes"])
+    translations = translations or {}
+    key_times = np.asarray(times, dtype=np.float64).reshape(-1)
+    new = _animation_json(b, rotations, translations, 1.0, n_nodes, "", warnings, times=key_times)
+    replaced = {(int(n), "rotation") for n in rotations} | {(int(n), "translation") for n in translations}
+
+    def emit(values: NDArray[Any], ctype: int, atype: str, normalized: bool, minmax: bool) -> int:
+        return b.accessor(values, ctype, atype, normalized=normalized, minmax=minmax)
+
+    samplers, channels = kept_channels(kept, replaced, _morph_target_counts(gltf), emit, warnings)
+    if new is not None:
+        offset = len(samplers)
+        samplers += new["samplers"]
+        channels += [{**c, "sampler": c["sampler"] + offset} for c in new["channels"]]
+    if channels:
+        entry: dict[str, Any] = {"samplers": samplers, "channels": channels}
+        if kept.name is not None:
+            entry["name"] = kept.name
+        if kept.extras is not None:
+            entry["extras"] = _finite_json(kept.extras)
+        gltf["animations"] = [entry]
+    _finish(gltf, b)
+    return pack_glb(gltf, bytes(b.data)), warnings
+
+
+def _morph_target_counts(gltf: dict[str, Any]) -> dict[int, int]:
+    """Output node → its mesh's morph target count (its first primitive's: the writer keeps them equal)."""
+    meshes = gltf.get("meshes") or []
+    out: dict[int, int] = {}
+    for i, nd in enumerate(gltf["nodes"]):
+        if "mesh" in nd and meshes[int(nd["mesh"])]["primitives"]:
+            out[i] = len(meshes[int(nd["mesh"])]["primitives"][0].get("targets", []))
+    return out
 
 
 def _counted_once(limits: ReadLimits) -> ReadLimits:
@@ -306,7 +386,7 @@ def _on_file_nodes(
 
 def _reemit(
     doc: GltfDocument, scene: Scene, limits: ReadLimits, warnings: list[str]
-) -> tuple[dict[str, Any], _Bin]:
+) -> tuple[dict[str, Any], _Bin, tuple[FileAnimation, ...]]:
     src = doc.gltf
     acc = AccessorReader(doc, limits)
     b = _Bin()
@@ -314,8 +394,6 @@ def _reemit(
     source = scene.source_node if scene.source_node is not None else np.arange(n)
     src_nodes: list[dict[str, Any]] = src.get("nodes", [])
     old_to_new = {int(o): i for i, o in enumerate(source.tolist())}
-    if len(src.get("animations", []) or []):
-        warnings.append(f"removed the file's {len(src['animations'])} existing animation(s)")
 
     # images → textures → materials (drop images we cannot embed, and every reference to them)
     images, image_map = _images(doc, b, limits, warnings)
@@ -445,7 +523,7 @@ def _reemit(
     gltf["extensionsRequired"] = [
         e for e in required if HARMLESS_REQUIRED.match(e) and e != "KHR_mesh_quantization"
     ]
-    return gltf, b
+    return gltf, b, read_file_animations(doc, acc, old_to_new)
 
 
 def _root_of(scene: Scene, i: int) -> int:
