@@ -316,6 +316,14 @@ class RetargetRequest(BaseModel):
         description="source side → target side; default: same side where both rigs have it, a one-hand rig "
         "maps to the other rig's single hand (mirrored when the sides differ)",
     )
+    target_animation: Annotated[str, Field(min_length=1)] | Annotated[int, Field(ge=0)] | None = Field(
+        default=None,
+        description="fix the fingers of an animation stored in the target rig's file (its name, or its "
+        "index in the file; the rig's animations list them): the motion is laid on its timeline (frame k at "
+        "k / fps; a shorter motion holds its last frame, a longer one is cut with a warning) and the answer "
+        "is that animation with the retargeted finger rotations at its key times, every other channel kept "
+        "as it is (docs/api.md)",
+    )
 
     @model_validator(mode="after")
     def _one_source(self) -> RetargetRequest:
@@ -395,6 +403,11 @@ class RetargetResponse(BaseModel):
     mode: Mode
     fps: float = Field(description="frames per second of the result (the request's rate)")
     frames: int = Field(description="T, the number of frames")
+    times: list[float] | None = Field(
+        default=None,
+        description="with target_animation: the T key times of that animation, seconds, where the frames are "
+        "(otherwise frame k is at k / fps)",
+    )
     rotations: dict[str, list[list[float]]] = Field(
         description="target node name → T quaternions [x, y, z, w], glTF node-local: every mapped finger "
         "joint of each retargeted hand"

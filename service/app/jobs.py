@@ -9,7 +9,7 @@ from typing import Any
 
 from starlette.concurrency import run_in_threadpool
 
-from service.app.retarget import check_clip, get_rig, task_arguments
+from service.app.retarget import check_clip, check_target_animation, get_rig, task_arguments
 from service.core.errors import INTERNAL_ERROR, Overloaded, WorkerCrashed, problem_from_exception
 from service.runtime.pool import WorkerPool
 from service.settings import Settings
@@ -36,10 +36,13 @@ async def submit_job(
     wake: Callable[[], None],
 ) -> JobRow:
     """Queue a job: ``stored_request`` is the validated request as JSON (another replica may run it);
-    unknown rigs are a 404 now, not later in the job; ``wake`` tells the runner."""
+    unknown rigs (and a ``target_animation`` the target lacks) are a 4xx now, not later in the job; ``wake``
+    tells the runner."""
     check_clip(frames, nodes, request, settings, sync=False)
     for field in [f for f in ("source_rig", "target_rig") if f in request]:  # landmarks: no source rig
-        await run_in_threadpool(get_rig, store, tenant, request[field], field)
+        rig = await run_in_threadpool(get_rig, store, tenant, request[field], field)
+        if field == "target_rig" and request.get("target_animation") is not None:  # parses the record
+            await run_in_threadpool(check_target_animation, rig, request["target_animation"])
     row = await run_in_threadpool(
         lambda: store.create_job(
             tenant,

@@ -8,6 +8,7 @@ import numpy as np
 
 from service.core.errors import InvalidInput, NotFound, TooManyFrames
 from service.retarget.landmarks import POINTS, positions_array
+from service.retarget.timeline import pick_animation
 from service.runtime.gcpause import gc_paused
 from service.runtime.pool import Reservation, WorkerPool
 from service.runtime.shared import Shared
@@ -25,6 +26,14 @@ def get_rig(store: Store, tenant: str, rig_id: str, field: str) -> RigRow:
     if row is None:
         raise NotFound(f"{field}: no rig with id {rig_id!r}", field=field)
     return row
+
+
+def check_target_animation(target: RigRow, selector: str | int | None) -> None:
+    """Refuse a ``target_animation`` the target rig's record does not list, before any work (a record
+    stored before records listed animations is left to the worker, which reads the file)."""
+    if selector is not None and "animations" in target.record:  # the record is parsed only here
+        names = [str(a["name"]) for a in target.record["animations"]]
+        pick_animation(names, selector, "target_animation", "target")
 
 
 def check_clip(
@@ -57,10 +66,14 @@ def task_arguments(
 
     Blocking (store reads; a stored job's lists become arrays): passed to the pool as ``prepare``, so it runs
     in the slot thread right before the task is sent, off the event loop without a thread hop of its own.
-    A ``source_landmarks`` request has no source rig to read: the worker builds one from the landmarks."""
+    A ``source_landmarks`` request has no source rig to read: the worker builds one from the landmarks.
+    A ``target_animation`` needs the target's file for either output: its stored animation is the timeline."""
     landmarks = request.get("source_landmarks")
+    fixing = request.get("target_animation") is not None
+    target_file = "glb" in outputs or fixing
     if landmarks is not None:
         target = get_rig(store, tenant, request["target_rig"], "target_rig")
+        check_target_animation(target, request.get("target_animation"))
         points = positions_array(landmarks["positions"], POINTS[landmarks["layout"]])  # a stored job: lists
         task = RetargetTask(
             source=None,
@@ -72,9 +85,10 @@ def task_arguments(
             source_landmarks={**landmarks, "positions": points},
             **RetargetTask.options(request),
         )
-        return task, None, _record(target), None, _file(store, target) if "glb" in outputs else None
+        return task, None, _record(target), None, _file(store, target) if target_file else None
     motion = request["motion"]
     source, target = (get_rig(store, tenant, request[field], field) for field in ("source_rig", "target_rig"))
+    check_target_animation(target, request.get("target_animation"))
     task = RetargetTask(
         source=RigRef((source.id, source.etag), source.filename),
         target=RigRef((target.id, target.etag), target.filename),
@@ -89,7 +103,7 @@ def task_arguments(
         _record(source),
         _record(target),
         _file(store, source) if "animation" in motion else None,
-        _file(store, target) if "glb" in outputs else None,
+        _file(store, target) if target_file else None,
     )
 
 

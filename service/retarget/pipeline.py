@@ -87,7 +87,8 @@ class Network(Protocol):
 @dataclass
 class RetargetResult:
     """Target node-local rotations ((T, 4) float64 xyzw) by node name, translations ((T, 3), flat hands only,
-    target rig units) and scores by target side."""
+    target rig units) and scores by target side; ``times (T,)`` seconds when the frames are not ``k / fps``
+    (laid on a stored animation's key times: :mod:`service.retarget.timeline`)."""
 
     mode: str
     fps: float
@@ -96,6 +97,7 @@ class RetargetResult:
     translations: dict[str, Array] = field(default_factory=dict)
     scores: dict[str, dict[str, Any]] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    times: Array | None = None
 
 
 def hand_pairs(source: Rig, target: Rig, hands: dict[str, str] | None) -> list[tuple[str, str]]:

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import orjson
 
-from service.core.errors import InvalidInput, ModelUnavailable, NotFound, TooManyFrames, problem_of
+from service.core.errors import InvalidInput, ModelUnavailable, TooManyFrames, problem_of
 from service.geometry.quat import quat_normalize, quat_slerp
 from service.retarget import Motion, RetargetResult, Rig
 from service.retarget import retarget as run_retarget
@@ -17,8 +17,9 @@ from service.retarget.file_nodes import motion_on_tree, result_on_file
 from service.retarget.landmarks import landmark_source
 from service.retarget.pipeline import Mode
 from service.retarget.resample import FramePolicy
+from service.retarget.timeline import Timeline, cut_motion, on_timeline, pick_animation
 from service.rigs.scene import Scene
-from service.rigs.writer import write_animated_glb
+from service.rigs.writer import write_animated_glb, write_fixed_animation_glb
 from service.tasks.state import WorkerState
 
 
@@ -40,7 +41,9 @@ class RetargetTask:
     ``source_landmarks`` (``{"layout", "side", "fps", "positions": (T, P, 3), NaN for a lost frame,
     "smoothing"}``) replaces the
     source rig and its motion (``source`` and ``motion`` None): the worker builds both from them
-    (:func:`service.retarget.landmarks.landmark_source`).
+    (:func:`service.retarget.landmarks.landmark_source`). ``target_animation`` (a name or index of the
+    target file's animations) lays the result on that animation's key times (:mod:`service.retarget.timeline`)
+    and the GLB keeps the rest of that animation.
     """
 
     source: RigRef | None
@@ -56,6 +59,7 @@ class RetargetTask:
     anatomical_clamp: bool = True
     keep_contacts: bool = True
     semantic_refinement: bool = True
+    target_animation: str | int | None = None
 
     @classmethod
     def options(cls, request: Mapping[str, Any]) -> dict[str, Any]:
@@ -88,19 +92,7 @@ def motion_from_animation(
     sampled).
     """
     names = list(scene.animations)
-    if isinstance(selector, int):
-        if selector >= len(names):
-            raise NotFound(
-                f"the source rig's file has {len(names)} animation(s); there is no index {selector}"
-            )
-        animation = scene.animations[names[selector]]
-    else:
-        if selector not in scene.animations:
-            raise NotFound(
-                f"the source rig's file has no animation named {selector!r}"
-                + (f" (it has {', '.join(map(repr, names[:10]))})" if names else " (it has none)")
-            )
-        animation = scene.animations[selector]
+    animation = scene.animations[names[pick_animation(names, selector, "motion.animation", "source")]]
     if not animation.rotations:
         raise InvalidInput(f"animation {animation.name!r} has no rotation tracks")
     if fps is None:
@@ -165,6 +157,12 @@ def retarget(
     "glb_error": problem | None}``.
     """
     target = state.rig(task.target.key, target_record)
+    timeline = None
+    if task.target_animation is not None:  # checked first: a wrong name answers before any work
+        if target_file is None:  # pragma: no cover - the server always sends it with target_animation
+            raise InvalidInput("the target rig's file is needed for target_animation")
+        scene = state.scene(task.target.key, target_file, task.target.filename)
+        timeline = Timeline.of(scene.animations, task.target_animation)
     warnings: list[str] = []
     if task.source_landmarks is not None:  # tracked positions: a synthetic source rig and its motion
         lm = task.source_landmarks
@@ -178,6 +176,9 @@ def retarget(
         source = state.rig(task.source.key, source_record)
         motion = _motion(state, task, source_file, source)
     _check_frames(motion.frames, task)  # the server checked wire motions; an animation's was checked above
+    if timeline is not None:
+        motion, cut = cut_motion(motion, timeline)
+        warnings += cut
     if task.mode == "asrn" and state.model is None:
         raise ModelUnavailable(
             "mode 'asrn' needs the ASRN model, which is not loaded"
@@ -197,6 +198,8 @@ def retarget(
         semantic_refinement=task.semantic_refinement,
     )
     result.warnings[:0] = warnings
+    if timeline is not None:
+        result = on_timeline(result, timeline)
     out: dict[str, Any] = {
         "frames": int(result.frames),
         "json": None,
@@ -206,7 +209,7 @@ def retarget(
     }
     if "glb" in task.outputs:
         try:
-            out["glb"], out["glb_warnings"] = _write_glb(state, task.target, target_file, result)
+            out["glb"], out["glb_warnings"] = _write_glb(state, task.target, target_file, result, timeline)
         except Exception as exc:
             if "json" not in task.outputs:
                 raise
@@ -243,6 +246,8 @@ def _json_body(result: RetargetResult) -> bytes:
         "frames": int(result.frames),
         "rotations": {name: np.asarray(q, dtype=np.float64) for name, q in result.rotations.items()},
     }
+    if result.times is not None:
+        body["times"] = np.asarray(result.times, dtype=np.float64)
     if result.translations:
         body["translations"] = {name: np.asarray(p, np.float64) for name, p in result.translations.items()}
     body["scores"] = result.scores
@@ -251,19 +256,39 @@ def _json_body(result: RetargetResult) -> bytes:
 
 
 def _write_glb(
-    state: WorkerState, target: RigRef, target_file: bytes | None, result: RetargetResult
+    state: WorkerState,
+    target: RigRef,
+    target_file: bytes | None,
+    result: RetargetResult,
+    timeline: Timeline | None,
 ) -> tuple[bytes, list[str]]:
-    """The target rig's file with one animation holding the result (validator-clean; see rigs.writer)."""
+    """The target rig's file with one animation holding the result (validator-clean; see rigs.writer): a new
+    one, or the ``timeline``'s stored animation with the result's channels in place of its own."""
     if target_file is None:  # pragma: no cover - the server always sends it for GLB output
         raise InvalidInput("the target rig's file is needed for GLB output")
     scene = state.scene(target.key, target_file, target.filename)
-    glb, warnings = write_animated_glb(
-        target_file,
-        scene.format,
-        scene,
-        {scene.node_index(name): q for name, q in result.rotations.items()},
-        {scene.node_index(name): p for name, p in result.translations.items()} or None,
-        fps=float(result.fps),
-        template=state.glb_template(target.key, target_file, scene),
-    )
+    rotations = {scene.node_index(name): q for name, q in result.rotations.items()}
+    translations = {scene.node_index(name): p for name, p in result.translations.items()} or None
+    template = state.glb_template(target.key, target_file, scene)
+    if timeline is not None:
+        glb, warnings = write_fixed_animation_glb(
+            target_file,
+            scene.format,
+            scene,
+            timeline.index,
+            timeline.times,
+            rotations,
+            translations,
+            template=template,
+        )
+    else:
+        glb, warnings = write_animated_glb(
+            target_file,
+            scene.format,
+            scene,
+            rotations,
+            translations,
+            fps=float(result.fps),
+            template=template,
+        )
     return glb, [*result.warnings, *warnings]

@@ -452,6 +452,11 @@ export type components = {
              */
             source_rig?: string | null;
             /**
+             * Target Animation
+             * @description fix the fingers of an animation stored in the target rig's file (its name, or its index in the file; the rig's animations list them): the motion is laid on its timeline (frame k at k / fps; a shorter motion holds its last frame, a longer one is cut with a warning) and the answer is that animation with the retargeted finger rotations at its key times, every other channel kept as it is (docs/api.md)
+             */
+            target_animation?: string | number | null;
+            /**
              * Target Rig
              * @description id of the rig to retarget onto
              */
@@ -488,6 +493,11 @@ export type components = {
             scores: {
                 [key: string]: components["schemas"]["Scores"];
             };
+            /**
+             * Times
+             * @description with target_animation: the T key times of that animation, seconds, where the frames are (otherwise frame k is at k / fps)
+             */
+            times?: number[] | null;
             /**
              * Translations
              * @description target node name → T positions [x, y, z], node-local, rig units; only for rigs whose finger joints are not parented along the finger (WebXR-style flat hands)
