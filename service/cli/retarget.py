@@ -121,6 +121,12 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "network, TBS Copy and direction copy per key frame, refined towards the source's semantic matrix)",
     )
     p.add_argument(
+        "--target-animation",
+        metavar="NAME",
+        help="fix the fingers of this animation stored in TARGET_RIG (name, or index): the output is that "
+        "animation with the retargeted fingers at its key times, every other channel kept",
+    )
+    p.add_argument(
         "--hands",
         metavar="SRC:DST",
         action="append",
@@ -161,10 +167,14 @@ def _output_format(args: argparse.Namespace, parser_error: Any) -> str:
     raise AssertionError  # pragma: no cover - parser_error exits
 
 
+def _selector(text: str | None) -> str | int | None:
+    """An animation named on the command line: an index when it is all digits, else a name."""
+    return None if text is None else int(text) if text.isdigit() else text
+
+
 def _motion(args: argparse.Namespace) -> dict[str, Any]:
     if args.animation is not None:
-        name = str(args.animation)
-        return {"animation": int(name) if name.isdigit() else name}
+        return {"animation": _selector(args.animation)}
     path = Path(args.motion)
     try:
         raw = json.loads(path.read_bytes())
@@ -341,7 +351,9 @@ class Reporter:
 def _summary(report: Reporter, output: Path, info: dict[str, Any], size: int) -> None:
     """The same lines offline and online: frames, fps and mode, the scores per target hand, warnings."""
     head = f"wrote {output} ({size} bytes)"
-    if info.get("frames") is not None:
+    if info.get("times"):  # laid on a stored animation's key times
+        head += f": {info['frames']} keys of the target animation, to {info['times'][-1]:.3f} s"
+    elif info.get("frames") is not None:
         head += f": {info['frames']} frames at {info.get('fps')} fps"
     if info.get("mode"):
         head += f", mode {info['mode']}"
@@ -424,6 +436,7 @@ def _offline(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, r
                 "anatomical_clamp": args.anatomical_clamp,
                 "keep_contacts": args.keep_contacts,
                 "semantic_refinement": args.semantic_refinement,
+                "target_animation": _selector(args.target_animation),
             }
             source = None if landmarks is not None else sides[0]
             target = sides[-1]
@@ -491,6 +504,8 @@ def _remote(args: argparse.Namespace, fmt: str, hands: dict[str, str] | None, re
         fields["hands"] = hands
     if args.frame_policy:
         fields["frame_policy"] = args.frame_policy
+    if args.target_animation is not None:
+        fields["target_animation"] = _selector(args.target_animation)
     last: list[httpx.Response] = []  # the latest answer: its headers carry a GLB's scores and warnings
     http = httpx.Client(
         base_url=args.server.rstrip("/") + "/",
@@ -554,6 +569,7 @@ def _answer_info(response: Any, out: Any) -> dict[str, Any]:
         return {
             "frames": out.frames,
             "fps": out.fps,
+            "times": out.times,
             "mode": out.mode,
             "scores": {side: s.model_dump() for side, s in out.scores.items()},
             "warnings": list(out.warnings),

@@ -15,6 +15,7 @@ import pytest
 
 from service.rigs.readers import read_rig
 from tests.conftest import FIXTURES, REPO
+from tests.rigs.animated_rigs import animated_quaternius, animations_of
 from tests.servers import free_port, pool_ready, service_env, serving
 
 HAND_L = FIXTURES / "rigs/godot-xr-hand/hand_l.gltf"
@@ -132,6 +133,32 @@ def test_offline_stored_animation(tmp_path: Path, motion_file: Path) -> None:
     assert json.loads(out.read_text())["frames"] == 3
 
 
+def test_offline_target_animation(tmp_path: Path, motion_file: Path) -> None:
+    """--target-animation: the stored animation comes back with the fingers retargeted, the body as it was."""
+    rig = animated_quaternius(keys=20)
+    animated = tmp_path / "animated.glb"
+    animated.write_bytes(rig.glb)
+    out = tmp_path / "fixed.glb"
+    r = s2h(
+        HAND_L, animated, "--motion", motion_file, "--target-animation", "Body", "-o", out, "--mode", "copy"
+    )
+    assert r.returncode == 0, r.stderr
+    assert "20 keys of the target animation, to 0.633 s" in r.stderr
+    [(name, channels)] = animations_of(out.read_bytes())
+    assert name == "Body" and channels[("pelvis", "translation")][2].tolist() == (
+        rig.body[("pelvis", "translation")][2].tolist()
+    )
+    as_json = tmp_path / "fixed.json"
+    r = s2h(
+        HAND_L, animated, "--motion", motion_file, "--target-animation", "0", "-o", as_json, "--mode", "copy"
+    )
+    assert r.returncode == 0, r.stderr
+    body = json.loads(as_json.read_text())
+    assert body["frames"] == 20 and len(body["times"]) == 20
+    r = s2h(HAND_L, animated, "--motion", motion_file, "--target-animation", "Walk", "-o", as_json)
+    assert r.returncode == 1 and "send a name or an index of 0: 'Body', 1: 'Idle'" in r.stderr, r.stderr
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
@@ -216,6 +243,16 @@ def test_remote_json_and_glb(server: str, tmp_path: Path) -> None:
             env={"S2H_API_KEY": KEY})  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert set(animation_rotations(glb).values()) == {1}
+
+
+def test_remote_target_animation(server: str, tmp_path: Path, motion_file: Path) -> None:
+    animated = tmp_path / "animated.glb"
+    animated.write_bytes(animated_quaternius(keys=12).glb)
+    out = tmp_path / "fixed.json"
+    r = s2h(HAND_L, animated, "--motion", motion_file, "--target-animation", "Body", "-o", out,
+            "--server", server, "--api-key", KEY, "--mode", "copy")  # fmt: skip
+    assert r.returncode == 0, r.stderr  # 3 frames: through a job, the option with it
+    assert json.loads(out.read_text())["frames"] == 12 and "12 keys of the target animation" in r.stderr
 
 
 def test_remote_long_clip_goes_through_a_job(server: str, tmp_path: Path, motion_file: Path) -> None:

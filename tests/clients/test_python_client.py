@@ -17,6 +17,7 @@ from typing import Any
 
 import anyio
 import httpx
+import numpy as np
 import pytest
 import s2h_client
 from fastapi import FastAPI
@@ -44,6 +45,7 @@ from starlette.exceptions import StarletteDeprecationWarning
 from service.main import create_app
 from service.settings import Settings
 from tests.conftest import FIXTURES, REPO
+from tests.rigs.animated_rigs import animated_quaternius, animations_of
 from tests.servers import service_env, serving
 
 with warnings.catch_warnings():  # starlette asks for httpx2; with httpx it is still an httpx.Client
@@ -225,6 +227,30 @@ def test_retarget_accepts_a_plain_mapping_motion(alice: S2HClient, rigs: dict[st
     motion = {"fps": 24, "rotations": {name: [q] for name, q in pose.items()}}
     result = alice.retarget(rigs["godot_l"].id, rigs["godot_r"].id, motion, mode="tbs_copy")
     assert result.fps == 24 and result.frames == 1
+
+
+def test_target_animation_fixes_the_fingers_of_a_stored_animation(
+    alice: S2HClient, rigs: dict[str, Rig]
+) -> None:
+    """The keyword reaches the service, for retarget and jobs: the answer is the stored animation's key times
+    with the fingers retargeted, and its GLB keeps the body's channels."""
+    animated = animated_quaternius(keys=30)
+    target = alice.register_rig(animated.glb, filename="animated.glb")
+    assert [a.name for a in target.animations] == ["Body", "Idle"]
+    result = alice.retarget(
+        rigs["godot_l"], target, left_pose("Pinch Tight"), mode="tbs_copy", target_animation="Body"
+    )
+    assert result.frames == 30 and result.times == pytest.approx(animated.times.tolist(), abs=0)
+    options = RetargetOptions(mode="tbs_copy", hands={"left": "left"}, target_animation=0)
+    job = alice.wait_job(alice.submit_job(rigs["godot_l"], target, left_pose("Pinch Tight"), options=options))
+    assert alice.job_result(job).rotations == result.rotations
+    [(name, channels)] = animations_of(alice.job_result(job, accept="glb"))
+    assert name == "Body" and all(
+        np.array_equal(channels[key][2], values) for key, (_, _, values) in animated.body.items()
+    )
+    with pytest.raises(NotFound) as unknown:
+        alice.retarget(rigs["godot_l"], target, left_pose(), target_animation="Walk")
+    assert "0: 'Body', 1: 'Idle'" in unknown.value.detail
 
 
 # -- jobs --------------------------------------------------------------------------------------------------

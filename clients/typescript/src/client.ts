@@ -50,6 +50,12 @@ export interface RetargetOptions {
    * rate and slerps back (default: the service's).
    */
   framePolicy?: FramePolicy;
+  /**
+   * The name or index of an animation stored in the target rig's file (`rig.animations`) whose fingers to fix
+   * in place: the answer is that animation with the retargeted fingers at its key times (`result.times`,
+   * seconds), every other channel kept as stored.
+   */
+  targetAnimation?: string | number;
 }
 
 export interface WaitJobOptions {
@@ -325,6 +331,7 @@ function retargetBody(
   body["mode"] = options.mode ?? "asrn";
   if (options.hands !== undefined) body["hands"] = options.hands;
   if (options.framePolicy !== undefined) body["frame_policy"] = options.framePolicy;
+  if (options.targetAnimation !== undefined) body["target_animation"] = options.targetAnimation;
   return body;
 }
 

@@ -137,6 +137,23 @@ describe("S2HClient against a real server", () => {
     }
   });
 
+  test("fixes the fingers of an animation stored in the target file", async () => {
+    const animated = await alice.registerRig(await readFile(join(FIXTURES, "examples", "hand_l_ok_pinch.glb")), { filename: "hand_l_ok_pinch.glb" });
+    const [stored] = animated.animations;
+    const result = await alice.retarget(source, animated, leftPose("Pinch Tight"), { mode: "tbs_copy", targetAnimation: stored.name });
+    assert.equal(result.frames, stored.frames, "one frame per key of the animation");
+    assert.equal(result.times.length, stored.frames);
+    assert.ok(Math.abs(result.times.at(-1) - stored.duration_s) < 1e-6, "its key times, in seconds");
+    const glb = await alice.retarget(source, animated, leftPose("Pinch Tight"), { mode: "tbs_copy", targetAnimation: 0, accept: "glb" });
+    const length = new DataView(glb.buffer, glb.byteOffset).getUint32(12, true);
+    const gltf = JSON.parse(new TextDecoder().decode(glb.subarray(20, 20 + length)));
+    assert.deepEqual(gltf.animations.map((a) => a.name), [stored.name], "that animation, under its own name");
+    await assert.rejects(alice.retarget(source, animated, leftPose(), { targetAnimation: "Walk" }), (error) => {
+      assert.ok(error instanceof NotFound && error.detail.includes(`0: '${stored.name}'`), error.detail);
+      return true;
+    });
+  });
+
   test("retargets a clip as GLB", async () => {
     const glb = await alice.retarget(source.id, target.id, leftClip(6), { mode: "copy", accept: "glb" });
     assert.ok(glb instanceof Uint8Array);

@@ -194,7 +194,8 @@ class S2HClient(_Base):
         place of the rig, with no motion (``s2h.retarget(Landmarks.mediapipe(frames, "left"), target)``).
 
         How: a :class:`RetargetOptions` (``options=``), its fields as keywords (``mode="tbs_copy"``,
-        ``hands=``, ``frame_policy=``, ``anatomical_clamp=``, ``keep_contacts=``, ``semantic_refinement=``),
+        ``hands=``, ``frame_policy=``, ``anatomical_clamp=``, ``keep_contacts=``, ``semantic_refinement=``,
+        ``target_animation=``),
         or both, the keywords applied on top of ``options``; a field left out is the default of
         :class:`RetargetOptions` (mode asrn, the rest the service's). Not retried.
         Clips longer than the service's synchronous limit raise :class:`PayloadTooLarge`: use

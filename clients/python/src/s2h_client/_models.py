@@ -102,7 +102,8 @@ class Hands(_Response):
 
 
 class RigAnimation(_Response):
-    """An animation stored in the rig file (retarget it with ``MotionAnimation(animation=name)``)."""
+    """An animation stored in the rig file: retarget it with ``MotionAnimation(animation=name)``, or fix its
+    fingers with ``target_animation=name``."""
 
     name: str
     frames: int
@@ -248,6 +249,10 @@ class RetargetResult(_Response):
     mode: Mode
     fps: float
     frames: int
+    times: list[float] | None = Field(
+        default=None,
+        description="with target_animation: the seconds of each frame, that animation's key times",
+    )
     rotations: dict[str, list[Quat]]
     translations: dict[str, list[Vec3]] | None = Field(
         default=None, description="node-local positions, only for flat (WebXR-style) hands"

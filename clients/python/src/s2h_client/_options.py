@@ -25,8 +25,10 @@ class RetargetOptions:
     frames, ``"resample"`` at its 5 fps training rate and slerps back. ``anatomical_clamp`` /
     ``keep_contacts`` / ``semantic_refinement`` (mode asrn): the service's decode-side limit clamp, contact
     refinement and choice of start with its semantic pass (the service's default: all on;
-    ``semantic_refinement=False`` is the faster setting). ``None`` leaves a field to the service's default
-    (it is not sent).
+    ``semantic_refinement=False`` is the faster setting). ``target_animation``: the name or index of an
+    animation stored in the target rig's file (``Rig.animations``) whose fingers to fix in place: the
+    answer is that animation with the retargeted fingers at its key times (``RetargetResult.times``), every
+    other channel kept. ``None`` leaves a field to the service's default (it is not sent).
     """
 
     mode: Mode = "asrn"
@@ -35,6 +37,7 @@ class RetargetOptions:
     anatomical_clamp: bool | None = None
     keep_contacts: bool | None = None
     semantic_refinement: bool | None = None
+    target_animation: str | int | None = None
 
     def replace(self, **fields: Unpack[RetargetFields]) -> RetargetOptions:
         """A copy with ``fields`` changed (an unknown name raises ``TypeError``)."""
@@ -59,6 +62,7 @@ class RetargetFields(TypedDict, total=False):
     anatomical_clamp: bool | None
     keep_contacts: bool | None
     semantic_refinement: bool | None
+    target_animation: str | int | None
 
 
 def resolve(options: RetargetOptions | None, fields: RetargetFields) -> RetargetOptions:
