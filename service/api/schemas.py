@@ -79,7 +79,9 @@ class RigAnimation(BaseModel):
     frames: int = Field(description="key frames of its longest track")
     duration_s: float = Field(description="seconds, from 0 to its last key")
     fps: float | None = Field(description="the keys' rate when they are evenly spaced, else null")
-    nodes: list[str] = Field(description="the nodes it animates (rotation, translation or scale)")
+    nodes: list[str] = Field(
+        description="the nodes it animates (rotation, translation, scale or morph target weights)"
+    )
     hands: list[Side] = Field(description="the registered hands whose fingers it rotates")
 
 

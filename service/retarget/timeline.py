@@ -70,13 +70,12 @@ class Timeline:
         names = list(animations)
         index = pick_animation(names, selector, "target_animation", "target")
         animation = animations[names[index]]
-        tracks = [
-            t for d in (animation.rotations, animation.translations, animation.scales) for t in d.values()
-        ]
+        tracks = [t for ts in animation.tracks.values() for t in ts]
         if not tracks:
             raise InvalidInput(
-                f"target_animation: animation {names[index]!r} moves no node (no rotation, translation or "
-                "scale keys), so it has no timeline to lay the fingers on; name one that moves the body",
+                f"target_animation: animation {names[index]!r} moves no node (no rotation, translation, "
+                "scale or morph weight keys), so it has no timeline to lay the fingers on; name one that "
+                "moves the body",
                 field="target_animation",
             )
         times = np.unique(np.concatenate([np.asarray(t.times, np.float64) for t in tracks]))

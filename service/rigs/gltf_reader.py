@@ -865,9 +865,17 @@ def _animations(
                 raise RigFormatError(f"{what} is malformed")
             tgt = ch["target"]
             path = tgt.get("path")
-            if path not in ("rotation", "translation", "scale"):
-                continue  # morph weights and pointer targets are not part of a skeleton
-            if "node" not in tgt:
+            if path not in ("rotation", "translation", "scale", "weights") or "node" not in tgt:
+                continue  # pointer targets are not part of a skeleton
+            if path == "weights":  # not part of the pose: kept for what the animation moves, where readable
+                track = _weights_track(ch, samplers, acc, what, warnings)
+                if track is not None and isinstance(tgt["node"], int) and 0 <= tgt["node"] < n:
+                    anim.weights[tgt["node"]] = track
+                    keys_total += track.values.size + track.times.size
+                    if keys_total > limits.max_keyframes:
+                        raise RigLimitError(
+                            f"the animations hold more than {limits.max_keyframes} key values (the limit)"
+                        )
                 continue
             node = _index(tgt["node"], n, f"{what} target node")
             samp = samplers[_index(ch.get("sampler"), len(samplers), f"{what} sampler")]
@@ -911,6 +919,28 @@ def _animations(
             ] = track
         out[anim.name] = anim
     return out
+
+
+def _weights_track(
+    ch: dict[str, Any], samplers: list[Any], acc: AccessorReader, what: str, warnings: list[str]
+) -> Track | None:
+    """A morph weights channel as a track ``values (K, targets)`` (CUBICSPLINE: the value keys), or None with
+    a warning when it is unreadable: morph weights never make a rig unusable."""
+    try:
+        samp = samplers[_index(ch.get("sampler"), len(samplers), f"{what} sampler")]
+        interp = samp.get("interpolation", "LINEAR")
+        times = acc.read(int(samp["input"]))[:, 0].astype(np.float64)
+        values = acc.read(int(samp["output"]))[:, 0].astype(np.float64)
+        per_key = 3 if interp == "CUBICSPLINE" else 1
+        if len(times) == 0 or len(values) % (per_key * len(times)):
+            raise ValueError(f"{len(values)} weights for {len(times)} keys")
+        values = values.reshape(len(times), per_key, -1)[:, per_key // 2]
+        if not (np.all(np.isfinite(times)) and np.all(np.isfinite(values))):
+            raise ValueError("NaN or infinite keys")
+    except (RigError, KeyError, IndexError, TypeError, ValueError, AttributeError) as exc:
+        warnings.append(f"{what} (morph weights) is unreadable and was ignored ({exc})")
+        return None
+    return Track(times=times, values=values, interpolation=str(interp))
 
 
 def _vrm(gltf: dict[str, Any], n: int, warnings: list[str]) -> tuple[dict[str, int], str | None]:

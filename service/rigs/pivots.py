@@ -42,9 +42,7 @@ def collapse_assimp_pivots(scene: Scene) -> Scene:
     n = len(scene.names)
     base = [_pivot_base(nm) for nm in scene.names]
     skin_joints = {int(j) for s in scene.skins for j in s.joints}
-    animated = {
-        k for a in scene.animations.values() for d in (a.rotations, a.translations, a.scales) for k in d
-    }
+    animated = {k for a in scene.animations.values() for k in a.tracks}
     kids = [scene.children(i) for i in range(n)]
     removable = np.zeros(n, dtype=bool)
     # decide bottom-up: a pivot is removable if its single child is the real node or a removable pivot
@@ -156,4 +154,7 @@ def _remap_animation(
             warnings.append(f"animation {a.name!r}: a scale track under collapsed FBX pivots was dropped")
             continue
         out.scales[k] = tr
+    for node, tr in a.weights.items():
+        if new_index[node] >= 0:
+            out.weights[int(new_index[node])] = tr
     return out

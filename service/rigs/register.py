@@ -387,7 +387,7 @@ def animation_summaries(scene: Any, hands: dict[str, HandRecord]) -> list[dict[s
     }
     out: list[dict[str, Any]] = []
     for name, anim in getattr(scene, "animations", {}).items():
-        tracks = [t for d in (anim.rotations, anim.translations, anim.scales) for t in d.values()]
+        tracks = [t for ts in anim.tracks.values() for t in ts]
         frames = max((len(t.times) for t in tracks), default=0)
         longest = max(tracks, key=lambda t: len(t.times), default=None)
         fps = None
@@ -395,7 +395,7 @@ def animation_summaries(scene: Any, hands: dict[str, HandRecord]) -> list[dict[s
             steps = np.diff(np.asarray(longest.times, dtype=np.float64))
             if steps.min() > 0 and steps.max() - steps.min() <= 1e-3 * steps.mean():
                 fps = round(float(1.0 / steps.mean()), 3)
-        moved = sorted({names[i] for d in (anim.rotations, anim.translations, anim.scales) for i in d})
+        moved = sorted(names[i] for i in anim.tracks)
         rotated = {names[i] for i in anim.rotations}
         out.append(
             {

@@ -63,19 +63,27 @@ class Track:
 
 @dataclass
 class Animation:
-    """One animation: per-node tracks keyed by scene node index."""
+    """One animation: per-node tracks keyed by scene node index; ``weights`` are the morph target weights of
+    mesh nodes (``values (K, targets)``), kept for what the animation moves, not part of the pose."""
 
     name: str
     rotations: dict[int, Track] = field(default_factory=dict)
     translations: dict[int, Track] = field(default_factory=dict)
     scales: dict[int, Track] = field(default_factory=dict)
+    weights: dict[int, Track] = field(default_factory=dict)
+
+    @property
+    def tracks(self) -> dict[int, list[Track]]:
+        """Every track of every node it moves (morph weights included), by node."""
+        out: dict[int, list[Track]] = {}
+        for d in (self.rotations, self.translations, self.scales, self.weights):
+            for node, track in d.items():
+                out.setdefault(node, []).append(track)
+        return out
 
     @property
     def duration(self) -> float:
-        ends = [
-            float(t.times[-1]) for d in (self.rotations, self.translations, self.scales) for t in d.values()
-        ]
-        return max(ends, default=0.0)
+        return max((float(t.times[-1]) for ts in self.tracks.values() for t in ts), default=0.0)
 
     def sample(
         self, fps: float

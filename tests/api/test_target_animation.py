@@ -68,8 +68,8 @@ async def test_the_rig_record_lists_the_stored_animations(
     body, idle = record["animations"]
     assert (body["name"], body["frames"], body["fps"], idle["name"]) == ("Body", 60, 30.0, "Idle")
     assert body["duration_s"] == pytest.approx(59 / 30, abs=1e-6)
-    moved = {node for node, _ in [*animated.body, *animated.fingers]} - {"Eyebrows"}  # morph weights: no pose
-    assert set(body["nodes"]) == moved and body["hands"] == ["left", "right"]
+    moved = {node for node, _ in [*animated.body, *animated.fingers]}  # the face's morph weights included
+    assert "Eyebrows" in moved and set(body["nodes"]) == moved and body["hands"] == ["left", "right"]
     assert idle["nodes"] == ["spine_02"] and idle["hands"] == []
 
 

@@ -571,7 +571,7 @@ export type components = {
             name: string;
             /**
              * Nodes
-             * @description the nodes it animates (rotation, translation or scale)
+             * @description the nodes it animates (rotation, translation, scale or morph target weights)
              */
             nodes: string[];
         };
