@@ -211,3 +211,46 @@ test('an animation stored in the source file plays as the motion', { timeout: TI
   await assertRendered('animation');
   assert.deepEqual(problems, [], problems.join('\n'));
 });
+
+test('a target animation keeps its timeline and gets the fingers fixed', { timeout: TIMEOUT }, async () => {
+  // the animated hand of the test above as the target: its stored animation (3 keys at 4 fps) is the timeline
+  const rigs = (await (await fetch(`${service.url}/v1/rigs`)).json()).data;
+  const hand = rigs.find((r) => r.name === 'hand_l');
+  const animated = rigs.find((r) => r.name === 'animated');
+  assert.ok(animated?.animations.length === 1, 'the animated hand lists its stored animation');
+  const stored = animated.animations[0];
+  await page.selectOption('#source-rig', hand.id);
+  await page.selectOption('#target-rig', animated.id);
+  const options = await page.$$eval('#target-animation option', (os) => os.map((o) => o.value));
+  assert.deepEqual(options, ['', stored.name]);
+  await page.selectOption('#motion', 'pose:left:OK');
+  await page.selectOption('#target-animation', stored.name);
+  await page.check('input[name="mode"][value="tbs_copy"]');
+  const runs = await page.evaluate(() => window.__s2h.runs);
+  await page.click('#run');
+  await page.waitForFunction((n) => window.__s2h.runs > n || window.__s2h.state === 'error', runs);
+  await waitState('ready');
+  const result = await page.evaluate(() => window.__s2h.result);
+  assert.equal(result.targetAnimation, stored.name);
+  assert.equal(result.frames, stored.frames, 'one frame per key of the stored animation');
+  assert.deepEqual(result.times, [0, 0.25, 0.5]);
+  assert.match(await page.textContent('#status'), /3 keys over 0\.50 s/);
+  assert.match(await page.textContent('#cap-result'), new RegExp(`fingers of "${stored.name}"`));
+  // the same hand, compared key by key at the same times: the result's fingers follow the source's (tbs_copy
+  // on the godot hand: every finger within 0.06 hand sizes)
+  const joints = result.jointErrors[0];
+  assert.ok(joints.every((e) => e === null || (Number.isFinite(e) && e >= 0)), 'joint errors');
+  for (const [finger, e] of Object.entries(result.fingerErrors[0])) assert.ok(e < 0.1, `${finger}: ${e}`);
+  await pause();
+  await assertRendered('target animation');
+  // back to a new animation: the motion's own frames again
+  await page.selectOption('#target-animation', '');
+  const again = await page.evaluate(() => window.__s2h.runs);
+  await page.click('#run');
+  await page.waitForFunction((n) => window.__s2h.runs > n || window.__s2h.state === 'error', again);
+  await waitState('ready');
+  const plain = await page.evaluate(() => window.__s2h.result);
+  assert.equal(plain.times, null);
+  assert.equal(plain.targetAnimation, null);
+  assert.deepEqual(problems, [], problems.join('\n'));
+});

@@ -3,7 +3,9 @@
 // The source view is the service's own reading of the motion on the source rig (POST /v1/retarget from the
 // source rig onto itself, mode "copy", as a GLB), so both views are GLBs with one animation of the same
 // frames and play from one clock. The result view is the same request onto the target, in the chosen mode;
-// its JSON twin gives the scores.
+// its JSON twin gives the scores. With a target animation picked (`target_animation`), the result is that
+// stored animation with its fingers fixed: the frames are its key times (the JSON's `times`) and the source
+// holds its last frame past its end, as the service lays it on that timeline.
 
 import { Api, ApiError } from './api.js';
 import { applicablePoseSides, describeFile, gltfJson, poseClip } from './motion.js';
@@ -39,7 +41,7 @@ const views = { source: new View($('view-source')), result: new View($('view-res
 const cache = { files: new Map(), glb: new Map(), json: new Map() };
 let rigs = [];
 let poses = null;
-let current = null; // {frames, fps, pairs, perFrame: [pair][frame][21], summary}
+let current = null; // {frames, fps, times: (frames,) s | null, pairs, perFrame: [pair][frame][21], summary}
 let clock = { t: 0, playing: true, last: performance.now() };
 
 function setState(state, message = '', isError = false) {
@@ -50,7 +52,7 @@ function setState(state, message = '', isError = false) {
   status.classList.toggle('error', isError);
   const busy = state === 'busy';
   $('run').disabled = busy;
-  for (const id of ['source-rig', 'target-rig', 'motion', 'source-file', 'target-file', 'fast']) {
+  for (const id of ['source-rig', 'target-rig', 'target-animation', 'motion', 'source-file', 'target-file', 'fast']) {
     $(id).disabled = busy;
   }
   document.querySelectorAll('input[name="mode"]').forEach((r) => (r.disabled = busy));
@@ -104,7 +106,21 @@ async function refreshRigs(selectSource, selectTarget) {
   rigs = await api.listRigs();
   fillRigSelect($('source-rig'), selectSource);
   fillRigSelect($('target-rig'), selectTarget);
+  refreshTargetAnimations();
   await refreshMotions();
+}
+
+/** The target file's stored animations (its record lists them): none picked makes a new animation. */
+function refreshTargetAnimations() {
+  const select = $('target-animation');
+  const keep = select.value;
+  const animations = rig($('target-rig').value)?.animations ?? [];
+  select.replaceChildren(new Option(animations.length ? '— new (the motion\u2019s own) —' : '— none in the file —', ''));
+  for (const a of animations) {
+    const fingers = a.hands?.length ? `, fingers: ${a.hands.join('+')}` : '';
+    select.add(new Option(`${a.name} (${a.frames} keys, ${Number(a.duration_s).toFixed(2)} s${fingers})`, a.name));
+  }
+  select.value = animations.some((a) => a.name === keep) ? keep : '';
 }
 
 async function sourceInfo(id) {
@@ -190,12 +206,17 @@ async function run() {
   }
   const m = mode();
   const quick = fast(m);
-  const label = quick ? `${m} (fast)` : m;
+  const targetAnimation = $('target-animation').value || null;
+  const label = (quick ? `${m} (fast)` : m) + (targetAnimation ? `, fingers of ${JSON.stringify(targetAnimation)}` : '');
   setState('busy', `retargeting (${label})…`);
   const motion = await motionFor(motionValue, srcId);
   const motionKey = `${srcId}|${motionValue}`;
-  const body = { source_rig: srcId, target_rig: dstId, motion, mode: m, ...(quick ? { semantic_refinement: false } : {}) };
-  const key = `${motionKey}|${dstId}|${m}|${quick}`;
+  const body = {
+    source_rig: srcId, target_rig: dstId, motion, mode: m,
+    ...(quick ? { semantic_refinement: false } : {}),
+    ...(targetAnimation ? { target_animation: targetAnimation } : {}),
+  };
+  const key = `${motionKey}|${dstId}|${m}|${quick}|${JSON.stringify(targetAnimation)}`;
   const [json, glb, sourceGlb] = await Promise.all([
     cached(cache.json, key, () => api.retargetJson(body)),
     cached(cache.glb, key, () => api.retargetGlb(body)),
@@ -207,13 +228,15 @@ async function run() {
   await views.source.load(sourceGlb, new Map(sides(src).map((s) => [s, handNodes(src.hands[s])])));
   await views.result.load(glb, new Map(sides(dst).map((s) => [s, handNodes(dst.hands[s])])));
   const frames = json.frames;
+  const times = Array.isArray(json.times) ? json.times : null;
   const perFrame = pairs.map(() => []);
   for (let k = 0; k < frames; k += 1) {
-    views.source.setTime(k / json.fps);
-    views.result.setTime(k / json.fps);
+    const t = times ? times[k] : k / json.fps;
+    views.source.setTime(t, times !== null);
+    views.result.setTime(t);
     pairs.forEach(([s, d], i) => perFrame[i].push(jointErrors(views.source.positions(s), views.result.positions(d))));
   }
-  current = { frames, fps: json.fps, pairs, perFrame, summary: perFrame.map(summarise), json, mode: m };
+  current = { frames, fps: json.fps, times, pairs, perFrame, summary: perFrame.map(summarise), json, mode: m };
   fillPairs(pairs);
   frameCameras(0);
   renderScores(current, src, dst);
@@ -231,6 +254,8 @@ async function run() {
   hook.result = {
     mode: m,
     fast: quick,
+    targetAnimation,
+    times,
     frames,
     fps: json.fps,
     scores: json.scores,
@@ -240,7 +265,8 @@ async function run() {
     fingerErrors: current.summary.map((s) => s.fingers),
   };
   const warn = json.warnings?.length ? ` — ${json.warnings.length} warning(s), see below` : '';
-  setState('ready', `${frames} frames at ${json.fps} fps, mode ${label}${warn}`);
+  const timing = times ? `${frames} keys over ${times[frames - 1].toFixed(2)} s` : `${frames} frames at ${json.fps} fps`;
+  setState('ready', `${timing}, mode ${label}${warn}`);
 }
 
 function fillPairs(pairs) {
@@ -293,11 +319,37 @@ function renderScores(result, src, dst) {
   el.replaceChildren(table, note);
 }
 
+/** The time of frame `k`: a key time of the target animation, else `k / fps`. */
+function timeOf(k) {
+  return current.times ? current.times[k] : k / current.fps;
+}
+
+/** How long one loop of the result plays, in seconds (a key time's last frame is shown for one step). */
+function period() {
+  const ts = current.times;
+  if (!ts) return current.frames / current.fps;
+  return ts.length > 1 ? ts[ts.length - 1] + (ts[ts.length - 1] - ts[0]) / (ts.length - 1) : 1 / current.fps;
+}
+
+/** The frame shown at `t` seconds: the last key at or before it, else the nearest `k / fps`. */
+function frameAt(t) {
+  const ts = current.times;
+  if (!ts) return current.frames > 1 ? Math.round(t * current.fps) % current.frames : 0;
+  let lo = 0;
+  let hi = ts.length - 1;
+  while (lo < hi) {
+    const mid = (lo + hi + 1) >> 1;
+    if (ts[mid] <= t + 1e-9) lo = mid;
+    else hi = mid - 1;
+  }
+  return lo;
+}
+
 function showTime(t) {
   if (!current) return;
-  const k = current.frames > 1 ? Math.round(t * current.fps) % current.frames : 0;
-  const time = k / current.fps;
-  views.source.setTime(time);
+  const k = frameAt(t);
+  const time = timeOf(k);
+  views.source.setTime(time, current.times !== null);
   views.result.setTime(time);
   const colours = (pairIndexSide) =>
     new Map(current.pairs.map((pair, i) => [pair[pairIndexSide], current.perFrame[i][k].map((e) => (e === null ? null : errorColour(e)))]));
@@ -312,7 +364,7 @@ function loop(now) {
   if (dt >= 1 / 30) {
     clock.last = now;
     if (current && clock.playing) {
-      clock.t = (clock.t + Math.min(dt, 0.1)) % (current.frames / current.fps);
+      clock.t = (clock.t + Math.min(dt, 0.1)) % period();
       showTime(clock.t);
     }
     views.source.render();
@@ -347,6 +399,7 @@ async function init() {
     await refreshRigs(q.get('source') ?? undefined, q.get('target') ?? undefined);
   }
   if (q.get('motion')) $('motion').value = q.get('motion');
+  if (q.get('target_animation')) $('target-animation').value = q.get('target_animation');
   const qm = q.get('mode');
   if (qm) document.querySelectorAll('input[name="mode"]').forEach((r) => (r.checked = r.value === qm));
   $('fast').checked = q.get('fast') === '1';
@@ -355,6 +408,7 @@ async function init() {
 }
 
 $('source-rig').addEventListener('change', guarded(refreshMotions));
+$('target-rig').addEventListener('change', refreshTargetAnimations);
 $('source-file').addEventListener('change', guarded(() => upload($('source-file'), 'source')));
 $('target-file').addEventListener('change', guarded(() => upload($('target-file'), 'target')));
 $('run').addEventListener('click', guarded(run));
@@ -370,7 +424,7 @@ $('scrub').addEventListener('input', () => {
   if (!current) return;
   clock.playing = false;
   $('play').textContent = 'Play';
-  clock.t = Number($('scrub').value) / current.fps;
+  clock.t = timeOf(Number($('scrub').value));
   showTime(clock.t);
 });
 $('clay').addEventListener('change', () => {

@@ -173,9 +173,10 @@ export class View {
     return wrist && middle ? Math.max(wrist.distanceTo(middle), 1e-6) : 0.1;
   }
 
-  setTime(t) {
+  /** Pose at `t` seconds: looped over the animation, or with `hold` its last frame held past the end. */
+  setTime(t, hold = false) {
     if (this.mixer) {
-      this.mixer.setTime(this.duration > 0 ? t % this.duration : 0);
+      this.mixer.setTime(this.duration > 0 ? (hold ? Math.min(t, this.duration) : t % this.duration) : 0);
     }
     this.model?.updateMatrixWorld(true);
     this.dirty = true;
