@@ -119,6 +119,11 @@ class Settings(BaseSettings):
     max_rig_json_depth: int = Field(
         default=DEFAULT_LIMITS.max_json_depth, ge=4, le=512, description="nesting of a rig's glTF JSON"
     )
+    max_rig_json_values: int = Field(
+        default=DEFAULT_LIMITS.max_json_values,
+        ge=1000,
+        description="values (objects, arrays, list items) in a rig's glTF JSON, counted before it is parsed",
+    )
     max_rig_data_uri_mb: float = Field(
         default=DEFAULT_LIMITS.max_data_uri_bytes / 2**20, gt=0, description="decoded size of one data: URI"
     )
@@ -146,6 +151,7 @@ class Settings(BaseSettings):
             max_skin_joints=self.max_rig_skin_joints,
             max_animations=self.max_rig_animations,
             max_json_depth=self.max_rig_json_depth,
+            max_json_values=self.max_rig_json_values,
             max_data_uri_bytes=int(self.max_rig_data_uri_mb * 2**20),
         )
 

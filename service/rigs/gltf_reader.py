@@ -152,6 +152,12 @@ def _load_json(raw: bytes, limits: ReadLimits) -> dict[str, Any]:
         raw = raw[3:]
     if not raw.lstrip()[:1] == b"{":
         raise RigFormatError("not a glTF file: the content is neither a GLB container nor a JSON object")
+    values = raw.count(b"{") + raw.count(b"[") + raw.count(b",")
+    if values > limits.max_json_values:
+        raise RigLimitError(
+            f"the glTF JSON holds about {values} values (objects, arrays and list items); the limit is "
+            f"{limits.max_json_values} (S2H_MAX_RIG_JSON_VALUES)"
+        )
     try:
         obj = json.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as exc:

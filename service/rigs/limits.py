@@ -12,6 +12,9 @@ class ReadLimits:
     max_file_bytes: int = 256 * 1024 * 1024
     max_json_bytes: int = 32 * 1024 * 1024
     max_json_depth: int = 64
+    #: JSON values (an upper bound: the ``{``, ``[`` and ``,`` bytes), counted before the JSON is parsed, so
+    #: that what a parse holds in memory is bounded (≈ 100 B per value) whatever the bytes spell
+    max_json_values: int = 1_000_000
     max_data_uri_bytes: int = 128 * 1024 * 1024  # decoded size of one base64 data: URI
     max_nodes: int = 20_000
     max_vertices: int = 4_000_000  # all meshes together

@@ -37,6 +37,7 @@ _STORED_LIMITS = ReadLimits(
     max_file_bytes=_UNBOUNDED,
     max_json_bytes=_UNBOUNDED,
     max_json_depth=512,
+    max_json_values=_UNBOUNDED,
     max_data_uri_bytes=_UNBOUNDED,
     max_nodes=_UNBOUNDED,
     max_vertices=_UNBOUNDED,

@@ -8,6 +8,7 @@ answering 200 to it. Each is now a 422 naming the bound, within a second, with t
 
 from __future__ import annotations
 
+import json
 import struct
 import time
 from collections.abc import Iterator
@@ -214,3 +215,23 @@ def test_a_big_invalid_body_gets_the_same_problem_as_a_small_one(client: httpx.C
     r = client.post("/v1/retarget", content=broken, headers={"content-type": "application/json"})
     assert r.status_code == 400 and r.json()["line"] == 1, r.text
     assert r.json()["column"] == len(broken) + 1, r.json()
+
+
+def test_a_gltf_of_ten_million_empty_objects_is_refused_before_it_is_parsed(
+    server: Server, client: httpx.Client
+) -> None:
+    """The probe's 28.8 MiB glTF (``"extras": [{}, {}, …]``) registered after 14.8 s with the worker at
+    1.65 GB; its values are counted before the JSON is parsed."""
+    gltf = json.loads((RIGS / "godot-xr-hand" / "hand_r.gltf").read_bytes())
+    data = json.dumps(gltf).encode()[:-1] + b', "extras": [' + b"{}," * 9_999_999 + b"{}]}"
+    assert len(data) > 28 * 2**20
+    peaks = {pid: _peak_mb(pid) for pid in _children(server.proc.pid)}
+    t0 = time.monotonic()
+    r = client.post("/v1/rigs", files={"file": ("empty.gltf", data)})
+    elapsed = time.monotonic() - t0
+    assert r.status_code == 413, r.text
+    assert "values" in r.json()["detail"] and "S2H_MAX_RIG_JSON_VALUES" in r.json()["detail"], r.json()
+    assert elapsed < 5.0, f"{elapsed:.2f} s"
+    grown = {pid: _peak_mb(pid) - peak for pid, peak in peaks.items()}
+    print(f"\n10 M empty objects: 413 after {elapsed:.2f} s, peak RSS growth {max(grown.values()):.0f} MiB")
+    assert max(grown.values()) < 100, grown  # the upload's bytes, a copy or two, never 10 M objects

@@ -220,6 +220,7 @@ async def strict_app(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path)
         max_rig_skin_joints=200,
         max_rig_animations=1,
         max_rig_json_depth=8,
+        max_rig_json_values=5000,
         max_rig_data_uri_mb=0.01,
     )
     app = create_app(settings)
@@ -258,6 +259,7 @@ def _glb(edit: Any) -> bytes:
             "model/gltf-binary",
             "8",
         ),
+        ("json values", lambda: _glb(lambda g: g.update(extras=[{}] * 6000)), "model/gltf-binary", "5000"),
         ("data uri", lambda: GODOT_R.read_bytes(), "model/gltf+json", "data"),
     ],
 )
