@@ -28,7 +28,7 @@ from __future__ import annotations
 import email.message
 import json
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 import orjson
@@ -41,9 +41,6 @@ from pydantic import ValidationError
 from service.api.schemas import RetargetRequest
 from service.retarget.landmarks import POINTS, positions_array
 from service.runtime.gcpause import gc_paused
-
-if TYPE_CHECKING:
-    from service.api.body_process import BodyParser
 
 #: bodies from this size on are parsed in the parser process (orjson holds the GIL: ≈ 40 ms per MiB of
 #: frames, which on the event loop would stall every other request, ``/healthz`` included)
@@ -96,8 +93,16 @@ class RetargetBody:
         return {**self.request, "motion": {**motion, "rotations": lists}}
 
 
+class OffloadParser(Protocol):
+    """What parses big bodies off the event loop (:class:`service.api.body_process.BodyParser`)."""
+
+    async def parse(
+        self, raw: bytes, content_type: str | None, *, max_frames: int | None, sync: bool
+    ) -> RetargetBody: ...
+
+
 async def retarget_body(
-    request: Request, parser: BodyParser | None = None, *, max_frames: int | None = None, sync: bool = True
+    request: Request, parser: OffloadParser | None = None, *, max_frames: int | None = None, sync: bool = True
 ) -> RetargetBody:
     """Read and validate the body of ``request`` (raises what FastAPI would raise for an invalid one).
 
