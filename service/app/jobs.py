@@ -10,7 +10,14 @@ from typing import Any
 from starlette.concurrency import run_in_threadpool
 
 from service.app.retarget import check_clip, check_target_animation, get_rig, task_arguments
-from service.core.errors import INTERNAL_ERROR, Overloaded, WorkerCrashed, problem_from_exception
+from service.core.errors import (
+    INTERNAL_ERROR,
+    Overloaded,
+    StoreUnavailable,
+    WorkerCrashed,
+    problem_from_exception,
+)
+from service.jobs.runner import STORE_PATIENCE_S, STORE_RETRY_S, until_stored
 from service.runtime.pool import WorkerPool
 from service.settings import Settings
 from service.store import JobRow, Store
@@ -70,7 +77,7 @@ async def run_job(store: Store, pool: WorkerPool, settings: Settings, job: JobRo
                 store, job.tenant, job.request, outputs=("json", "glb"), max_frames=max_frames, sync=False
             )
 
-        crashes = 0
+        crashes, stalled = 0, 0.0
         while True:
             try:
                 out = await pool.run(
@@ -87,7 +94,11 @@ async def run_job(store: Store, pool: WorkerPool, settings: Settings, job: JobRo
                 crashes += 1
                 if crashes >= _ATTEMPTS_AFTER_CRASH:
                     raise
-        await run_in_threadpool(
+            except StoreUnavailable:  # its rigs could not be read: wait for the database
+                await asyncio.sleep(STORE_RETRY_S)
+                if (stalled := stalled + STORE_RETRY_S) > STORE_PATIENCE_S:
+                    raise
+        await until_stored(
             lambda: store.finish_job(
                 job.tenant,
                 job.id,
@@ -95,14 +106,16 @@ async def run_job(store: Store, pool: WorkerPool, settings: Settings, job: JobRo
                 result_json=out["json"],
                 result_glb=out.get("glb"),
                 glb_error=out.get("glb_error"),
-            )
+            ),
+            f"the result of job {job.id}",
         )
     except asyncio.CancelledError:
         raise
     except BaseException as exc:
         problem = _problem(exc)
         try:
-            await run_in_threadpool(store.fail_job, job.tenant, job.id, problem)
+            failure = f"the failure of job {job.id}"
+            await until_stored(lambda: store.fail_job(job.tenant, job.id, problem), failure)
         except Exception:
             log.exception("cannot record the failure of job %s", job.id)
 

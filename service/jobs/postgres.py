@@ -24,9 +24,8 @@ import contextlib
 import logging
 
 import procrastinate
-from starlette.concurrency import run_in_threadpool
 
-from service.jobs.runner import RunJob
+from service.jobs.runner import RunJob, until_stored
 from service.settings import Settings
 from service.store.postgres import QUEUE, TASK_NAME, PostgresStore
 
@@ -51,7 +50,7 @@ class ProcrastinateRunner:
         self._reaper: asyncio.Task[None] | None = None
 
     async def _retarget_job(self, tenant: str, job_id: str) -> None:
-        job = await run_in_threadpool(self.store.start_job, tenant, job_id)
+        job = await until_stored(lambda: self.store.start_job(tenant, job_id), f"job {job_id}")
         if job is None:  # finished already (a retry after the fact), unknown, or out of attempts
             return
         await self.run(job)

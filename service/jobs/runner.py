@@ -12,11 +12,14 @@ import asyncio
 import contextlib
 import logging
 from collections.abc import Callable, Coroutine
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
 from starlette.concurrency import run_in_threadpool
 
+from service.core.errors import StoreUnavailable
 from service.store import JobRow, Store
+
+T = TypeVar("T")
 
 log = logging.getLogger("s2h.jobs")
 
@@ -25,6 +28,26 @@ RunJob = Callable[[JobRow], Coroutine[Any, Any, None]]
 
 #: how long an idle runner waits before it looks at the store again without being woken
 _POLL_S = 1.0
+#: a job whose store is unreachable (a database outage) asks again this often, for this long in all (s)
+STORE_RETRY_S = 1.0
+STORE_PATIENCE_S = 600.0
+
+
+async def until_stored(fn: Callable[[], T], what: str) -> T:
+    """``fn()`` (a store call) in a thread, called again while the store is unavailable, for up to
+    :data:`STORE_PATIENCE_S`: a job waits out a database outage instead of failing or being lost. Then the
+    last :class:`StoreUnavailable` is raised."""
+    waited = 0.0
+    while True:
+        try:
+            return await run_in_threadpool(fn)
+        except StoreUnavailable:
+            if waited >= STORE_PATIENCE_S:
+                raise
+            if waited == 0.0:
+                log.warning("the store is unavailable: %s waits for it", what)
+            await asyncio.sleep(STORE_RETRY_S)
+            waited += STORE_RETRY_S
 
 
 class Runner(Protocol):

@@ -25,8 +25,10 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import math
 import secrets
 import threading
+import time
 import uuid
 from collections.abc import Callable
 from datetime import UTC, datetime
@@ -57,6 +59,10 @@ T = TypeVar("T")
 
 _CREATE_LOCK = 0x5332485F4A4F42  # "S2H_JOB": serialises job creation (active bound, idempotency keys)
 _QUOTA_LOCK = 0x53324852  # "S2HR" (with the tenant's hash): one tenant's registrations under a quota
+#: after a failure to reach the database, for this long a transaction waits at most _DOWN_WAIT_S for a
+#: connection (seconds)
+_DOWN_WINDOW_S = 30.0
+_DOWN_WAIT_S = 0.5
 #: procrastinate queue and task that run jobs (service.jobs.postgres), deferred in create_job's transaction
 QUEUE = "s2h"
 TASK_NAME = "s2h.retarget_job"
@@ -80,6 +86,8 @@ class PostgresStore:
     ) -> None:
         self.lease_s = float(lease_s)
         self.max_attempts = max_attempts
+        self._timeout_s = connect_timeout_s
+        self._failed_at = -math.inf  # time.monotonic() of the last failure to reach the database
         self.owner = uuid.uuid4().hex
         self._held: set[tuple[str, str]] = set()
         self._held_lock = threading.Lock()
@@ -104,15 +112,21 @@ class PostgresStore:
 
     # -- plumbing ---------------------------------------------------------------------------------------
     def _run(self, fn: Callable[[psycopg.Connection[Any]], T]) -> T:
-        """One transaction (committed on return, rolled back on an exception)."""
+        """One transaction (committed on return, rolled back on an exception). While the database was
+        unreachable in the last :data:`_DOWN_WINDOW_S`, a connection is waited for :data:`_DOWN_WAIT_S`
+        only: requests answer 503 at once during an outage instead of each waiting the connect timeout."""
+        down = time.monotonic() - self._failed_at < _DOWN_WINDOW_S
         try:
-            with self._pool.connection() as conn:
+            with self._pool.connection(timeout=_DOWN_WAIT_S if down else self._timeout_s) as conn:
                 return fn(conn)
         except psycopg.Error as exc:
+            if exc.sqlstate is None or exc.sqlstate[:2] in ("08", "57"):  # no connection, or shut down
+                self._failed_at = time.monotonic()
             raise StoreUnavailable(
                 f"the registry database is unavailable right now ({_reason(exc)})"
             ) from exc
         except TimeoutError as exc:  # psycopg_pool.PoolTimeout
+            self._failed_at = time.monotonic()
             raise StoreUnavailable("the registry database is unavailable right now (pool timeout)") from exc
 
     @staticmethod

@@ -32,7 +32,12 @@ def pg_bindir() -> Path | None:
 
 
 class Cluster:
-    def __init__(self) -> None:
+    """``durable``: commits reach the WAL before they are acknowledged (``synchronous_commit`` on, as in
+    production), so that a crash of the server loses no acknowledged transaction; off, the default, is
+    faster."""
+
+    def __init__(self, *, durable: bool = False) -> None:
+        self.durable = durable
         bindir = pg_bindir()
         if bindir is None:
             raise RuntimeError("PostgreSQL is not installed: run `make system-deps`")
@@ -62,9 +67,15 @@ class Cluster:
             "UTF8",
             "--no-sync",
         )
+        return self.resume()
+
+    def resume(self) -> Cluster:
+        """Start the server on the cluster's data and port (after :meth:`start`, or again after :meth:`halt`);
+        returns once it accepts connections."""
         options = (
             f"-c listen_addresses=127.0.0.1 -c port={self.port} -c unix_socket_directories={self.root} "
-            "-c fsync=off -c synchronous_commit=off -c full_page_writes=off -c max_connections=200 "
+            f"-c fsync=off -c synchronous_commit={'on' if self.durable else 'off'} -c full_page_writes=off "
+            "-c max_connections=200 "
             "-c shared_buffers=32MB"
         )
         self._run(
@@ -99,6 +110,10 @@ class Cluster:
         with psycopg.connect(self.url("postgres"), autocommit=True) as conn:
             conn.execute(f'CREATE DATABASE "{name}"')
         return self.url(name)
+
+    def halt(self) -> None:
+        """Stop the server as a crash would (``immediate``: connections cut), keeping the data."""
+        self._run(str(self.bindir / "pg_ctl"), "-D", str(self.data), "-m", "immediate", "-w", "stop")
 
     def stop(self) -> None:
         try:

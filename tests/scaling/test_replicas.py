@@ -193,11 +193,11 @@ def test_kill_9_mid_job_then_the_job_completes(replicas: tuple[str, list[Replica
         second = co.post("/v1/jobs", json=_body(source, target, JOB_FRAMES)).json()["id"]
         wait_job(co, second, until=("running",))
         time.sleep(0.5)
-        (worker,) = other.worker_pids()
+        worker = max(other.worker_pids(), key=cpu_ticks)  # the pool worker running it (not the body parser)
         os.kill(worker, signal.SIGKILL)
         done = wait_job(co, second, timeout_s=120)
         assert done["status"] == "succeeded", done
-        assert other.worker_pids() != [worker]  # replaced
+        assert worker not in other.worker_pids()  # replaced
     assert _whole_rigs(url) == 2
 
 
