@@ -383,10 +383,10 @@ def landmark_source(
     wrong_side = handedness_warning(valid_local, side)
     if wrong_side is not None:
         warnings.append(wrong_side)
-    return LandmarkSource(_synthetic_rig(model), motion, warnings)
+    return LandmarkSource(synthetic_rig(model), motion, warnings)
 
 
-def _synthetic_rig(model: HandModel) -> Rig:
+def synthetic_rig(model: HandModel) -> Rig:
     """A 21-node rig (node h = hand joint h, parents as the hand's, rest rotations the identity, world rest
     the rest positions) with ``model`` as its one hand."""
     world = np.zeros((21, 4, 4))

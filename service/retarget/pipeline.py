@@ -43,8 +43,10 @@ from service.geometry.refine import ContactRefinement, HandToConstrain, constrai
 from service.geometry.semantic import SemanticRefinement
 from service.geometry.skin_contact import skin_contact_report, skin_distances
 from service.geometry.tbs import local_from_tbs, tbs_from_local
+from service.retarget import live as live_decode
 from service.retarget.errors import RetargetInputError
 from service.retarget.hints import check_motion
+from service.retarget.live import LiveState
 from service.retarget.motion import Motion
 from service.retarget.nodes import (
     NodeTree,
@@ -98,12 +100,21 @@ class RetargetResult:
     scores: dict[str, dict[str, Any]] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     times: Array | None = None
+    live: LiveState | None = None  # a live frame's state for the next (``retarget(live=True)``)
 
 
 def hand_pairs(source: Rig, target: Rig, hands: dict[str, str] | None) -> list[tuple[str, str]]:
     """(source side, target side) pairs. Default: same side where both rigs have it; a one-hand rig maps onto
     the other rig's single hand (mirrored when the sides differ)."""
-    src_sides, dst_sides = sorted(source.hands), sorted(target.hands)
+    return side_pairs(sorted(source.hands), sorted(target.hands), hands)
+
+
+def side_pairs(
+    src_sides: Sequence[str], dst_sides: Sequence[str], hands: dict[str, str] | None
+) -> list[tuple[str, str]]:
+    """:func:`hand_pairs` from the sides each rig has (sorted): what a stream checks before it has a
+    source rig (a landmark stream's hand is built from its first frame)."""
+    src_sides, dst_sides = list(src_sides), list(dst_sides)
     if not src_sides:
         raise RetargetInputError("the source rig has no registered hand")
     if not dst_sides:
@@ -111,9 +122,9 @@ def hand_pairs(source: Rig, target: Rig, hands: dict[str, str] | None) -> list[t
     if hands is not None:
         pairs = []
         for s, d in hands.items():
-            if s not in source.hands:
+            if s not in src_sides:
                 raise RetargetInputError(f"hands: the source rig has no {s} hand (it has {src_sides})")
-            if d not in target.hands:
+            if d not in dst_sides:
                 raise RetargetInputError(f"hands: the target rig has no {d} hand (it has {dst_sides})")
             pairs.append((s, d))
         if len({d for _, d in pairs}) != len(pairs):
@@ -343,6 +354,8 @@ def retarget(
     anatomical_clamp: bool = True,
     keep_contacts: bool = True,
     semantic_refinement: bool = True,
+    live: bool = False,
+    live_state: LiveState | None = None,
 ) -> RetargetResult:
     """Retarget ``motion`` (source node-local rotations) onto ``target``'s fingers.
 
@@ -355,7 +368,10 @@ def retarget(
     :data:`~service.geometry.metrics.PLAUSIBLE_LIMITS` (§6.3), widened per frame to wherever the source joint
     itself goes (so never more violations than the source); ``keep_contacts`` refines the frames where the
     source has fingertip contacts (:mod:`service.geometry.refine`). ``semantic_refinement`` (off by default)
-    first moves the fingers towards the source's ASM directions (:mod:`service.geometry.semantic`). Raises
+    first moves the fingers towards the source's ASM directions (:mod:`service.geometry.semantic`).
+    ``live`` (mode ``asrn``, a one-frame motion): the causal decode of a stream's frame
+    (:mod:`service.retarget.live`), from the state ``live_state`` the previous frame's result left in
+    ``result.live`` (None for a stream's first frame). Raises
     :class:`RetargetInputError` for unknown nodes, impossible hand mappings or an unknown mode or policy.
     """
     if frame_policy not in FRAME_POLICIES:
@@ -368,10 +384,16 @@ def retarget(
     target = target if isinstance(target, Rig) else rig_from_record(target)
     pairs = hand_pairs(source, target, hands)
     idle = check_motion(source, motion.rotations, pairs)  # unknown nodes, fingers not moved (hints.py)
-    if mode == "asrn":
+    if live and (mode != "asrn" or motion.frames != 1):
+        raise ValueError("live=True decodes one frame of mode 'asrn'")
+    if mode == "asrn" and live:
+        assert model is not None
+        contacts = ContactRefinement() if keep_contacts else None
+        strategy: _Strategy = _Live(model, anatomical_clamp, contacts, semantic_refinement, live_state)
+    elif mode == "asrn":
         assert model is not None
         decode_side = ContactRefinement() if keep_contacts else None
-        strategy: _Strategy = _Network(
+        strategy = _Network(
             model,
             frame_policy,
             clamp=anatomical_clamp,
@@ -399,6 +421,8 @@ def retarget(
             result.warnings.append(f"the source's {s} hand was mirrored onto the target's {d} hand")
         result.warnings.extend(absent_warnings(source.hands[s], target.hands[d], (s, d)))
     result.warnings.extend(idle)
+    if isinstance(strategy, _Live):
+        result.live = strategy.state
     return result
 
 
@@ -463,10 +487,8 @@ class _Network:
     needs_features: bool = True
 
     def decode(self, run: _Run, pairs: Sequence[_HandPair]) -> None:
-        fps, frames = run.motion.fps, run.motion.frames
-        calls = [_NetworkCall.of(hp.src, hp.dst, hp.features, fps, self.frame_policy) for hp in pairs]
-        outputs = _run_together(self.model, calls) if len(calls) >= 2 else [calls[0].run(self.model)]
-        decoded = [c.decoded(o, hp.dst, frames, fps) for c, o, hp in zip(calls, outputs, pairs, strict=True)]
+        fps = run.motion.fps
+        decoded = _network_tbs(self.model, run, pairs, self.frame_policy)
         constrained = constrain_hands(
             [
                 hp.to_constrain(q, semantics=self.semantics is not None, starts=self.starts)
@@ -477,6 +499,52 @@ class _Network:
             contacts=self.contacts,
             semantics=self.semantics,
         )
+        for hp, q in zip(pairs, constrained, strict=True):
+            hp.out = local_from_tbs(q, hp.dst.model.R, hp.dst.model.M)
+
+
+def _network_tbs(model: Network, run: _Run, pairs: Sequence[_HandPair], policy: FramePolicy) -> list[Array]:
+    """Each pair's network output decoded: the target's TBS rotations ``(T, 5, 3, 3, 3)`` (both hands of a
+    short clip in one network call)."""
+    fps, frames = run.motion.fps, run.motion.frames
+    calls = [_NetworkCall.of(hp.src, hp.dst, hp.features, fps, policy) for hp in pairs]
+    outputs = _run_together(model, calls) if len(calls) >= 2 else [calls[0].run(model)]
+    return [c.decoded(o, hp.dst, frames, fps) for c, o, hp in zip(calls, outputs, pairs, strict=True)]
+
+
+@dataclass
+class _Live:
+    """Mode ``asrn`` on one frame of a live stream (:mod:`service.retarget.live`): with ``semantics``, the
+    whole decode at key frames and the last key's correction between them; without, the fast decode.
+    ``state`` is the stream's state, replaced by the frame's after :meth:`decode`."""
+
+    model: Network
+    clamp: bool
+    contacts: ContactRefinement | None
+    semantics: bool
+    state: LiveState | None
+    needs_features: bool = True
+
+    def decode(self, run: _Run, pairs: Sequence[_HandPair]) -> None:
+        fps = run.motion.fps
+        decoded = _network_tbs(self.model, run, pairs, "native")
+        plain = [
+            hp.to_constrain(q, semantics=False, starts=False) for hp, q in zip(pairs, decoded, strict=True)
+        ]
+        if not self.semantics:
+            constrained = constrain_hands(plain, fps=fps, clamp=self.clamp, contacts=self.contacts)
+        else:
+            angles = live_decode.source_angles(plain)
+            steps = live_decode.LiveSteps(fps, self.clamp, self.contacts)
+            if live_decode.is_key(self.state, angles, fps):
+                hands = [
+                    hp.to_constrain(q, semantics=True, starts=True)
+                    for hp, q in zip(pairs, decoded, strict=True)
+                ]
+                constrained, self.state = live_decode.decode_key(hands, angles, steps)
+            else:
+                assert self.state is not None
+                constrained, self.state = live_decode.decode_between(plain, self.state, steps)
         for hp, q in zip(pairs, constrained, strict=True):
             hp.out = local_from_tbs(q, hp.dst.model.R, hp.dst.model.M)
 
