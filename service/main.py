@@ -30,8 +30,9 @@ from service.api.middleware import (
     HttpHygieneMiddleware,
     MetricsMiddleware,
 )
-from service.api.routes import health, home, jobs, preview, retarget, rigs
+from service.api.routes import health, home, jobs, preview, retarget, rigs, stream
 from service.app.jobs import run_job
+from service.app.stream import OpenStreams
 from service.jobs.choice import job_runner_for
 from service.jobs.runner import job_concurrency
 from service.runtime.admission import RequestRate, TenantLimits
@@ -138,6 +139,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         (key_digest(key.encode()), tenant) for key, tenant in settings.tenant_keys().items()
     ]
     app.state.request_rate = RequestRate(settings.tenant_requests_per_minute)
+    app.state.streams = OpenStreams(settings.stream_max_per_tenant)
     app.state.readiness = {"store": lambda: False, "pool": lambda: False, "model": lambda: False}
     install_error_handlers(app)
     app.include_router(home.router)
@@ -146,6 +148,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     v1: list[Any] = [Depends(get_tenant)]
     for router in (rigs.router, retarget.router, jobs.router):
         app.include_router(router, dependencies=v1)
+    app.include_router(stream.router)  # a WebSocket: its key comes on the upgrade or in its first message
     app.add_middleware(HttpHygieneMiddleware)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_upload_bytes)
     origins = [o.strip() for o in settings.cors_origins.split(",") if o.strip()]

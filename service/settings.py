@@ -99,6 +99,22 @@ class Settings(BaseSettings):
     job_lease_s: float = Field(
         default=30.0, gt=0, description="PostgreSQL: a running job whose replica stops renewing is retried"
     )
+    stream_max_behind: int = Field(
+        default=4,
+        ge=0,
+        le=1000,
+        description="frames of one /v1/stream that may wait for a worker; beyond, the oldest are answered "
+        "dropped",
+    )
+    stream_max_per_tenant: int = Field(
+        default=8, ge=1, description="open /v1/stream connections per tenant (close code 4429 beyond)"
+    )
+    stream_idle_s: float = Field(
+        default=30.0, gt=0, description="a /v1/stream that sends nothing this long is closed (4408)"
+    )
+    stream_max_message_kb: float = Field(
+        default=64, gt=0, description="largest /v1/stream message, KiB (close code 1009 beyond)"
+    )
     model: Path = Field(default=DEFAULT_MODEL, description="ONNX ASRN; manifest.json must sit next to it")
     cors_origins: str = Field(default="", description="comma-separated allowed origins; empty = CORS off")
     max_rig_nodes: int = Field(
@@ -162,6 +178,10 @@ class Settings(BaseSettings):
     @property
     def tenant_max_stored_bytes(self) -> int:
         return int(self.tenant_max_stored_mb * 1024 * 1024)
+
+    @property
+    def stream_max_message_bytes(self) -> int:
+        return int(self.stream_max_message_kb * 1024)
 
     @property
     def max_upload_bytes(self) -> int:

@@ -93,6 +93,12 @@ def _authenticated(request: Request) -> str:
     scheme, _, token = header.partition(" ")
     if scheme.lower() != "bearer" or not token.strip():
         raise Unauthorized()
+    return tenant_of_key(keys, token)
+
+
+def tenant_of_key(keys: list[tuple[bytes, str]], token: str) -> str:
+    """The tenant whose key ``token`` is (``keys``: ``app.state.api_keys``), or :class:`Unauthorized`;
+    compared as :func:`get_tenant` does."""
     presented = key_digest(token.strip().encode())
     tenant: str | None = None
     for key, owner in keys:

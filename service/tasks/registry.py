@@ -12,6 +12,7 @@ from typing import Any
 from service.tasks.retarget import retarget
 from service.tasks.rigs import override, register
 from service.tasks.state import WorkerState
+from service.tasks.stream import stream_frame, stream_open
 
 
 def init_worker(model_path: str, intra_op_threads: int) -> WorkerState:
@@ -27,4 +28,6 @@ TASKS: dict[str, Callable[..., Any]] = {
     "register": register,
     "override": override,
     "retarget": retarget,
+    "stream_open": stream_open,
+    "stream_frame": stream_frame,
 }

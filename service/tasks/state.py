@@ -85,6 +85,11 @@ class WorkerState:
         rig: Rig = self._cached(("rig", *key), lambda: rig_from_record(RigRecord.from_json(record_json)))
         return rig
 
+    def stream_rig(self, stream: str, build: Callable[[], Rig]) -> Rig:
+        """A live landmark stream's source rig (built from its first frame), cached by stream id."""
+        rig: Rig = self._cached(("stream", stream), build)
+        return rig
+
     def scene(self, key: tuple[str, str], data: bytes, filename: str | None) -> Scene:
         """The parsed original upload (for stored animations and GLB output), cached by id."""
         # the file passed the limits in force when it was registered: re-reading it applies none of the
