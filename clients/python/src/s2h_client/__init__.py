@@ -46,11 +46,13 @@ from s2h_client._models import (
     Vec3,
 )
 from s2h_client._options import RetargetOptions
+from s2h_client._stream import AsyncStream, Stream, StreamAnswer, StreamClosed
 from s2h_client._version import __version__
 
 __all__ = [
     "DEFAULT_BASE_URL",
     "AsyncS2HClient",
+    "AsyncStream",
     "BadRequest",
     "Conflict",
     "Finger",
@@ -85,6 +87,9 @@ __all__ = [
     "ServerError",
     "Side",
     "SkinContact",
+    "Stream",
+    "StreamAnswer",
+    "StreamClosed",
     "Unauthorized",
     "Unprocessable",
     "Unreachable",

@@ -16,6 +16,7 @@ from s2h_client._config import DEFAULT_BASE_URL, DEFAULT_TIMEOUT, Retry
 from s2h_client._errors import JobFailed, JobTimeout, Unreachable, error_from_response, parse_retry_after
 from s2h_client._models import FingerOverride, Job, Landmarks, RetargetResult, Rig, Side
 from s2h_client._options import RetargetFields, RetargetOptions
+from s2h_client._stream import AsyncStream, Stream, open_async, open_sync, start_message, stream_url
 from s2h_client._version import __version__
 
 if TYPE_CHECKING:  # typing.Unpack is 3.11+; typing_extensions comes with pydantic
@@ -34,6 +35,25 @@ class _Base:
         self._headers = {"User-Agent": f"s2h-client-python/{__version__}", **(headers or {})}
         if api_key:
             self._headers["Authorization"] = f"Bearer {api_key}"
+
+    def _stream_start(
+        self,
+        target: RigRef,
+        source_rig: RigRef | None,
+        landmarks: tuple[str, str] | Mapping[str, str] | None,
+        fps: float,
+        options: Mapping[str, Any],
+    ) -> dict[str, Any]:
+        def raw(ref: RigRef) -> str:
+            return ref.id if isinstance(ref, Rig) else ref
+
+        return start_message(
+            raw(target),
+            source_rig=None if source_rig is None else raw(source_rig),
+            landmarks=landmarks,
+            fps=fps,
+            options=options,
+        )
 
     def _kwargs(self, call: Call) -> dict[str, Any]:
         kwargs = call.request_kwargs()
@@ -253,6 +273,27 @@ class S2HClient(_Base):
         """A succeeded job's result (:class:`Conflict` while it is queued or running)."""
         return _calls.result(self._send(_calls.job_result(job, accept)), accept)
 
+    def stream(
+        self,
+        target: RigRef,
+        *,
+        source_rig: RigRef | None = None,
+        landmarks: tuple[str, str] | Mapping[str, str] | None = None,
+        fps: float = 60.0,
+        open_timeout: float = 30.0,
+        **options: Any,
+    ) -> Stream:
+        """Open a live stream onto ``target`` (``/v1/stream``; needs ``s2h-client[stream]``): from
+        ``source_rig`` (frames of node rotations) or ``landmarks`` = ``(layout, side)`` (frames of
+        positions). ``options``: ``mode``, ``hands``, ``score_every``, ``keep_contacts``,
+        ``anatomical_clamp``, ``semantic_refinement``. Use as a context manager::
+
+            with s2h.stream(target, source_rig=source) as live:
+                answer = live.frame({"Index_Proximal_L": [0, 0, 0.26, 0.97]})
+        """
+        start = self._stream_start(target, source_rig, landmarks, fps, options)
+        return open_sync(stream_url(self._http.base_url), self._headers, start, open_timeout)
+
 
 class AsyncS2HClient(_Base):
     """Asynchronous twin of :class:`S2HClient` (same methods, awaited; runs on asyncio or trio).
@@ -415,3 +456,17 @@ class AsyncS2HClient(_Base):
     async def job_result(self, job: JobRef, *, accept: Literal["glb"]) -> bytes: ...
     async def job_result(self, job: JobRef, *, accept: Accept = "json") -> RetargetResult | bytes:
         return _calls.result(await self._send(_calls.job_result(job, accept)), accept)
+
+    async def stream(
+        self,
+        target: RigRef,
+        *,
+        source_rig: RigRef | None = None,
+        landmarks: tuple[str, str] | Mapping[str, str] | None = None,
+        fps: float = 60.0,
+        open_timeout: float = 30.0,
+        **options: Any,
+    ) -> AsyncStream:
+        """:meth:`S2HClient.stream`, awaited: ``async with await s2h.stream(...) as live``."""
+        start = self._stream_start(target, source_rig, landmarks, fps, options)
+        return await open_async(stream_url(self._http.base_url), self._headers, start, open_timeout)
