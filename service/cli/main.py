@@ -1,5 +1,5 @@
-"""The ``s2h`` command line: ``serve`` (the HTTP service), ``openapi`` (print the API schema) and
-``rig inspect FILE`` (register a rig file and print its record as JSON)."""
+"""The ``s2h`` command line: ``serve`` (the HTTP service), ``openapi`` (print the API schema),
+``rig inspect FILE`` (register a rig file and print its record as JSON), ``retarget`` and ``stream``."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import sys
 from typing import Any
 
 from service.cli import retarget as cli_retarget
+from service.cli import stream as cli_stream
 from service.settings import LOOPBACK_HOSTS, Settings
 
 
@@ -25,6 +26,7 @@ def main(argv: list[str] | None = None) -> int:
     inspect = rig.add_parser("inspect", help="register a rig file and print its record (JSON)")
     inspect.add_argument("file")
     retarget = cli_retarget.add_parser(sub)
+    stream = cli_stream.add_parser(sub)
     args = parser.parse_args(argv)
 
     if args.command == "serve":
@@ -51,6 +53,7 @@ def main(argv: list[str] | None = None) -> int:
             log_level="info",
             log_config=log_config(),
             http=protocol_class(),  # a request uvicorn cannot parse is a problem+json 400 too
+            ws_max_size=settings.stream_max_message_bytes,  # /v1/stream: a bigger message closes (1009)
         )
     elif args.command == "openapi":
         from service.main import create_app
@@ -67,6 +70,8 @@ def main(argv: list[str] | None = None) -> int:
         return rig_inspect(args.file)
     elif args.command == "retarget":
         return cli_retarget.run(args, retarget)
+    elif args.command == "stream":
+        return cli_stream.run(args, stream)
     return 0
 
 
