@@ -1,5 +1,7 @@
 /** `S2HClient`: the s2h HTTP contract as typed, promise-returning methods over `fetch`. */
 import { JobFailed, JobTimeout, errorFromResponse, parseRetryAfter } from "./errors.js";
+import { openStream, startMessage, streamUrl } from "./stream.js";
+import type { LiveStream, StreamOptions, StreamSource } from "./stream.js";
 import { isLandmarks } from "./types.js";
 import type { FramePolicy, Job, Landmarks, Mode, Motion, RetargetResult, Rig, RigOverrides, Side } from "./types.js";
 
@@ -275,6 +277,18 @@ export class S2HClient {
       headers: { Accept: MEDIA[accept] },
     });
     return readResult(response, accept);
+  }
+
+  // -- live stream -----------------------------------------------------------------------------------------
+  /**
+   * Open a live stream onto `targetRig` (`/v1/stream`): from a registered rig (`{ rig }`, frames of its node
+   * rotations) or tracked landmarks (`{ landmarks: { layout, side } }`, frames of positions). Resolves once
+   * the service answered `ready`; throws the typed error of its problem otherwise (a bad key:
+   * {@link Unauthorized}). The key goes in the first message, so this works in browsers.
+   */
+  stream(targetRig: RigRef, source: StreamSource, options: StreamOptions = {}): Promise<LiveStream> {
+    const start = startMessage(typeof targetRig === "string" ? targetRig : targetRig.id, source, options, this.options.apiKey);
+    return openStream(streamUrl(this.options.baseUrl), start, options);
   }
 
   // -- transport -------------------------------------------------------------------------------------------

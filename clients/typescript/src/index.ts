@@ -20,6 +20,8 @@ export {
   Unprocessable,
   parseRetryAfter,
 } from "./errors.js";
+export { LiveStream, StreamClosed } from "./stream.js";
+export type { StreamAnswer, StreamFrame, StreamOptions, StreamSource, WebSocketConstructor, WebSocketLike } from "./stream.js";
 export { isLandmarks, mediapipeLandmarks, motionFromPose, motionFromPoses, webxrLandmarks } from "./types.js";
 export type {
   Finger,
