@@ -12,7 +12,7 @@ HOST    ?=
 PORT    ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help runtime venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-rigs bench-hinges bench-memory bench-suite train train-smoke evaluate quantize-study ceiling-study lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts swagger-ui fuzz load audit audit-report
+.PHONY: help runtime venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-rigs bench-hinges bench-memory bench-stream bench-suite train train-smoke evaluate quantize-study ceiling-study lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts swagger-ui fuzz load audit audit-report
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-16s %s\n", $$1, $$2}'
@@ -156,6 +156,9 @@ bench-hinges: $(STAMP) ## error of each finger hinge (bend axis) estimate on rig
 
 bench-memory: $(STAMP) ## the default service's RSS with twelve 20 MiB rigs retargeted onto in turn
 	$(BIN)/python bench/memory.py
+
+bench-stream: $(STAMP) ## /v1/stream: 1 and 8 streams at 60 fps, latency send -> answer and drops
+	$(BIN)/python bench/stream.py
 
 bench-suite: $(TRAIN_STAMP) ## network vs pipeline vs HTTP, T = 30/300/3000, two hands -> docs/performance.md + .png
 	$(BIN)/python bench/suite.py --write

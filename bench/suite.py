@@ -231,7 +231,8 @@ def _rss_kb(pid: int) -> int:
 class Service:
     """``python -m service serve`` on a free loopback port with a temporary data directory."""
 
-    def __init__(self) -> None:
+    def __init__(self, settings: dict[str, str] | None = None) -> None:
+        """``settings``: ``S2H_*`` variables on top of the defaults."""
         import httpx
 
         self.data_dir = Path(tempfile.mkdtemp(prefix="s2h-bench-"))
@@ -239,6 +240,7 @@ class Service:
         env = {**os.environ, "S2H_DATA_DIR": str(self.data_dir), "S2H_MODEL": str(MODEL)}
         env.pop("S2H_WORKERS", None)
         env.pop("S2H_API_KEYS", None)
+        env.update(settings or {})
         self.log = (self.data_dir / "server.log").open("wb")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "service", "serve", "--host", "127.0.0.1", "--port", str(self.port)],
