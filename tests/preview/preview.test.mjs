@@ -162,6 +162,43 @@ test('the preview retargets a fixture pose in every mode and renders both rigs',
   assert.deepEqual(problems, [], problems.join('\n'));
 });
 
+test('the live panel streams the source hand as landmarks, and a dropped landmark clip', { timeout: TIMEOUT }, async () => {
+  // the first test left the godot "OK" pose retargeted onto the superhero: its source hand plays live
+  const liveRun = async (fromFile) => {
+    await page.click('#live');
+    await page.waitForFunction(
+      (f) => (window.__s2h.live?.done && window.__s2h.live.clip.fromFile === f) || window.__s2h.state === 'error',
+      fromFile,
+    );
+    await waitState('ready');
+    return page.evaluate(() => {
+      const { latencies, clip, ...counts } = window.__s2h.live;
+      return { ...counts, clip: { layout: clip.layout, side: clip.side, fps: clip.fps, positions: clip.positions } };
+    });
+  };
+  const live = await liveRun(false);
+  assert.ok(live.frames > 10, `a clip of the pose (${live.frames} frames)`);
+  assert.equal(live.sent, live.frames);
+  assert.equal(live.answered + live.dropped + live.errors, live.frames, 'one answer per frame');
+  assert.equal(live.errors, 0);
+  assert.ok(live.answered >= 0.9 * live.frames, `answered ${live.answered} of ${live.frames}`);
+  assert.ok(live.moved, 'the avatar\'s fingers move with the stream');
+  assert.equal(live.clip.layout, 'mediapipe-21');
+  assert.equal(live.clip.positions[0].length, 21);
+  assert.match(await page.textContent('#status'), /through \/v1\/stream — \d+ answered/);
+  await assertRendered('live');
+
+  // the same landmarks as a file: the source view shows them as a skeleton
+  const clip = { source_landmarks: live.clip };
+  await page.setInputFiles('#landmark-file', { name: 'clip.json', mimeType: 'application/json', buffer: Buffer.from(JSON.stringify(clip)) });
+  await page.waitForFunction(() => /landmark clip: \d+ frames/.test(document.querySelector('#status').textContent));
+  const fromFile = await liveRun(true);
+  assert.equal(fromFile.answered + fromFile.dropped + fromFile.errors, live.frames);
+  assert.equal(fromFile.errors, 0);
+  assert.ok(fromFile.moved);
+  assert.deepEqual(problems, [], problems.join('\n'));
+});
+
 test('a rejected upload shows the problem detail and leaves the page usable', { timeout: TIMEOUT }, async () => {
   const junk = path.join(REPO, 'web/preview/public/License.md');
   const before = problems.length;

@@ -52,7 +52,7 @@ function setState(state, message = '', isError = false) {
   status.classList.toggle('error', isError);
   const busy = state === 'busy';
   $('run').disabled = busy;
-  for (const id of ['source-rig', 'target-rig', 'target-animation', 'motion', 'source-file', 'target-file', 'fast']) {
+  for (const id of ['source-rig', 'target-rig', 'target-animation', 'motion', 'source-file', 'target-file', 'fast', 'live', 'landmark-file']) {
     $(id).disabled = busy;
   }
   document.querySelectorAll('input[name="mode"]').forEach((r) => (r.disabled = busy));
@@ -236,7 +236,7 @@ async function run() {
     views.result.setTime(t);
     pairs.forEach(([s, d], i) => perFrame[i].push(jointErrors(views.source.positions(s), views.result.positions(d))));
   }
-  current = { frames, fps: json.fps, times, pairs, perFrame, summary: perFrame.map(summarise), json, mode: m };
+  current = { dstId, frames, fps: json.fps, times, pairs, perFrame, summary: perFrame.map(summarise), json, mode: m };
   fillPairs(pairs);
   frameCameras(0);
   renderScores(current, src, dst);
@@ -373,6 +373,159 @@ function loop(now) {
   requestAnimationFrame(loop);
 }
 
+// -- live: a landmark clip through /v1/stream, one frame at a time ----------------------------------------
+// Bones of each layout, as chains of point indices from the wrist (docs/api.md: mediapipe-21, webxr-25).
+const CHAINS = {
+  'mediapipe-21': [[0, 1, 2, 3, 4], ...[5, 9, 13, 17].map((s) => [0, s, s + 1, s + 2, s + 3])],
+  'webxr-25': [[0, 1, 2, 3, 4], ...[5, 10, 15, 20].map((s) => [0, s, s + 1, s + 2, s + 3, s + 4])],
+};
+const POINTS = { 'mediapipe-21': 21, 'webxr-25': 25 };
+const PALM = { 'mediapipe-21': [0, 5, 9, 17], 'webxr-25': [0, 6, 11, 21] }; // wrist, index, middle, pinky knuckles
+let dropped = null; // a landmark clip from a file: {layout, side, fps, positions}
+
+/** The clip to stream: a dropped file's, else the last retarget's source hand (its joints as landmarks). */
+function liveClip() {
+  if (dropped) return { ...dropped, fromFile: true };
+  if (!current) throw new ApiError(0, 'retarget a motion first (its source hand plays as landmarks), or pick a landmark clip file');
+  const [side] = current.pairs[Number($('hand-pair').value) || 0];
+  const positions = [];
+  for (let k = 0; k < current.frames; k += 1) {
+    views.source.setTime(k / current.fps);
+    const joints = views.source.positions(side);
+    if (joints.some((p) => !p)) throw new ApiError(0, 'the source hand has no tip nodes, so it has no 21 landmarks: pick a landmark clip file');
+    positions.push(joints.map((p) => [p.x, p.y, p.z]));
+  }
+  return { layout: 'mediapipe-21', side, fps: current.fps, positions, fromFile: false };
+}
+
+function readClip(text) {
+  const data = JSON.parse(text);
+  const clip = data.source_landmarks ?? data;
+  if (!POINTS[clip.layout]) throw new ApiError(0, `the clip's "layout" must be "mediapipe-21" or "webxr-25" (got ${JSON.stringify(clip.layout)})`);
+  if (!SIDES.includes(clip.side)) throw new ApiError(0, 'the clip needs "side": "left" or "right"');
+  const positions = (clip.positions ?? []).filter((f) => Array.isArray(f));
+  if (!positions.length) throw new ApiError(0, 'the clip has no frames in "positions"');
+  return { layout: clip.layout, side: clip.side, fps: Number(clip.fps) || 30, positions };
+}
+
+async function pickClip() {
+  const file = $('landmark-file').files?.[0];
+  if (!file) return;
+  dropped = readClip(await file.text());
+  $('landmark-file').value = '';
+  setState(hook.state === 'busy' ? 'idle' : hook.state, `landmark clip: ${dropped.positions.length} frames (${dropped.layout}, ${dropped.side}); press Play live`);
+}
+
+function streamUrl() {
+  const url = new URL('v1/stream', base);
+  url.protocol = url.protocol === 'https:' ? 'wss:' : 'ws:';
+  return url;
+}
+
+function percentile(values, p) {
+  const sorted = [...values].sort((a, b) => a - b);
+  return sorted.length ? sorted[Math.min(sorted.length - 1, Math.round((p / 100) * (sorted.length - 1)))] : NaN;
+}
+
+async function playLive() {
+  const dstId = $('target-rig').value;
+  const dst = rig(dstId);
+  if (!dst) throw new ApiError(0, 'pick (or upload) a target rig');
+  const clip = liveClip();
+  const targetSides = sides(dst);
+  const d = targetSides.includes(clip.side) ? clip.side : targetSides.length === 1 ? targetSides[0] : null;
+  if (!d) throw new ApiError(0, `the target has no hand to take a ${clip.side} hand`);
+  setState('busy', 'opening the stream…');
+  clock.playing = false;
+  $('play').textContent = 'Play';
+  const hands = new Map(targetSides.map((s) => [s, handNodes(dst.hands[s])]));
+  if (!current || current.dstId !== dstId) {
+    if (dst.format === 'fbx') throw new ApiError(0, 'an FBX target is shown from a retarget’s GLB: press Retarget once first');
+    await views.result.load(await api.rigFile(dstId), hands);
+    views.result.frame(d);
+  }
+  if (clip.fromFile) views.source.clear();
+  $('cap-source').textContent = `source: ${clip.fromFile ? 'landmark clip' : 'the source hand'} as ${clip.layout} landmarks (${clip.side}) — live`;
+  $('cap-result').textContent = `result: ${dst.name} — mode ${fast(mode()) ? `${mode()} (fast)` : mode()}, live through /v1/stream`;
+  views.result.holdAnimation(true);
+  const m = mode();
+  const key = keyInput.value.trim();
+  const start = {
+    target_rig: dstId,
+    source: { landmarks: { layout: clip.layout, side: clip.side } },
+    fps: clip.fps,
+    mode: m,
+    hands: { [clip.side]: d },
+    ...(fast(m) ? { semantic_refinement: false } : {}),
+    ...(key ? { api_key: key } : {}),
+  };
+  const stats = { sent: 0, answered: 0, dropped: 0, errors: 0, latencies: [], frames: clip.positions.length, done: false, moved: false, clip };
+  hook.live = stats;
+  const sentAt = [];
+  let first = null;
+  await new Promise((resolve, reject) => {
+    const ws = new WebSocket(streamUrl());
+    let timer = null;
+    let problem = null;
+    const finish = () => {
+      clearInterval(timer);
+      stats.done = true;
+      ws.close(1000, 'done');
+      resolve();
+    };
+    const sendNext = () => {
+      const k = stats.sent;
+      if (k >= clip.positions.length) return clearInterval(timer);
+      sentAt[k] = performance.now();
+      ws.send(JSON.stringify({ seq: k, positions: clip.positions[k] }));
+      stats.sent += 1;
+      if (clip.fromFile) views.source.showPoints(clip.positions[k], CHAINS[clip.layout], PALM[clip.layout], clip.side);
+      else {
+        views.source.setTime(k / clip.fps);
+        views.source.updateMarkers();
+      }
+    };
+    ws.addEventListener('open', () => ws.send(JSON.stringify(start)));
+    ws.addEventListener('message', (event) => {
+      const msg = JSON.parse(event.data);
+      if (msg.type === 'ready') {
+        setState('busy', `live: streaming ${clip.positions.length} frames at ${clip.fps} fps…`);
+        timer = setInterval(sendNext, 1000 / clip.fps);
+        sendNext();
+        return;
+      }
+      if (msg.type === 'error') {
+        problem = msg;
+        return;
+      }
+      if (msg.dropped) stats.dropped += 1;
+      else if (msg.error) stats.errors += 1;
+      else {
+        stats.answered += 1;
+        stats.latencies.push(performance.now() - sentAt[msg.seq]);
+        views.result.pose(msg.rotations, msg.translations);
+        const q = JSON.stringify(msg.rotations);
+        if (first === null) first = q;
+        else if (q !== first) stats.moved = true;
+      }
+      if (stats.answered + stats.dropped + stats.errors >= clip.positions.length) finish();
+    });
+    ws.addEventListener('close', (event) => {
+      clearInterval(timer);
+      if (stats.done) return;
+      const detail = problem ? `${problem.title}: ${problem.detail}` : `the stream closed (${event.code}${event.reason ? `: ${event.reason}` : ''})`;
+      reject(new ApiError(problem?.status ?? 0, detail, problem));
+    });
+  }).finally(() => views.result.holdAnimation(false));
+  const p50 = percentile(stats.latencies, 50);
+  const p99 = percentile(stats.latencies, 99);
+  setState(
+    'ready',
+    `live: ${stats.frames} frames at ${clip.fps} fps through /v1/stream — ${stats.answered} answered, ${stats.dropped} dropped` +
+      `${stats.errors ? `, ${stats.errors} not retargeted` : ''}; send → answer p50 ${p50.toFixed(1)} ms, p99 ${p99.toFixed(1)} ms`,
+  );
+}
+
 function guarded(fn) {
   return (...args) => Promise.resolve().then(() => fn(...args)).catch(fail);
 }
@@ -412,6 +565,8 @@ $('target-rig').addEventListener('change', refreshTargetAnimations);
 $('source-file').addEventListener('change', guarded(() => upload($('source-file'), 'source')));
 $('target-file').addEventListener('change', guarded(() => upload($('target-file'), 'target')));
 $('run').addEventListener('click', guarded(run));
+$('live').addEventListener('click', guarded(playLive));
+$('landmark-file').addEventListener('change', guarded(pickClip));
 document.querySelectorAll('input[name="mode"], #fast').forEach((r) =>
   r.addEventListener('change', guarded(() => (current ? run() : undefined))),
 );

@@ -72,8 +72,10 @@ export class View {
       });
     }
     this.markers.clear();
+    this.clearPoints();
     this.model = null;
     this.mixer = null;
+    this.held = null;
     this.duration = 0;
     this.hands = new Map();
     this.dirty = true;
@@ -102,6 +104,7 @@ export class View {
       if (i !== undefined && byIndex.has(i)) return byIndex.get(i);
       return gltf.scene.getObjectByName(THREE.PropertyBinding.sanitizeNodeName(name)) ?? null;
     };
+    this.resolve = resolve;
     this.model = gltf.scene;
     this.scene.add(this.model);
     this.model.traverse((o) => {
@@ -221,6 +224,90 @@ export class View {
     this.key.position.copy(this.camera.position).addScaledVector(up, distance * 0.5);
     this.key.target.position.copy(centre);
     this.dirty = true;
+  }
+
+  // -- live (/v1/stream) ---------------------------------------------------------------------------------
+  /** Stop (true) or resume (false) the GLB's own animation, so that {@link pose} sets the nodes. */
+  holdAnimation(on) {
+    if (on && this.mixer) {
+      this.held = this.mixer;
+      this.mixer = null;
+    } else if (!on && this.held) {
+      this.mixer = this.held;
+      this.held = null;
+    }
+  }
+
+  /** Set node rotations `{name: [x, y, z, w]}` (glTF node-local) and translations `{name: [x, y, z]}`. */
+  pose(rotations, translations = {}) {
+    for (const [name, q] of Object.entries(rotations ?? {})) this.resolve?.(name)?.quaternion.fromArray(q);
+    for (const [name, p] of Object.entries(translations ?? {})) this.resolve?.(name)?.position.fromArray(p);
+    this.model?.updateMatrixWorld(true);
+    this.updateMarkers();
+  }
+
+  clearPoints() {
+    if (!this.points) return;
+    this.scene.remove(this.points);
+    this.points.traverse((o) => o.geometry?.dispose?.());
+    this.points = null;
+  }
+
+  /**
+   * Show tracked landmarks as a skeleton (no model): `points` [[x, y, z] × P], `chains` lists of point indices
+   * joined by bones; `palm` the indices of the wrist and the index, middle and pinky knuckles. The camera
+   * frames the first call's points, in front of the palm as {@link frame} does.
+   */
+  showPoints(points, chains, palm, side) {
+    const fresh = !this.points;
+    if (fresh) {
+      this.clear();
+      this.points = new THREE.Group();
+      const span = new THREE.Box3().setFromPoints(points.map((p) => new THREE.Vector3(...p)));
+      const size = Math.max(span.getSize(new THREE.Vector3()).length(), 1e-6);
+      const sphere = new THREE.SphereGeometry(size * 0.02, 12, 8);
+      const material = new THREE.MeshBasicMaterial({ color: NEUTRAL, toneMapped: false });
+      points.forEach(() => this.points.add(new THREE.Mesh(sphere, material)));
+      const pairs = chains.flatMap((c) => c.slice(1).map((j, i) => [c[i], j]));
+      const bones = new THREE.BufferGeometry();
+      bones.setAttribute('position', new THREE.Float32BufferAttribute(new Float32Array(pairs.length * 6), 3));
+      const lines = new THREE.LineSegments(bones, new THREE.LineBasicMaterial({ color: 0x8fb3ff }));
+      lines.userData.pairs = pairs;
+      this.points.add(lines);
+      this.points.userData = { lines, count: points.length };
+      this.scene.add(this.points);
+    }
+    const { lines, count } = this.points.userData;
+    for (let i = 0; i < count; i += 1) this.points.children[i].position.fromArray(points[i]);
+    const at = lines.geometry.attributes.position;
+    lines.userData.pairs.forEach(([a, b], i) => {
+      at.setXYZ(2 * i, ...points[a]);
+      at.setXYZ(2 * i + 1, ...points[b]);
+    });
+    at.needsUpdate = true;
+    if (fresh) this.framePoints(points, palm, side);
+    this.dirty = true;
+  }
+
+  framePoints(points, palm, side) {
+    const v = points.map((p) => new THREE.Vector3(...p));
+    const box = new THREE.Box3().setFromPoints(v);
+    const centre = box.getCenter(new THREE.Vector3());
+    const radius = Math.max(box.getSize(new THREE.Vector3()).length() / 2, 1e-6);
+    const [wrist, index, middle, pinky] = palm.map((i) => v[i]);
+    const up = new THREE.Vector3().subVectors(middle, wrist).normalize();
+    const across = new THREE.Vector3().subVectors(index, pinky).normalize();
+    const normal = new THREE.Vector3().crossVectors(up, across).normalize();
+    if (side === 'left') normal.negate();
+    const dir = normal.multiplyScalar(-1).addScaledVector(across, 0.35).normalize();
+    const distance = (radius / Math.sin(THREE.MathUtils.degToRad(this.camera.fov / 2))) * 1.1;
+    this.camera.position.copy(centre).addScaledVector(dir, distance);
+    this.camera.up.copy(up);
+    this.camera.near = distance / 100;
+    this.camera.far = distance * 100;
+    this.camera.updateProjectionMatrix();
+    this.controls.target.copy(centre);
+    this.controls.update();
   }
 
   render() {
