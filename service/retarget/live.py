@@ -13,8 +13,9 @@ before and the key after. A stream has no key after, so it holds the last one's:
 * any other frame starts from the network's pose plus the last key's correction, then gets the limit clamp
   and the contact pass, the cost of the fast decode.
 
-So a held pose gets the key's answer on every frame, and a moving one the network's motion with the
-semantic correction of at most :data:`KEY_SECONDS` ago. The state travels with the stream
+The key frame itself is answered as the frames after it (:func:`decode_between` with its own
+correction), so a held pose gets the same answer on every frame, and a moving one the network's motion
+with the semantic correction of at most :data:`KEY_SECONDS` ago. The state travels with the stream
 (:class:`LiveState`, a few hundred numbers), so any worker can answer its next frame.
 """
 

@@ -541,7 +541,10 @@ class _Live:
                     hp.to_constrain(q, semantics=True, starts=True)
                     for hp, q in zip(pairs, decoded, strict=True)
                 ]
-                constrained, self.state = live_decode.decode_key(hands, angles, steps)
+                _, self.state = live_decode.decode_key(hands, angles, steps)
+                # the key answers as the frames after it will (its correction, then the clamp and the
+                # contact pass again), so that a held pose is answered the same on every frame
+                constrained, _ = live_decode.decode_between(plain, self.state, steps)
             else:
                 assert self.state is not None
                 constrained, self.state = live_decode.decode_between(plain, self.state, steps)
