@@ -30,6 +30,19 @@ class StreamError(S2HError):
     status, title, slug = 400, "Bad stream message", "bad-stream-message"
 
 
+class UpgradeRequired(S2HError):
+    """A plain HTTP request to ``/v1/stream`` (426): it is a WebSocket."""
+
+    status, title, slug = 426, "Upgrade required", "websocket-required"
+
+    def __init__(self) -> None:
+        super().__init__(
+            "/v1/stream is a WebSocket: connect with ws:// (wss:// behind TLS) and send the first message "
+            '{"target_rig", "source", "fps"} (docs/api.md, "Live stream")',
+            headers={"Upgrade": "websocket", "Connection": "Upgrade"},
+        )
+
+
 class RigSource(BaseModel):
     model_config = ConfigDict(extra="forbid")
     rig: str = Field(min_length=1, max_length=128, description="id of the source rig")

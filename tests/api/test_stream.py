@@ -238,3 +238,9 @@ def test_the_http_api_answers_while_a_stream_runs(server: str, rigs: dict[str, s
         r = httpx.get(f"{server}/v1/rigs", headers=auth(), timeout=30)
         assert r.status_code == 200 and r.json()["count"] == 3
         assert [json.loads(ws.recv(30))["seq"] for _ in range(10)] == list(range(10))
+
+
+def test_a_plain_http_request_is_told_to_use_a_websocket(server: str) -> None:
+    r = httpx.get(f"{server}/v1/stream", headers=auth())
+    assert r.status_code == 426 and r.headers["content-type"] == "application/problem+json"
+    assert r.headers["upgrade"] == "websocket" and "ws://" in r.json()["detail"]

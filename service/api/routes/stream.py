@@ -11,7 +11,15 @@ import orjson
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from service.api.deps import OPEN_TENANT, tenant_of_key
-from service.api.stream_messages import IDLE, TOO_BIG, UNSUPPORTED, close_code, parse_frame, parse_start
+from service.api.stream_messages import (
+    IDLE,
+    TOO_BIG,
+    UNSUPPORTED,
+    UpgradeRequired,
+    close_code,
+    parse_frame,
+    parse_start,
+)
 from service.app import stream as app_stream
 from service.core.errors import Unauthorized, problem_of
 from service.settings import Settings
@@ -123,6 +131,12 @@ async def stream(ws: WebSocket) -> None:
         await _close(ws, closing.code, closing.reason)
     except* Exception as group:
         await _close_with_problem(ws, group.exceptions[0])
+
+
+@router.get("/v1/stream", include_in_schema=False)
+async def not_a_websocket() -> None:
+    """A plain GET: the 426 that says how to connect."""
+    raise UpgradeRequired()
 
 
 async def _close_with_problem(ws: WebSocket, exc: BaseException) -> None:
