@@ -467,6 +467,7 @@ class AsyncS2HClient(_Base):
         open_timeout: float = 30.0,
         **options: Any,
     ) -> AsyncStream:
-        """:meth:`S2HClient.stream`, awaited: ``async with await s2h.stream(...) as live``."""
+        """:meth:`S2HClient.stream`, awaited: ``async with await s2h.stream(...) as live`` (on asyncio only:
+        the stream is websockets' asyncio client, where the other methods run on trio too)."""
         start = self._stream_start(target, source_rig, landmarks, fps, options)
         return await open_async(stream_url(self._http.base_url), self._headers, start, open_timeout)
