@@ -12,7 +12,7 @@ HOST    ?=
 PORT    ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help runtime venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-rigs bench-hinges bench-memory bench-stream bench-suite train train-smoke evaluate quantize-study ceiling-study lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts swagger-ui fuzz load audit audit-report
+.PHONY: help runtime venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-rigs bench-hinges bench-memory bench-stream bench-suite train train-smoke evaluate examples quantize-study ceiling-study lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts swagger-ui fuzz load audit audit-report
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-16s %s\n", $$1, $$2}'
@@ -125,6 +125,9 @@ swagger-ui: ## re-vendor Swagger UI (npm swagger-ui-dist@$(SWAGGER_UI), npm pack
 	cd /tmp/s2h-swagger-ui/package && cp swagger-ui-bundle.js swagger-ui-bundle.js.LICENSE.txt swagger-ui.css \
 	  favicon-32x32.png LICENSE NOTICE $(CURDIR)/service/static/docs/
 	@echo "now update the version and sha256 in service/static/docs/README.md:"; sha256sum /tmp/s2h-swagger-ui/*.tgz
+
+examples: $(RUNTIME) ## rewrite fixtures/examples/ from the CC0 fixtures (the clip, the animated GLB, the VRM 0.x and 1.0 avatars)
+	$(BIN)/python tools/make_examples.py
 
 fuzz: $(STAMP) ## long reliability runs: upload fuzzing (1500 examples x 2 strategies), schemathesis (150 per operation), 10 SIGKILL rounds
 	REL_FUZZ_EXAMPLES=1500 REL_FUZZ_RANDOM=1 REL_SCHEMA_EXAMPLES=150 REL_KILL_ROUNDS=10 \

@@ -1,6 +1,6 @@
 """Write the example files of ``fixtures/examples/`` from the fixtures they derive from (all CC0-1.0).
 
-Run with ``.venv/bin/python tools/make_examples.py``; the outputs are committed, and
+Run with ``make examples`` (``.venv/bin/python tools/make_examples.py``); the outputs are committed, and
 ``tests/test_fixtures.py`` checks that this script still writes the same bytes.
 
 * ``ok-pinch.clip.json``: a 2 s clip at 30 fps on ``rigs/godot-xr-hand/hand_l.gltf`` (rest → OK → rest →
