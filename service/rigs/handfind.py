@@ -636,8 +636,33 @@ def _split_end(scene: Any, chain: list[int]) -> tuple[list[int], int | None]:
     return (chain[:k], chain[k]) if k < len(chain) else (chain, None)
 
 
-def _topological_hands(scene: Any) -> list[dict[str, Any]]:
-    """Nodes with ≥ 5 child chains of ≥ 3 joints, fingers identified by geometry."""
+def _unbranched(scene: Any, chain: list[int], mesh_nodes: set[int]) -> bool:
+    """Whether ``chain`` (a longest path from its root) is the whole subtree below its root: a digit, not a
+    limb that branches further down (a spine, an arm ending in a hand)."""
+    below = [n for n in scene.descendants(chain[0]) if n not in mesh_nodes and n != chain[0]]
+    return len(below) <= len(chain) - 1
+
+
+def _partial_chains(scene: Any, w: int, chains: list[list[int]], mesh_nodes: set[int]) -> bool:
+    """Whether ``w`` with 3 or 4 child chains of ≥ 3 joints looks like a hand with fewer digits: every chain
+    unbranched, at most 6 nodes (3 joints, a metacarpal or carpal helper, a tip, an end bone), reaches
+    within a factor of 3 of each other."""
+    if not MIN_FINGERS <= len(chains) <= 4:
+        return False
+    if any(len(c) > 6 or not _unbranched(scene, c, mesh_nodes) for c in chains):
+        return False
+    world = scene.world_rest[:, :3, 3]
+    reach = [float(np.linalg.norm(world[c[-1]] - world[w])) for c in chains]
+    return min(reach) > 0 and max(reach) <= 3.0 * min(reach)
+
+
+def _topological_hands(scene: Any, partial: bool = False) -> list[dict[str, Any]]:
+    """Nodes with ≥ 5 child chains of ≥ 3 joints, fingers identified by geometry.
+
+    ``partial``: instead, nodes with 3 or 4 such chains that look like digits (:func:`_partial_chains`),
+    read as a thumb (the most isolated chain) and the long fingers from the thumb side: index, middle,
+    then ring; the fingers past the last chain are absent (a four-digit cartoon hand lacks its pinky, a
+    three-digit one its ring and pinky)."""
     world = scene.world_rest[:, :3, 3]
     mesh_nodes = _mesh_nodes(scene)
     out: list[dict[str, Any]] = []
@@ -647,16 +672,20 @@ def _topological_hands(scene: Any) -> list[dict[str, Any]]:
             continue
         chains = [_longest_path(scene, c, mesh_nodes) for c in scene.children(w) if c not in mesh_nodes]
         chains = [c for c in chains if len(c) >= 3]
-        if len(chains) < 5:
+        if partial:
+            if not _partial_chains(scene, w, chains, mesh_nodes):
+                continue
+        elif len(chains) < 5:
             continue
         if len(chains) > 5:  # keep the five longest-reaching (drop helpers)
             chains.sort(key=lambda c: -float(np.linalg.norm(world[c[-1]] - world[w])))
             chains = chains[:5]
+        n_chains = len(chains)
         wpos = world[w]
         # the thumb: the most isolated chain — its nodes' nearest neighbours among the other chains' nodes at
         # the same depth are farthest (the four long fingers run side by side)
-        levels = np.array([[world[c[k]] for k in range(3)] for c in chains])  # (5, 3, 3)
-        isolation = np.zeros(5)
+        levels = np.array([[world[c[k]] for k in range(3)] for c in chains])  # (n, 3, 3)
+        isolation = np.zeros(n_chains)
         for k in range(3):
             d = np.linalg.norm(levels[:, None, k] - levels[None, :, k], axis=-1)
             np.fill_diagonal(d, np.inf)
@@ -686,7 +715,7 @@ def _topological_hands(scene: Any) -> list[dict[str, Any]]:
             tip = c[3] if len(c) >= 4 else None
             parsed.append((meta, c[:3], tip))
         roots = np.array([world[p[1][0]] for p in parsed])
-        rest = [i for i in range(5) if i != thumb]
+        rest = [i for i in range(n_chains) if i != thumb]
         centre = roots[rest].mean(axis=0)
         fwd = centre - wpos
         fwd /= np.linalg.norm(fwd) + 1e-300
@@ -694,17 +723,24 @@ def _topological_hands(scene: Any) -> list[dict[str, Any]]:
         across -= np.dot(across, fwd) * fwd
         proj = {i: float(np.dot(roots[i] - centre, across)) for i in rest}
         order = sorted(rest, key=lambda i: -proj[i])  # index (thumb side) → pinky
-        names = {"index": order[0], "middle": order[1], "ring": order[2], "pinky": order[3], "thumb": thumb}
+        names = dict(zip(("index", "middle", "ring", "pinky"), order, strict=False)) | {"thumb": thumb}
+        notes = ["found by topology (no name table)"]
         fingers = []
         for fname in FINGER_KEYS:
+            if fname not in names:
+                fingers.append(FingerMapping.missing(fname))
+                notes.append(
+                    f"no {fname} (a hand of {n_chains} digit chains, read from the thumb side as "
+                    f"{', '.join(f for f in ('thumb', 'index', 'middle', 'ring') if f in names)}): "
+                    "a rest chain stands in for it and is never rotated"
+                )
+                continue
             meta, js, tip = parsed[names[fname]]
             if fname == "thumb" and meta is not None:
                 meta = None  # a thumb chain of 5: the first node is a carpal helper, not a finger joint
             fingers.append(FingerMapping(fname, (js[0], js[1], js[2]), tip, meta))
         used.update(n for c in chains for n in c)
-        out.append(
-            {"wrist": w, "fingers": fingers, "flat": False, "notes": ["found by topology (no name table)"]}
-        )
+        out.append({"wrist": w, "fingers": fingers, "flat": False, "notes": notes})
     return out
 
 
@@ -773,14 +809,17 @@ def find_hands(scene: Any) -> dict[str, HandMapping]:
         found.append(_to_mapping(scene, cand, m))
         taken.update(found[-1].rotated_nodes())
     if not found:
-        for t in _topological_hands(scene):
+        # five digit chains first; a wrist of three or four only where no node has five
+        for t in _topological_hands(scene) or _topological_hands(scene, partial=True):
             if any(j in taken for f in t["fingers"] for j in f.joints):
                 continue
             cand = _Candidate(None, "topology", t["wrist"])
             found.append(_to_mapping(scene, cand, t))
     if not found:
         detail = (
-            "; ".join(problems) if problems else "no wrist with five finger chains (≥ 3 joints each) found"
+            "; ".join(problems)
+            if problems
+            else "no wrist with five (or three or four unbranched) finger chains of ≥ 3 joints found"
         )
         raise HandNotFoundError(f"no usable hand: {detail}")
 

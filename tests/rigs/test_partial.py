@@ -4,6 +4,7 @@ thumb bone is merged (GLB, glTF and FBX)."""
 
 from __future__ import annotations
 
+import json
 import shutil
 import subprocess
 from functools import cache
@@ -17,10 +18,12 @@ from service.geometry.hand import FINGERS
 from service.rigs.partial import complete_bend, complete_positions
 from service.rigs.register import RigRecord, apply_override, register_rig
 from tests.conftest import FIXTURES
+from tests.rigs.gltf_factory import split_glb
 from tests.rigs.rig_edits import insert_above, move_onto, move_out, rename
 
 GODOT_L = FIXTURES / "rigs" / "godot-xr-hand" / "hand_l.gltf"
 LEAP_R = FIXTURES / "rigs" / "ultraleap-lopoly-hand" / "LoPoly_Rigged_Hand_Right.assimp.glb"
+QUATERNIUS = FIXTURES / "rigs" / "quaternius-superhero-male" / "Superhero_Male_FullBody.glb"
 #: the root of each finger's chain in the godot hand (its metacarpal)
 GODOT_ROOT = {
     "middle": "Middle_Metacarpal_L",
@@ -125,6 +128,47 @@ def test_an_absent_finger_cannot_be_overridden() -> None:
     with pytest.raises(ValueError, match="no pinky"):
         apply_override(_without("pinky"), "left", "pinky", 10.0)
     assert apply_override(_without("pinky"), "left", "ring", 10.0).hands["left"].annotation == "override"
+
+
+# ----------------------------------------------------------------------------------- unnamed (cartoon) hands
+def _unnamed(data: bytes) -> dict[str, str]:
+    """Every named node of a glTF → ``Bone.NNN`` (names no table knows, as a cartoon rig's)."""
+    nodes = split_glb(data)[0]["nodes"] if data[:4] == b"glTF" else json.loads(data)["nodes"]
+    return {n["name"]: f"Bone.{i:03d}" for i, n in enumerate(nodes) if n.get("name")}
+
+
+@pytest.mark.parametrize("gone", [("pinky",), ("ring", "pinky")])
+def test_an_unnamed_hand_of_four_or_three_digits_is_found_by_topology(gone: tuple[str, ...]) -> None:
+    """A cartoon hand (thumb and three or two fingers, bones named ``Bone.NNN``): the wrist with 3 or 4
+    unbranched digit chains, read from the thumb side as index, middle, ring; the rest absent."""
+    data = move_out(GODOT_L.read_bytes(), [GODOT_ROOT[f] for f in gone])
+    renamed = _unnamed(data)
+    rec = register_rig(rename(data, renamed), GODOT_L.name)
+    assert set(rec.hands) == {"left"}  # the side from the geometry
+    hand, full = rec.hands["left"], _full().hands["left"]
+    assert hand.absent == [f for f in FINGERS if f in gone]
+    for f, f_full in zip(hand.fingers, full.fingers, strict=True):
+        if f.name in gone:
+            assert f.absent and any(
+                n.startswith(f"no {f.name} (a hand of {5 - len(gone)} digit") for n in hand.notes
+            )
+        else:
+            assert f.joints == [renamed[str(j)] for j in f_full.joints], f.name
+    assert any("found by topology" in n for n in hand.notes)
+    present = [i for i in range(21) if i == 0 or FINGERS[(i - 1) // 4] not in gone]
+    np.testing.assert_allclose(hand.rest_pos[present], full.rest_pos[present], atol=1e-9)
+
+
+def test_a_body_without_fingers_is_still_no_hand() -> None:
+    """The three- and four-chain reading never takes a limb for a digit: the Quaternius body, every bone
+    renamed and every finger chain moved out, has no hand (its hips, chest and wrists are no digit hands)."""
+    from service.rigs.errors import HandNotFoundError
+
+    data = QUATERNIUS.read_bytes()
+    roots = [f"{f}_01_{s}" for f in ("thumb", "index", "middle", "ring", "pinky") for s in "lr"]
+    data = move_out(data, roots)
+    with pytest.raises(HandNotFoundError, match="three or four unbranched"):
+        register_rig(rename(data, _unnamed(data)), QUATERNIUS.name)
 
 
 # ------------------------------------------------------------------------------------------------ zero length
