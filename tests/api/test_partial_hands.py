@@ -4,6 +4,8 @@ zero-length thumb bone and the VRM humanoid maps, each uploaded as a file and re
 * a four- and a three-finger godot hand (its pinky, its ring and pinky chains moved out of the hand,
   tests/rigs/rig_edits.py) register with 4 and 3 fingers, name the ones they lack and are retargeted onto:
   those fingers' motion is dropped with a warning, their nodes are not in the answer;
+* the four-finger hand with every bone renamed ``Bone.NNN`` (a cartoon rig's names) is found by its
+  topology and retargeted onto the same way;
 * as a source, the same hand leaves the target's finger it lacks at rest, with a warning;
 * the godot hand and the Ultraleap hand with a zero-length thumb bone (Leap-style: the metacarpal on the
   proximal) register with five fingers and are retargeted onto, the merged node in the answer at rest;
@@ -24,7 +26,7 @@ import pytest
 from service.api.schemas import RetargetResponse, Rig
 from tests.conftest import FIXTURES
 from tests.rigs.gltf_factory import split_glb
-from tests.rigs.rig_edits import move_onto, move_out
+from tests.rigs.rig_edits import move_onto, move_out, rename
 
 pytestmark = pytest.mark.anyio
 
@@ -108,6 +110,26 @@ async def test_a_four_and_a_three_finger_hand_register_and_are_retargeted_onto(
     for contact in scores["contacts"]:
         assert not set(gone) & set(contact["pair"].replace(" phalanx", "").split("-")), contact
     assert 0.0 < scores["s_finger_offdiag"] <= 1.0
+
+
+async def test_an_unnamed_four_digit_hand_registers_by_topology_and_is_retargeted_onto(
+    alice: httpx.AsyncClient,
+) -> None:
+    """A cartoon hand: four digits, bones named ``Bone.NNN`` (no name table), found by its topology."""
+    data = without("pinky")
+    gltf = json.loads(data)
+    renamed = {n["name"]: f"Bone.{i:03d}" for i, n in enumerate(gltf["nodes"]) if n.get("name")}
+    target = await upload(alice, rename(data, renamed), "cartoon.gltf")
+    hand = target["hands"]["left"]
+    assert hand["missing_fingers"] == ["pinky"] and len(hand["fingers"]) == 4
+    for f, chain in hand["fingers"].items():
+        assert chain[:3] == [renamed[n] for n in GODOT_JOINTS[f]], f
+    source = await upload(alice, GODOT_L.read_bytes(), "hand_l.gltf")
+    result = await retarget(alice, source["id"], target["id"], "tbs_copy")
+    assert {renamed[n] for f in ("middle", "ring", "index", "thumb") for n in GODOT_JOINTS[f]} <= set(
+        result["rotations"]
+    )
+    assert any("target's left hand has no pinky" in w for w in result["warnings"]), result["warnings"]
 
 
 @pytest.mark.parametrize("mode", ["tbs_copy", "asrn"])
