@@ -12,7 +12,7 @@ HOST    ?=
 PORT    ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help runtime venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-rigs bench-hinges bench-memory bench-stream bench-suite train train-smoke evaluate examples quantize-study ceiling-study lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts swagger-ui fuzz load audit audit-report
+.PHONY: help runtime venv venv-train serve openapi test lint lint-deploy typecheck pytest fmt bench bench-geometry bench-rigs bench-hinges bench-memory bench-stream bench-suite train train-smoke evaluate examples quantize-study ceiling-study lock clean system-deps node-deps preview preview-deps chromium test-preview preview-screenshot client-ts swagger-ui fuzz fuzz-readers load audit audit-report
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN{FS=":.*## "}{printf "  %-16s %s\n", $$1, $$2}'
@@ -132,6 +132,9 @@ examples: $(RUNTIME) ## rewrite fixtures/examples/ from the CC0 fixtures (the cl
 fuzz: $(STAMP) ## long reliability runs: upload fuzzing (1500 examples x 2 strategies), schemathesis (150 per operation), 10 SIGKILL rounds
 	REL_FUZZ_EXAMPLES=1500 REL_FUZZ_RANDOM=1 REL_SCHEMA_EXAMPLES=150 REL_KILL_ROUNDS=10 \
 	  $(BIN)/pytest -q -s --timeout 3600 tests/reliability/test_fuzz.py tests/reliability/test_schema.py tests/reliability/test_faults.py
+
+fuzz-readers: $(STAMP) ## coverage-guided fuzzing of the rig readers (atheris): FUZZ_S seconds (600), FUZZ_RUNS executions, FUZZ_TARGET=gltf|fbx
+	$(BIN)/python tools/fuzz_readers.py --target $(or $(FUZZ_TARGET),gltf) --seconds $(or $(FUZZ_S),600) --runs $(or $(FUZZ_RUNS),-1)
 
 load: $(STAMP) ## overload test on loopback: 200 concurrent clients x 30 s against one real server (1 worker)
 	$(BIN)/python bench/load.py --clients 200 --duration 30
