@@ -80,6 +80,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             hooks=metrics.pool_hooks(),
             tenant_limits=TenantLimits(settings.tenant_max_tasks, settings.tenant_max_frames),
             express=settings.express_workers,
+            niceness=settings.worker_niceness,
         )
         pool.start()
         parser = BodyParser()

@@ -43,6 +43,13 @@ class Settings(BaseSettings):
         "S2H_EXPRESS_MAX_FRAMES frames: a small request never waits for long clips",
     )
     express_max_frames: int = Field(default=300, ge=1, description="longest clip an express worker takes")
+    worker_niceness: int = Field(
+        default=10,
+        ge=0,
+        le=19,
+        description="CPU priority steps (nice) of the S2H_WORKERS workers below the server and the express "
+        "workers; 0 where other services share the cores and should not come first",
+    )
     queue_size: int = Field(default=8, ge=0, le=10_000, description="tasks waiting for a worker before 503")
     max_upload_mb: float = Field(
         default=64, gt=0, description="largest request body, checked while streaming"

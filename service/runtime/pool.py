@@ -62,9 +62,6 @@ log = logging.getLogger("s2h.workers")
 
 _CTX = multiprocessing.get_context("spawn")
 _START_TIMEOUT_S = 120.0
-#: how far below the server the workers of long work run (nice steps): the event loop and the express
-#: workers, which answer small requests, come first when the cores are all busy
-_NICENESS = 10
 
 
 class TaskError(S2HError):
@@ -203,7 +200,9 @@ class _Worker:
 class WorkerPool:
     """``size`` spawned workers behind a queue of at most ``queue_size`` waiting tasks, running the tasks of
     the registry ``tasks`` (name → module-level function), and ``express`` more that run only the tasks
-    submitted with ``express=True``."""
+    submitted with ``express=True``. The first ``size`` run ``niceness`` steps below the server's CPU
+    priority: the event loop and the express workers, which answer small requests, come first when every
+    core is busy."""
 
     def __init__(
         self,
@@ -217,9 +216,11 @@ class WorkerPool:
         hooks: PoolHooks | None = None,
         tenant_limits: TenantLimits | None = None,
         express: int = 0,
+        niceness: int = 0,
     ) -> None:
         self.size = size
         self.express = express
+        self.niceness = niceness
         self.tasks = dict(tasks)
         self.initializer = initializer
         self.init_args = init_args
@@ -355,7 +356,13 @@ class WorkerPool:
         parent, child = _CTX.Pipe(duplex=True)
         process = _CTX.Process(
             target=_worker_main,
-            args=(child, self.tasks, self.initializer, self.init_args, 0 if k >= self.size else _NICENESS),
+            args=(
+                child,
+                self.tasks,
+                self.initializer,
+                self.init_args,
+                0 if k >= self.size else self.niceness,
+            ),
             name=f"s2h-worker-{k}",
             daemon=True,
         )

@@ -170,7 +170,13 @@ async def test_timeout_kills_the_worker(pool: WorkerPool) -> None:
 async def test_an_express_task_runs_while_long_ones_hold_every_worker() -> None:
     tasks = {f.__name__: f for f in (api_support.echo, api_support.sleep)}
     pool = WorkerPool(
-        1, queue_size=4, tasks=tasks, initializer=api_support.init_state, init_args=("t",), express=1
+        1,
+        queue_size=4,
+        tasks=tasks,
+        initializer=api_support.init_state,
+        init_args=("t",),
+        express=1,
+        niceness=10,
     )
     pool.start()
     try:
