@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import IO, Any
 
 import httpx
+import pytest
 
 from tests.conftest import REPO
 
@@ -97,3 +98,20 @@ def serving(env: dict[str, str], log: Path, **wait: Any) -> Iterator[str]:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+
+
+@contextmanager
+def keyed_server(
+    tmp_path_factory: pytest.TempPathFactory, model: Path, api_keys: str, **settings: str
+) -> Iterator[str]:
+    """A real ``python -m service serve`` with a data directory of its own, one worker, ``model``,
+    ``api_keys`` (``tenant:key,…``) and ``settings`` (``S2H_*``), ready once its pool is: yields its URL."""
+    env = service_env(
+        S2H_DATA_DIR=str(tmp_path_factory.mktemp("data")),
+        S2H_MODEL=str(model),
+        S2H_WORKERS="1",
+        S2H_API_KEYS=api_keys,
+        **settings,
+    )
+    with serving(env, tmp_path_factory.mktemp("log") / "serve.log", ready=pool_ready, poll_s=0.3) as url:
+        yield url

@@ -17,7 +17,7 @@ from websockets.sync.client import ClientConnection, connect
 
 from tests.conftest import FIXTURES
 from tests.retarget.landmark_support import godot_hand_positions, to_layout
-from tests.servers import pool_ready, service_env, serving
+from tests.servers import keyed_server
 
 KEYS = {"alice": "alice-key", "bob": "bob-key"}
 MAX_PER_TENANT = 2
@@ -31,17 +31,15 @@ WEBXR_R = FIXTURES / "rigs/webxr-generic-hand/right.glb"
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> Iterator[str]:
-    env = service_env(
-        S2H_DATA_DIR=str(tmp_path_factory.mktemp("data")),
-        S2H_MODEL=str(tiny_model),
-        S2H_WORKERS="1",
-        S2H_API_KEYS=",".join(f"{t}:{k}" for t, k in KEYS.items()),
+    with keyed_server(
+        tmp_path_factory,
+        tiny_model,
+        ",".join(f"{t}:{k}" for t, k in KEYS.items()),
         S2H_STREAM_MAX_BEHIND="1",
         S2H_STREAM_MAX_PER_TENANT=str(MAX_PER_TENANT),
         S2H_STREAM_IDLE_S=str(IDLE_S),
         S2H_STREAM_MAX_MESSAGE_KB=str(MAX_MESSAGE_KB),
-    )
-    with serving(env, tmp_path_factory.mktemp("log") / "serve.log", ready=pool_ready, poll_s=0.3) as url:
+    ) as url:
         yield url
 
 

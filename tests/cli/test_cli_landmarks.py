@@ -12,7 +12,7 @@ import pytest
 from tests.cli.test_cli_retarget import KEY, SUPERHERO, animation_rotations, s2h
 from tests.conftest import FIXTURES
 from tests.retarget.landmark_support import godot_hand_positions, to_layout
-from tests.servers import pool_ready, service_env, serving
+from tests.servers import keyed_server
 
 IWER = FIXTURES / "motions/iwer-webxr-hand-poses/poses.json"
 WEBXR_L = FIXTURES / "rigs/webxr-generic-hand/left.glb"
@@ -71,15 +71,7 @@ def test_usage_and_input_errors(tmp_path: Path, landmark_file: Path) -> None:
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> Iterator[str]:
     """A real uvicorn with an API key and a 4-frame synchronous limit."""
-    env = service_env(
-        S2H_DATA_DIR=str(tmp_path_factory.mktemp("data")),
-        S2H_MODEL=str(tiny_model),
-        S2H_WORKERS="1",
-        S2H_API_KEYS=f"cli:{KEY}",
-        S2H_SYNC_MAX_FRAMES="4",
-    )
-    log = tmp_path_factory.mktemp("log") / "serve.log"
-    with serving(env, log, ready=pool_ready, poll_s=0.3) as url:
+    with keyed_server(tmp_path_factory, tiny_model, f"cli:{KEY}", S2H_SYNC_MAX_FRAMES="4") as url:
         yield url
 
 

@@ -16,7 +16,7 @@ import pytest
 from service.rigs.readers import read_rig
 from tests.conftest import FIXTURES, REPO
 from tests.rigs.animated_rigs import animated_quaternius, animations_of
-from tests.servers import free_port, pool_ready, service_env, serving
+from tests.servers import free_port, keyed_server
 
 HAND_L = FIXTURES / "rigs/godot-xr-hand/hand_l.gltf"
 LOPOLY_L = FIXTURES / "rigs/ultraleap-lopoly-hand/LoPoly_Rigged_Hand_Left.assimp.glb"
@@ -217,15 +217,7 @@ def test_asrn_without_a_model_is_exit_3(tmp_path: Path, motion_file: Path) -> No
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> Iterator[str]:
     """A real uvicorn (``python -m service serve``) with API keys and a 2-frame synchronous limit."""
-    env = service_env(
-        S2H_DATA_DIR=str(tmp_path_factory.mktemp("data")),
-        S2H_MODEL=str(tiny_model),
-        S2H_WORKERS="1",
-        S2H_API_KEYS=f"cli:{KEY}",
-        S2H_SYNC_MAX_FRAMES="2",
-    )
-    log = tmp_path_factory.mktemp("log") / "serve.log"
-    with serving(env, log, ready=pool_ready, poll_s=0.3) as url:
+    with keyed_server(tmp_path_factory, tiny_model, f"cli:{KEY}", S2H_SYNC_MAX_FRAMES="2") as url:
         yield url
 
 

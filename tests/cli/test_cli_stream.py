@@ -13,7 +13,7 @@ import pytest
 
 from tests.conftest import FIXTURES, REPO
 from tests.retarget.landmark_support import godot_hand_positions, to_layout
-from tests.servers import free_port, pool_ready, service_env, serving
+from tests.servers import free_port, keyed_server
 
 KEY = "cli-stream-key"
 GODOT_L = FIXTURES / "rigs/godot-xr-hand/hand_l.gltf"
@@ -23,14 +23,7 @@ POSES = json.loads((FIXTURES / "motions/godot-xr-hand-poses/poses.json").read_te
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> Iterator[str]:
-    env = service_env(
-        S2H_DATA_DIR=str(tmp_path_factory.mktemp("data")),
-        S2H_MODEL=str(tiny_model),
-        S2H_WORKERS="1",
-        S2H_API_KEYS=f"cli:{KEY}",
-        S2H_STREAM_MAX_BEHIND="0",
-    )
-    with serving(env, tmp_path_factory.mktemp("log") / "serve.log", ready=pool_ready, poll_s=0.3) as url:
+    with keyed_server(tmp_path_factory, tiny_model, f"cli:{KEY}", S2H_STREAM_MAX_BEHIND="0") as url:
         yield url
 
 

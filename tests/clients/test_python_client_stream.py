@@ -12,7 +12,7 @@ from s2h_client import AsyncS2HClient, NotFound, S2HClient, StreamClosed, Unauth
 
 from tests.conftest import FIXTURES
 from tests.retarget.landmark_support import godot_hand_positions, to_layout
-from tests.servers import pool_ready, service_env, serving
+from tests.servers import keyed_server
 
 KEY = "client-key"
 POSES = json.loads((FIXTURES / "motions/godot-xr-hand-poses/poses.json").read_text())["poses"]["left"]
@@ -20,14 +20,7 @@ POSES = json.loads((FIXTURES / "motions/godot-xr-hand-poses/poses.json").read_te
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> Iterator[str]:
-    env = service_env(
-        S2H_DATA_DIR=str(tmp_path_factory.mktemp("data")),
-        S2H_MODEL=str(tiny_model),
-        S2H_WORKERS="1",
-        S2H_API_KEYS=f"client:{KEY}",
-        S2H_STREAM_IDLE_S="2",
-    )
-    with serving(env, tmp_path_factory.mktemp("log") / "serve.log", ready=pool_ready, poll_s=0.3) as url:
+    with keyed_server(tmp_path_factory, tiny_model, f"client:{KEY}", S2H_STREAM_IDLE_S="2") as url:
         yield url
 
 
