@@ -21,6 +21,12 @@ Two protocols.
    side) fixture rigs, through the service pipeline in process (``service.retarget.retarget`` on rigs
    registered by ``service.rigs.register.register_rig``; its rotations are on the registered tree, which is
    what the scores here pose). The poses the model did see are scored the same way, separately.
+3. The same held-out poses as tracked landmarks: each frame's 21 MediaPipe landmarks are the godot hand's
+   joint positions by its FK, made into a source rig and motion by
+   ``service.retarget.landmarks.landmark_source`` (what ``source_landmarks`` on POST /v1/retarget does),
+   retargeted onto the same targets and scored against the godot hand's own pose; and the jitter figure:
+   each pose held 2 s at 30 fps with 2 mm of Gaussian noise on every landmark coordinate, the RMS
+   frame-to-frame change of the default result's finger rotations.
 
 Metrics, on the target rig posed by each method (features by service.geometry), the source posed on its own:
 
@@ -116,6 +122,15 @@ METHODS = (COPY, TBS, DIRECTION, TBS_CONTACTS, *DECODES, NETWORK_30)
 pass (what the contact pass does without the network)."""
 REAL_METHODS = (COPY, TBS, DIRECTION, *DECODES)
 """Rows of the real-pose tables."""
+LANDMARK_TBS = "TBS Copy, landmark source"
+LANDMARK_DIRECTION = "direction copy, landmark source"
+LANDMARK_DEFAULT = "asrn (default), landmark source"
+LANDMARK_METHODS = {LANDMARK_TBS: TBS, LANDMARK_DIRECTION: DIRECTION, LANDMARK_DEFAULT: SERVICE_DEFAULT}
+LANDMARK_OWN = "asrn (default), landmark source, scored against its synthetic source"
+"""Rows of the held-out real poses sent as MediaPipe landmarks: each -> the rotation-source row it runs."""
+JITTER_M, JITTER_FRAMES = 0.002, 60
+"""The jitter figure: Gaussian noise (standard deviation, metres: the godot rig's units) on every landmark
+coordinate of a pose held for this many frames at 30 fps (2 s)."""
 SOURCE = "source (its own violations)"
 """A row with the source pose's own violation rate: the decode may go as far beyond the limits as it."""
 STARTS = ("network", "TBS Copy", "direction copy")
@@ -552,8 +567,9 @@ def real_poses(model: AsrnModel, seen: set[str]) -> dict[str, Any]:
     in process: pooled metrics per method (``tables``), per target (``by_target``) and the default decode's
     starts (``starts``, by pose)."""
     from service.retarget import Motion, retarget
+    from service.retarget.landmarks import LAYOUTS, landmark_source
     from service.retarget.nodes import hand_local_rotations
-    from service.retarget.rig import rig_from_record
+    from service.retarget.rig import Rig, rig_from_record
 
     records: dict[str, Any] = {}
 
@@ -563,7 +579,7 @@ def real_poses(model: AsrnModel, seen: set[str]) -> dict[str, Any]:
         return records[rel]
 
     def hand_local(rec: Any, side: str, rotations: dict[str, np.ndarray], frames: int) -> tuple[Any, Any]:
-        rig = rig_from_record(rec)
+        rig = rec if isinstance(rec, Rig) else rig_from_record(rec)
         hand = rig.hands[side]
         index = rig.node_index
         L = hand_local_rotations(rig.tree, hand.nodes, {index[n]: q for n, q in rotations.items()}, frames)
@@ -573,6 +589,15 @@ def real_poses(model: AsrnModel, seen: set[str]) -> dict[str, Any]:
         "poses"
     ]
     out: dict[str, Any] = {"seen": sorted(seen), "held_out": {}, "tables": {}, "by_target": {}, "starts": {}}
+    rng = np.random.default_rng(21)  # the jitter figure's noise
+    jitter: dict[str, list[Any]] = {"result": [], "source": [], "source_unfiltered": []}
+
+    def mediapipe(hand: HandModel, L: np.ndarray) -> np.ndarray:
+        """The hand posed by ``L (T, 21, 3, 3)`` as MediaPipe-21 landmarks (T, 21, 3), rig units."""
+        points = np.zeros((len(L), 21, 3))
+        points[:, LAYOUTS["mediapipe-21"]] = hand.fk(L)[1]
+        return points
+
     for group in ("held_out", "seen"):
         accs: dict[str, Accumulator] = {}
         by_target: dict[str, dict[str, Accumulator]] = {}
@@ -596,41 +621,76 @@ def real_poses(model: AsrnModel, seen: set[str]) -> dict[str, Any]:
             accs.setdefault(SOURCE, Accumulator()).add(
                 "violation_rate", gmetrics.violation_rate(Q_src), clip.frames * len(REAL_POSE_TARGETS)
             )
+            methods: tuple[str, ...] = REAL_METHODS
+            if group == "held_out":  # the same poses as tracked landmarks (the service's default filter)
+                landmarks = landmark_source("mediapipe-21", side, clip.fps, mediapipe(src_model, L_src))
+                methods += tuple(LANDMARK_METHODS)
+                held = [record(files[side]) for files in REAL_POSE_TARGETS.values()]
+                jitter["hand_mm"] = [1000 * src_model.sigma]  # wrist to middle knuckle (§4.2)
+                for name, L_pose in zip(names, L_src, strict=True):
+                    x = mediapipe(src_model, np.repeat(L_pose[None], JITTER_FRAMES, axis=0))
+                    noisy = x + rng.normal(scale=JITTER_M, size=x.shape)
+                    lm = landmark_source("mediapipe-21", side, 30.0, noisy)
+                    raw = landmark_source("mediapipe-21", side, 30.0, noisy, smoothing=False)
+                    jitter["source"].append([side, name, rms_step_deg(lm.motion.rotations)])
+                    jitter["source_unfiltered"].append([side, name, rms_step_deg(raw.motion.rotations)])
+                    for target, dst in zip(REAL_POSE_TARGETS, held, strict=True):
+                        moved = retarget(lm.rig, dst, lm.motion, hands={side: side}, model=model, mode="asrn")
+                        jitter["result"].append([side, name, target, rms_step_deg(moved.rotations)])
             for target, files in REAL_POSE_TARGETS.items():
                 dst = record(files[side])
-                for method in REAL_METHODS:
-                    if method in BASELINE_MODES:
-                        kwargs: dict[str, Any] = {"mode": BASELINE_MODES[method]}
+                for method in methods:
+                    run = LANDMARK_METHODS.get(method, method)
+                    if run in BASELINE_MODES:
+                        kwargs: dict[str, Any] = {"mode": BASELINE_MODES[run]}
                     else:
-                        kwargs = {"mode": "asrn", "model": model, **DECODES[method].options()}
+                        kwargs = {"mode": "asrn", "model": model, **DECODES[run].options()}
                     tally.labels = names
-                    with tally_starts(tally if method == SERVICE_DEFAULT else None):
-                        result = retarget(src, dst, clip, hands={side: side}, **kwargs)
+                    if method in LANDMARK_METHODS:
+                        result = retarget(landmarks.rig, dst, landmarks.motion, hands={side: side}, **kwargs)
+                    else:
+                        with tally_starts(tally if method == SERVICE_DEFAULT else None):
+                            result = retarget(src, dst, clip, hands={side: side}, **kwargs)
                     dst_model, L_dst = hand_local(dst, side, result.rotations, clip.frames)
-                    acc = accs.setdefault(method, Accumulator())
-                    pose_metrics(acc, src_model, dst_model, L_src, L_dst)
-                    pose_metrics(
-                        by_target.setdefault(target, {}).setdefault(method, Accumulator()),
-                        src_model,
-                        dst_model,
-                        L_src,
-                        L_dst,
-                    )
-                    # the pipeline's own scores pose the same registered tree: they must agree
-                    mine = Accumulator()
-                    pose_metrics(mine, src_model, dst_model, L_src, L_dst)
-                    theirs = result.scores[side]
-                    for key in ("s_finger_offdiag", "s_palm"):
-                        if abs(mine.result()[key] - theirs[key]) > 1e-6:
-                            raise AssertionError(f"{method} onto {target}: {key} disagrees with the pipeline")
-                    if abs(mine.result()["skin_f1"] - theirs["contact_f1"]) > 1e-9:
-                        raise AssertionError(
-                            f"{method} onto {target}: contact F1 disagrees with the pipeline"
-                        )
+                    # (row, the source hand it is scored against, whether the pipeline's scores are that)
+                    rows = [(method, src_model, L_src, method not in LANDMARK_METHODS)]
+                    if method == LANDMARK_DEFAULT:
+                        own = hand_local(landmarks.rig, side, landmarks.motion.rotations, clip.frames)
+                        rows.append((LANDMARK_OWN, *own, True))
+                    for row, hand, L_hand, pipeline in rows:
+                        pose_metrics(accs.setdefault(row, Accumulator()), hand, dst_model, L_hand, L_dst)
+                        acc = by_target.setdefault(target, {}).setdefault(row, Accumulator())
+                        pose_metrics(acc, hand, dst_model, L_hand, L_dst)
+                        if not pipeline:
+                            continue
+                        # the pipeline's own scores pose the same registered tree: they must agree
+                        mine = Accumulator()
+                        pose_metrics(mine, hand, dst_model, L_hand, L_dst)
+                        theirs = result.scores[side]
+                        for key in ("s_finger_offdiag", "s_palm"):
+                            if abs(mine.result()[key] - theirs[key]) > 1e-6:
+                                raise AssertionError(
+                                    f"{row} onto {target}: {key} disagrees with the pipeline"
+                                )
+                        if abs(mine.result()["skin_f1"] - theirs["contact_f1"]) > 1e-9:
+                            raise AssertionError(
+                                f"{row} onto {target}: contact F1 disagrees with the pipeline"
+                            )
         out["tables"][group] = {m: a.result() for m, a in accs.items()}
         out["by_target"][group] = {t: {m: a.result() for m, a in row.items()} for t, row in by_target.items()}
         out["starts"][group] = tally.result()
+    out["jitter"] = jitter
     return out
+
+
+def rms_step_deg(rotations: dict[str, np.ndarray]) -> float:
+    """Root mean square over nodes and frames of each rotation's (T, 4) change from one frame to the next
+    (degrees)."""
+    steps = [
+        2.0 * np.degrees(np.arccos(np.clip(abs(np.sum(q[1:] * q[:-1], -1)), 0, 1)))
+        for q in rotations.values()
+    ]
+    return float(np.sqrt(np.mean(np.square(steps))))
 
 
 def pictures(model: AsrnModel, rigs: list[mdata.Rig], out_dir: Path) -> list[str]:
@@ -845,6 +905,95 @@ def real_pose_sections(rp: dict[str, Any]) -> list[str]:
     return lines
 
 
+def landmark_lines(rp: dict[str, Any]) -> list[str]:
+    """The held-out godot poses as tracked landmarks beside the same poses as rotations, the issue's bounds,
+    and the jitter figure (nothing when ``rp`` has no landmark rows)."""
+    t, bt, jitter = rp["tables"].get("held_out", {}), rp["by_target"].get("held_out", {}), rp.get("jitter")
+    if LANDMARK_DEFAULT not in t or not jitter:
+        return []
+    rows = (*(m for pair in LANDMARK_METHODS.items() for m in pair[::-1]), LANDMARK_OWN)
+    lines = [
+        "",
+        "## Tracked landmarks as the source",
+        "",
+        "The held-out poses of the first table (the same clips, targets and metrics, scored against the "
+        "godot hand posed by its rotations) sent as tracked landmarks instead: each frame's 21 MediaPipe "
+        "landmarks are the godot hand's joint positions by its FK (`mediapipe-21`, "
+        "`service.retarget.landmarks.LAYOUTS`), made into a source rig and motion by "
+        "`service.retarget.landmarks.landmark_source` as `source_landmarks` on POST /v1/retarget does (its "
+        "jitter filter on, the default; docs/geometry.md), then retargeted by `service.retarget.retarget`. "
+        'The rows without "landmark source" are the rotation-source rows of that table; the landmark rows '
+        "are scored against the same godot hand, except the last, scored against the synthetic source hand "
+        "posed by its motion (what the service's own `scores` report for a landmark request).",
+        "",
+        *table_lines(t, rows, POSE_COLUMNS),
+        "",
+        "Per target: S_finger off-diag / contact F1 / keypoint err (σ).",
+        "",
+        "| method | " + " | ".join(REAL_POSE_TARGETS) + " |",
+        "|---|" + "---:|" * len(REAL_POSE_TARGETS),
+    ]
+    for m in rows:
+        cells = (
+            f"{r['s_finger_offdiag']:.3f} / {r['skin_f1']:.2f} / {r['keypoint_error']:.3f}"
+            for r in (bt[x][m] for x in REAL_POSE_TARGETS)
+        )
+        lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    tbs = (t[LANDMARK_TBS]["s_finger_offdiag"], t[TBS]["s_finger_offdiag"])
+    lines += [
+        "",
+        "Direction copy needs only the bones' directions, which the landmarks carry. TBS Copy reads each "
+        "joint's twist, bend and splay about the source hand's axes, which for landmarks are the synthetic "
+        "hand's (from the landmarks' geometry), not the godot rig's registered ones: S_finger off-diag "
+        f"{tbs[0]:.3f} from landmarks against {tbs[1]:.3f} from rotations; on these poses the default decode "
+        "mostly starts from TBS Copy (the start table below). The issue's bounds, the default mode from "
+        "landmarks against the same poses as rotations (`tests/api/test_landmarks.py` checks them with the "
+        "service's scores on all 12 left poses, the seen ones included, each held 4 frames, onto "
+        "Quaternius):",
+        "",
+    ]
+    b = t[SERVICE_DEFAULT]
+    for row, against in ((LANDMARK_DEFAULT, "the godot hand"), (LANDMARK_OWN, "its synthetic source")):
+        for key, name, bound in (
+            ("skin_f1", "contact F1", 0.05),
+            ("s_finger_offdiag", "S_finger off-diag", 0.01),
+        ):
+            a, verdict = t[row][key], "PASS" if t[row][key] >= b[key] - bound else "FAIL"
+            lines.append(
+                f"* {verdict} — {name} ≥ the rotation source's − {bound:.2f}, scored against {against}: "
+                f"{a:.4f} vs {b[key]:.4f}"
+            )
+
+    def rms(rows: list[list[Any]]) -> float:
+        return float(np.sqrt(np.mean(np.square([r[-1] for r in rows]))))
+
+    def worst(rows: list[list[Any]]) -> str:
+        w = max(rows, key=lambda r: r[-1])
+        return f"{w[-1]:.2f}°, {w[0]} {w[1]}" + (f" onto {w[2]}" if len(w) > 3 else "")
+
+    res, src = jitter["result"], jitter["source"]
+    beyond = sum(r[-1] >= 2.0 for r in res)
+    within = "every clip within it" if not beyond else f"{beyond} of the {len(res)} clips beyond it"
+    per_target = ", ".join(
+        f"{x} {rms([r for r in res if r[2] == x]):.2f}° (worst {max(r[-1] for r in res if r[2] == x):.2f}°)"
+        for x in REAL_POSE_TARGETS
+    )
+    lines += [
+        "",
+        f"**Jitter.** Each held-out pose ({len(src)}, left and right) held {JITTER_FRAMES / 30:.0f} s at 30 "
+        f"fps as MediaPipe landmarks with Gaussian noise of {1000 * JITTER_M:.0f} mm (standard deviation) on "
+        f"every coordinate of every landmark (the godot hand is {jitter['hand_mm'][0]:.1f} mm from the wrist "
+        "to the middle knuckle), retargeted in the default mode onto each target: the result's finger "
+        f"rotations change by {rms(res):.2f}° RMS from frame to frame over all {len(res)} clips (worst "
+        f"{worst(res)}); the issue's bound is 2° ({within}). "
+        f"By target: {per_target}. The synthetic source's own rotations: {rms(src):.2f}° RMS with the filter "
+        f'(worst {worst(src)}), {rms(jitter["source_unfiltered"]):.1f}° without (`"smoothing": false`). '
+        "`tests/retarget/test_landmarks.py` checks the bound on four left poses onto Quaternius, each with "
+        "its own noise.",
+    ]
+    return lines
+
+
 def report(result: dict[str, Any], manifest: dict[str, Any]) -> str:
     cfg, pairs = result["config"], result["pairs"]
     proc = [r for r in result["rigs"] if r.get("style") != "real"]
@@ -872,6 +1021,7 @@ def report(result: dict[str, Any], manifest: dict[str, Any]) -> str:
     ]
     if rp:
         lines += real_pose_sections(rp)
+        lines += landmark_lines(rp)
     titles = {
         "procedural": "generated, held-out procedural rigs",
         "real": "generated, held-out real rigs as targets",
