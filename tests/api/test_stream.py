@@ -5,6 +5,7 @@ time, message size, frames behind)."""
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -191,8 +192,15 @@ def test_streams_per_tenant_are_limited(server: str, rigs: dict[str, str]) -> No
     finally:
         for ws in held:
             ws.close()
-    with open_stream(server, rig_start(rigs)) as ws:  # closed streams give their places back
-        ready(ws)
+    # closed streams give their places back, once the server has seen them close (within a second)
+    deadline = time.monotonic() + 1.0
+    while True:
+        with open_stream(server, rig_start(rigs)) as ws:
+            message = json.loads(ws.recv(30))
+        if message["type"] == "ready":
+            break
+        assert message.get("status") == 429 and time.monotonic() < deadline, message
+        time.sleep(0.02)
 
 
 def test_an_idle_stream_is_closed(server: str, rigs: dict[str, str]) -> None:

@@ -50,6 +50,7 @@ class Replica:
             S2H_DATA_DIR=str(self.workdir / f"{self.name}-data"),
             S2H_MODEL=str(self.model),
             S2H_WORKERS=str(self.workers),
+            S2H_WORKER_NICENESS="0",  # the tests tell the busy replica by its workers' CPU, on a busy box
             S2H_API_KEYS=f"alice:{KEY}",
             S2H_JOB_LEASE_S=str(self.lease_s),
             S2H_MAX_UPLOAD_MB="64",
