@@ -36,7 +36,7 @@ from tests.scaling.servers import (
 )
 
 SUPERHERO = FIXTURES / "rigs" / "quaternius-superhero-male" / "Superhero_Male_FullBody.glb"
-JOB_FRAMES = 12_000  # several seconds of work on these machines: long enough to interrupt
+JOB_FRAMES = 12_000  # in mode asrn, several seconds of work on these machines: long enough to interrupt
 
 
 @pytest.fixture(scope="module")
@@ -83,8 +83,8 @@ def _queue_status(url: str, job_id: str) -> list[str]:
     return [str(r[0]) for r in rows]
 
 
-def _body(source: str, target: str, frames: int) -> dict[str, object]:
-    return {"source_rig": source, "target_rig": target, "mode": "copy", "motion": godot_clip(frames)}
+def _body(source: str, target: str, frames: int, mode: str = "copy") -> dict[str, object]:
+    return {"source_rig": source, "target_rig": target, "mode": mode, "motion": godot_clip(frames)}
 
 
 def _rigs(client: httpx.Client) -> tuple[str, str]:
@@ -114,7 +114,7 @@ def test_shared_registry_and_a_job_run_by_b_while_a_is_stopped(
         assert sync.status_code == 200 and len(sync.json()["rotations"]) == 15
 
         submitted = ca.post(
-            "/v1/jobs", json=_body(source, target, JOB_FRAMES), headers={"Idempotency-Key": "k-1"}
+            "/v1/jobs", json=_body(source, target, JOB_FRAMES, "asrn"), headers={"Idempotency-Key": "k-1"}
         )
         assert submitted.status_code == 202, submitted.text
         job_id = submitted.json()["id"]
@@ -123,7 +123,7 @@ def test_shared_registry_and_a_job_run_by_b_while_a_is_stopped(
         assert cb.get(f"/v1/jobs/{job_id}").json()["status"] in ("queued", "running")  # not done by A
         # a client retrying its submission against B gets the same job, not a second one
         retried = cb.post(
-            "/v1/jobs", json=_body(source, target, JOB_FRAMES), headers={"Idempotency-Key": "k-1"}
+            "/v1/jobs", json=_body(source, target, JOB_FRAMES, "asrn"), headers={"Idempotency-Key": "k-1"}
         )
         assert retried.status_code == 202 and retried.json()["id"] == job_id
         reused = cb.post("/v1/jobs", json=_body(source, target, 8), headers={"Idempotency-Key": "k-1"})
@@ -171,7 +171,8 @@ def test_kill_9_mid_job_then_the_job_completes(replicas: tuple[str, list[Replica
     url, (a, b) = replicas
     with a.client() as ca:
         source, target = _rigs(ca)
-        job_id = ca.post("/v1/jobs", json=_body(source, target, JOB_FRAMES)).json()["id"]
+        # mode asrn: seconds of worker time to interrupt (a copy of these frames takes 0.4 s)
+        job_id = ca.post("/v1/jobs", json=_body(source, target, JOB_FRAMES, "asrn")).json()["id"]
         wait_job(ca, job_id, until=("running",))
         assert _queue_status(url, job_id) == ["doing"]  # procrastinate's worker holds it
     busy = _computing_replica(a, b)
@@ -190,7 +191,7 @@ def test_kill_9_mid_job_then_the_job_completes(replicas: tuple[str, list[Replica
         assert _queue_status(url, job_id) == []  # succeeded queue entries are deleted
 
         # kill -9 one pool worker of the surviving replica mid-job: the runner retries on a fresh worker
-        second = co.post("/v1/jobs", json=_body(source, target, JOB_FRAMES)).json()["id"]
+        second = co.post("/v1/jobs", json=_body(source, target, JOB_FRAMES, "asrn")).json()["id"]
         wait_job(co, second, until=("running",))
         time.sleep(0.5)
         worker = max(other.worker_pids(), key=cpu_ticks)  # the pool worker running it (not the body parser)
