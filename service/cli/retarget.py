@@ -176,12 +176,7 @@ def _motion(args: argparse.Namespace) -> dict[str, Any]:
     if args.animation is not None:
         return {"animation": _selector(args.animation)}
     path = Path(args.motion)
-    try:
-        raw = json.loads(path.read_bytes())
-    except FileNotFoundError:
-        raise CliError(f"--motion {path}: no such file") from None
-    except (OSError, ValueError) as exc:
-        raise CliError(f"--motion {path}: not a JSON file ({exc})") from None
+    raw = _read_json(path, "--motion")
     if isinstance(raw, dict) and isinstance(raw.get("motion"), dict):
         raw = raw["motion"]  # a whole retarget request body is fine too
     if isinstance(raw, dict) and isinstance(raw.get("poses"), dict):
@@ -249,12 +244,7 @@ def _landmarks(args: argparse.Namespace) -> dict[str, Any]:
     """The ``source_landmarks`` member from ``--landmarks FILE``: the object itself (or a request body that
     holds one), or one pose of a WebXR joint-pose file (``--pose``; the translations of its 4x4 matrices)."""
     path = Path(args.landmarks)
-    try:
-        raw = json.loads(path.read_bytes())
-    except FileNotFoundError:
-        raise CliError(f"--landmarks {path}: no such file") from None
-    except (OSError, ValueError) as exc:
-        raise CliError(f"--landmarks {path}: not a JSON file ({exc})") from None
+    raw = _read_json(path, "--landmarks")
     if isinstance(raw, dict) and isinstance(raw.get("source_landmarks"), dict):
         raw = raw["source_landmarks"]  # a whole retarget request body is fine too
     if isinstance(raw, dict) and isinstance(raw.get("poses"), dict) and _joint_matrices(raw["poses"]):
@@ -298,6 +288,16 @@ def _joint_pose(poses: dict[str, Any], wanted: str | None, side: str | None, pat
     except (KeyError, TypeError, ValueError, IndexError):
         raise CliError(f"--pose {wanted}: needs the 25 XRHand joints, each a 16-number matrix") from None
     return {"layout": "webxr-25", "side": side, "fps": 30, "positions": [frame]}
+
+
+def _read_json(path: Path, what: str) -> Any:
+    """The JSON in ``path``, the file of option ``what``; a :class:`CliError` that says what is wrong."""
+    try:
+        return json.loads(path.read_bytes())
+    except FileNotFoundError:
+        raise CliError(f"{what} {path}: no such file") from None
+    except (OSError, ValueError) as exc:
+        raise CliError(f"{what} {path}: not a JSON file ({exc})") from None
 
 
 def _read(path_text: str, what: str) -> tuple[bytes, str]:
