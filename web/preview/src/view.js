@@ -18,6 +18,16 @@ export function handNodes(hand) {
   return [hand.wrist, ...FINGERS.flatMap((f) => hand.fingers[f] ?? [null, null, null, null])];
 }
 
+
+/** The view of a palm from its front: `up` wrist → middle knuckle, `dir` from the palm towards the camera. */
+function palmView(wrist, index, middle, pinky, side) {
+  const up = new THREE.Vector3().subVectors(middle, wrist).normalize();
+  const across = new THREE.Vector3().subVectors(index, pinky).normalize();
+  const normal = new THREE.Vector3().crossVectors(up, across).normalize();
+  if (side === 'left') normal.negate();
+  return { up, dir: normal.multiplyScalar(-1).addScaledVector(across, 0.35).normalize() };
+}
+
 export class View {
   constructor(container) {
     this.container = container;
@@ -204,23 +214,11 @@ export class View {
     const radius = Math.max(box.getSize(new THREE.Vector3()).length() / 2, this.handSize(side) * 0.9);
     const at = (f, j) => p[1 + 4 * FINGERS.indexOf(f) + j];
     const wrist = p[0];
-    const up = new THREE.Vector3(0, 1, 0);
-    let dir = new THREE.Vector3(0, 0, 1);
-    if (wrist && at('middle', 0) && at('index', 0) && at('pinky', 0)) {
-      up.subVectors(at('middle', 0), wrist).normalize();
-      const across = new THREE.Vector3().subVectors(at('index', 0), at('pinky', 0)).normalize();
-      const normal = new THREE.Vector3().crossVectors(up, across).normalize();
-      if (side === 'left') normal.negate();
-      dir = normal.multiplyScalar(-1).addScaledVector(across, 0.35).normalize();
-    }
-    const distance = (radius / Math.sin(THREE.MathUtils.degToRad(this.camera.fov / 2))) * 1.05;
-    this.camera.position.copy(centre).addScaledVector(dir, distance);
-    this.camera.up.copy(up);
-    this.camera.near = distance / 100;
-    this.camera.far = distance * 100;
-    this.camera.updateProjectionMatrix();
-    this.controls.target.copy(centre);
-    this.controls.update();
+    const palm = wrist && at('middle', 0) && at('index', 0) && at('pinky', 0);
+    const { up, dir } = palm
+      ? palmView(wrist, at('index', 0), at('middle', 0), at('pinky', 0), side)
+      : { up: new THREE.Vector3(0, 1, 0), dir: new THREE.Vector3(0, 0, 1) };
+    const distance = this.aim(centre, radius * 1.05, up, dir);
     this.key.position.copy(this.camera.position).addScaledVector(up, distance * 0.5);
     this.key.target.position.copy(centre);
     this.dirty = true;
@@ -294,13 +292,13 @@ export class View {
     const box = new THREE.Box3().setFromPoints(v);
     const centre = box.getCenter(new THREE.Vector3());
     const radius = Math.max(box.getSize(new THREE.Vector3()).length() / 2, 1e-6);
-    const [wrist, index, middle, pinky] = palm.map((i) => v[i]);
-    const up = new THREE.Vector3().subVectors(middle, wrist).normalize();
-    const across = new THREE.Vector3().subVectors(index, pinky).normalize();
-    const normal = new THREE.Vector3().crossVectors(up, across).normalize();
-    if (side === 'left') normal.negate();
-    const dir = normal.multiplyScalar(-1).addScaledVector(across, 0.35).normalize();
-    const distance = (radius / Math.sin(THREE.MathUtils.degToRad(this.camera.fov / 2))) * 1.1;
+    const { up, dir } = palmView(...palm.map((i) => v[i]), side);
+    this.aim(centre, radius * 1.1, up, dir);
+  }
+
+  /** Camera at `centre` + `dir` × the distance that shows a sphere of `radius`, `up` as its up; the distance. */
+  aim(centre, radius, up, dir) {
+    const distance = radius / Math.sin(THREE.MathUtils.degToRad(this.camera.fov / 2));
     this.camera.position.copy(centre).addScaledVector(dir, distance);
     this.camera.up.copy(up);
     this.camera.near = distance / 100;
@@ -308,6 +306,7 @@ export class View {
     this.camera.updateProjectionMatrix();
     this.controls.target.copy(centre);
     this.controls.update();
+    return distance;
   }
 
   render() {
