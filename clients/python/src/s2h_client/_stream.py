@@ -138,15 +138,30 @@ def _closed(exc: Exception) -> S2HError:
     return StreamClosed(code, reason)
 
 
-class Stream:
-    """An open stream (sync). ``send`` a frame, ``recv`` its answer (or ``frame`` = both); iterate for the
-    answers as they come; ``target_nodes`` names the nodes every answer rotates."""
+class _Opened:
+    """What both kinds of stream hold: the socket, the ``ready`` message, the next frame's seq."""
 
     def __init__(self, ws: Any, ready: dict[str, Any]) -> None:
         self._ws = ws
         self.ready = ready
         self.target_nodes: list[str] = list(ready.get("target_nodes", []))
         self._seq = 0
+
+    def _message(
+        self,
+        rotations: Mapping[str, Sequence[float]] | None,
+        positions: Sequence[Vec3] | None,
+        seq: int | None,
+    ) -> tuple[int, str]:
+        """The seq of the frame to send (``seq``, else the one after the last) and its message."""
+        seq = self._seq if seq is None else seq
+        self._seq = seq + 1
+        return seq, frame_message(seq, rotations, positions)
+
+
+class Stream(_Opened):
+    """An open stream (sync). ``send`` a frame, ``recv`` its answer (or ``frame`` = both); iterate for the
+    answers as they come; ``target_nodes`` names the nodes every answer rotates."""
 
     def send(
         self,
@@ -156,9 +171,8 @@ class Stream:
         seq: int | None = None,
     ) -> int:
         """Send one frame (source node rotations ``[x, y, z, w]``, or landmark ``positions``); its seq."""
-        seq = self._seq if seq is None else seq
-        self._seq = seq + 1
-        self._ws.send(frame_message(seq, rotations, positions))
+        seq, message = self._message(rotations, positions, seq)
+        self._ws.send(message)
         return seq
 
     def recv(self, timeout: float | None = None) -> StreamAnswer:
@@ -203,14 +217,8 @@ class Stream:
         self.close()
 
 
-class AsyncStream:
+class AsyncStream(_Opened):
     """An open stream (async twin of :class:`Stream`; ``async for answer in stream``)."""
-
-    def __init__(self, ws: Any, ready: dict[str, Any]) -> None:
-        self._ws = ws
-        self.ready = ready
-        self.target_nodes: list[str] = list(ready.get("target_nodes", []))
-        self._seq = 0
 
     async def send(
         self,
@@ -219,9 +227,8 @@ class AsyncStream:
         positions: Sequence[Vec3] | None = None,
         seq: int | None = None,
     ) -> int:
-        seq = self._seq if seq is None else seq
-        self._seq = seq + 1
-        await self._ws.send(frame_message(seq, rotations, positions))
+        seq, message = self._message(rotations, positions, seq)
+        await self._ws.send(message)
         return seq
 
     async def recv(self) -> StreamAnswer:
