@@ -9,7 +9,8 @@ import resource
 import signal
 import sqlite3
 import subprocess
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -182,6 +183,17 @@ class Server:
         if not self._log.closed:
             self._log.flush()
         return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
+
+
+@contextmanager
+def ready_server(folder: Path, model: Path, env: dict[str, str] | None = None) -> Iterator[Server]:
+    """A :class:`Server` with its data and log in ``folder``, ready; stopped when the block ends."""
+    server = Server(folder / "data", model, folder / "server.log", env=env)
+    try:
+        server.wait_ready()
+        yield server
+    finally:
+        server.stop()
 
 
 def _children(pid: int) -> list[int]:

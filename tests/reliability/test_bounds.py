@@ -22,7 +22,7 @@ import pytest
 from service.retarget.errors import RetargetInputError
 from service.retarget.motion import MAX_FPS, Motion
 from tests.reliability.motion import clip
-from tests.reliability.support import REPO, RIGS, Server, _children, http_client
+from tests.reliability.support import REPO, RIGS, Server, _children, http_client, ready_server
 from tests.rigs.gltf_factory import pack_glb, split_glb
 
 GODOT_R = RIGS / "godot-xr-hand" / "hand_r.gltf"
@@ -31,13 +31,10 @@ ANIMATED = REPO / "fixtures" / "examples" / "hand_l_ok_pinch.glb"
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> Iterator[Server]:
-    tmp = tmp_path_factory.mktemp("rel-bounds")
-    srv = Server(tmp / "data", tiny_model, tmp / "server.log", env={"S2H_REQUEST_TIMEOUT_S": "60"})
-    try:
-        srv.wait_ready()
+    with ready_server(
+        tmp_path_factory.mktemp("rel-bounds"), tiny_model, {"S2H_REQUEST_TIMEOUT_S": "60"}
+    ) as srv:
         yield srv
-    finally:
-        srv.stop()
 
 
 @pytest.fixture(scope="module")

@@ -21,7 +21,7 @@ from service.core.errors import MAX_TEXT_CHARS
 from service.main import create_app
 from tests.reliability.conftest import rel_settings
 from tests.reliability.motion import clip
-from tests.reliability.support import KEYS, RIGS, Server, asgi_client, http_client
+from tests.reliability.support import KEYS, RIGS, Server, asgi_client, http_client, ready_server
 
 GODOT_R = RIGS / "godot-xr-hand" / "hand_r.gltf"
 LONG = 100_000
@@ -29,13 +29,8 @@ LONG = 100_000
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> Iterator[Server]:
-    tmp = tmp_path_factory.mktemp("rel-probe")
-    srv = Server(tmp / "data", tiny_model, tmp / "server.log")
-    try:
-        srv.wait_ready()
+    with ready_server(tmp_path_factory.mktemp("rel-probe"), tiny_model) as srv:
         yield srv
-    finally:
-        srv.stop()
 
 
 @pytest.fixture(scope="module")

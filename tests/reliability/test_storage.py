@@ -14,7 +14,7 @@ import httpx
 import pytest
 
 from tests.reliability.motion import clip
-from tests.reliability.support import RIGS, Server, http_client, store_integrity
+from tests.reliability.support import RIGS, Server, http_client, ready_server, store_integrity
 
 GODOT_R, GODOT_L = RIGS / "godot-xr-hand" / "hand_r.gltf", RIGS / "godot-xr-hand" / "hand_l.gltf"
 BIG = RIGS / "rocketbox-male-adult-01" / "Male_Adult_01.assimp.glb"
@@ -23,18 +23,13 @@ MAX_STORED_MB = 0.5
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory, tiny_model: Path) -> Iterator[Server]:
-    tmp = tmp_path_factory.mktemp("rel-storage")
     env = {
         "S2H_TENANT_MAX_RIGS": "2",
         "S2H_TENANT_MAX_STORED_MB": str(MAX_STORED_MB),
         "S2H_IDEMPOTENCY_KEY_TTL_S": "1",
     }
-    srv = Server(tmp / "data", tiny_model, tmp / "server.log", env=env)
-    try:
-        srv.wait_ready()
+    with ready_server(tmp_path_factory.mktemp("rel-storage"), tiny_model, env) as srv:
         yield srv
-    finally:
-        srv.stop()
 
 
 def _upload(client: httpx.Client, path: Path, data: bytes | None = None) -> httpx.Response:
