@@ -179,12 +179,7 @@ def retarget(
     if timeline is not None:
         motion, cut = cut_motion(motion, timeline)
         warnings += cut
-    if task.mode == "asrn" and state.model is None:
-        raise ModelUnavailable(
-            "mode 'asrn' needs the ASRN model, which is not loaded"
-            + (f" ({state.model_error})" if state.model_error else "")
-            + "; modes 'tbs_copy', 'copy' and 'direction_copy' work without it"
-        )
+    require_model(state, task.mode)
     result = run_retarget(
         source,
         target,
@@ -232,6 +227,17 @@ def _check_hands(hands: dict[str, str] | None, side: str) -> None:
 SUMMARY_SCORES = (
     "s_palm", "s_finger", "s_finger_offdiag", "contact_precision", "contact_recall", "contact_f1"
 )  # fmt: skip
+
+
+def require_model(state: WorkerState, mode: str) -> None:
+    """Raise :class:`ModelUnavailable` (503, naming the modes that work) when ``mode`` needs the ASRN model
+    and this worker has none."""
+    if mode == "asrn" and state.model is None:
+        raise ModelUnavailable(
+            "mode 'asrn' needs the ASRN model, which is not loaded"
+            + (f" ({state.model_error})" if state.model_error else "")
+            + "; modes 'tbs_copy', 'copy' and 'direction_copy' work without it"
+        )
 
 
 def score_summary(scores: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:

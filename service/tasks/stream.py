@@ -16,7 +16,6 @@ import numpy as np
 import orjson
 from numpy.typing import NDArray
 
-from service.core.errors import ModelUnavailable
 from service.retarget import Motion, Rig
 from service.retarget import retarget as run_retarget
 from service.retarget.errors import RetargetInputError
@@ -25,7 +24,7 @@ from service.retarget.landmark_stream import LandmarkStream
 from service.retarget.live import LiveState
 from service.retarget.nodes import node_rotations
 from service.retarget.pipeline import Mode, hand_pairs, side_pairs
-from service.tasks.retarget import RigRef, score_summary
+from service.tasks.retarget import RigRef, require_model, score_summary
 from service.tasks.state import WorkerState
 
 
@@ -56,7 +55,7 @@ def stream_open(
 ) -> dict[str, Any]:
     """Check the stream's rigs, hands and mode: ``{"target_nodes": [names], "hands": {source side: target
     side}}`` (the nodes every answer's ``rotations`` holds, in order), or the problem."""
-    _check_model(state, spec)
+    require_model(state, spec.mode)
     target = state.rig(spec.target.key, target_record)
     if spec.landmarks is not None:
         side = spec.landmarks[1]
@@ -97,7 +96,7 @@ def stream_frame(
     ``frame``: ``{"rotations": {source node: (4,) xyzw}}`` (a rig source) or ``{"positions": (P, 3)}`` (a
     landmark source); ``live``: the state the stream's previous frame left (mode ``asrn``,
     :mod:`service.retarget.live`), returned for the next with the answer."""
-    _check_model(state, spec)
+    require_model(state, spec.mode)
     target = state.rig(spec.target.key, target_record)
     source, motion = _source_frame(state, spec, frame, source_record)
     result = run_retarget(
@@ -156,12 +155,3 @@ def _array(value: Any, field: str) -> NDArray[np.float64]:
         return np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
         raise RetargetInputError(f"{field} is not an array of numbers") from None
-
-
-def _check_model(state: WorkerState, spec: StreamSpec) -> None:
-    if spec.mode == "asrn" and state.model is None:
-        raise ModelUnavailable(
-            "mode 'asrn' needs the ASRN model, which is not loaded"
-            + (f" ({state.model_error})" if state.model_error else "")
-            + "; modes 'tbs_copy', 'copy' and 'direction_copy' work without it"
-        )
