@@ -85,7 +85,7 @@ def task_arguments(
             source_landmarks={**landmarks, "positions": points},
             **RetargetTask.options(request),
         )
-        return task, None, _record(target), None, _file(store, target) if target_file else None
+        return task, None, shared_record(target), None, _file(store, target) if target_file else None
     motion = request["motion"]
     source, target = (get_rig(store, tenant, request[field], field) for field in ("source_rig", "target_rig"))
     check_target_animation(target, request.get("target_animation"))
@@ -100,14 +100,15 @@ def task_arguments(
     )
     return (
         task,
-        _record(source),
-        _record(target),
+        shared_record(source),
+        shared_record(target),
         _file(store, source) if "animation" in motion else None,
         _file(store, target) if target_file else None,
     )
 
 
-def _record(row: RigRow) -> Shared:
+def shared_record(row: RigRow) -> Shared:
+    """A rig's record as a worker's shared argument (sent only to a worker that lacks it)."""
     return Shared(("record", row.id, row.etag), _RECORD_BYTES, lambda: row.record)
 
 

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import orjson
 
-from service.app.retarget import get_rig
+from service.app.retarget import get_rig, shared_record
 from service.core.errors import Overloaded, QuotaExceeded, problem_of
 from service.retarget.live import LiveState
 from service.runtime.pool import WorkerPool
@@ -33,8 +33,6 @@ from service.store import RigRow, Store
 from service.tasks.retarget import RigRef
 from service.tasks.stream import StreamSpec
 
-#: what a rig record counts for in a worker's shared arguments (as app.retarget's)
-_RECORD_BYTES = 2**18
 #: answers a stream holds for a client that does not read them before it stops reading the client's frames
 ANSWERS_HELD = 256
 
@@ -81,10 +79,6 @@ class OpenStreams:
         finally:
             with self._lock:
                 self._open[tenant] -= 1
-
-
-def _record(row: RigRow) -> Shared:
-    return Shared(("record", row.id, row.etag), _RECORD_BYTES, lambda: row.record)
 
 
 def _answer(**fields: Any) -> bytes:
@@ -204,7 +198,7 @@ async def open_stream(
         keep_contacts=request.keep_contacts,
         semantic_refinement=request.semantic_refinement,
     )
-    records = (_record(target), None if source is None else _record(source))
+    records = (shared_record(target), None if source is None else shared_record(source))
     opened: dict[str, Any] = await pool.run(
         "stream_open", spec, *records, timeout_s=settings.request_timeout_s, tenant=tenant
     )
