@@ -66,12 +66,17 @@ def swing(a: FloatArray, b: FloatArray) -> FloatArray:
     helper = np.where(np.abs(a[..., :1]) < 0.9, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
     fallback = normalize(cross(a, helper))
     k = np.where((sin > 1e-12)[..., None], axis / np.maximum(sin, 1e-300)[..., None], fallback)
-    angle = np.arctan2(sin, cos)
-    K = np.zeros((*k.shape[:-1], 3, 3))
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -k[..., 2], k[..., 1], -k[..., 0]
-    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = k[..., 2], -k[..., 1], k[..., 0]
-    s_, c_ = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
-    out: FloatArray = np.eye(3) + s_ * K + (1.0 - c_) * (K @ K)
+    return rotation_about(k, np.arctan2(sin, cos))
+
+
+def rotation_about(axis: FloatArray, angle: FloatArray) -> FloatArray:
+    """Rotations ``(..., 3, 3) float64`` by ``angle (...)`` radians about unit ``axis (..., 3)``
+    (Rodrigues)."""
+    K = np.zeros((*axis.shape[:-1], 3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -axis[..., 2], axis[..., 1], -axis[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = axis[..., 2], -axis[..., 1], axis[..., 0]
+    s, c = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
+    out: FloatArray = np.eye(3) + s * K + (1.0 - c) * (K @ K)
     return out
 
 

@@ -32,7 +32,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from service.geometry.baselines import swing
+from service.geometry.baselines import rotation_about, swing
 from service.geometry.conventions import DegenerateHandError, normalize
 from service.geometry.hand import (
     FINGER_JOINTS,
@@ -232,16 +232,6 @@ def opposition_axis(model: HandModel) -> Array:
     return axis
 
 
-def _about(axis: Array, angle: Array) -> Array:
-    """Rotations ``(..., 3, 3)`` by ``angle (...)`` about unit ``axis (..., 3)`` (Rodrigues)."""
-    K = np.zeros((*axis.shape[:-1], 3, 3))
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -axis[..., 2], axis[..., 1], -axis[..., 0]
-    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = axis[..., 2], -axis[..., 1], axis[..., 0]
-    s, c = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
-    out: Array = np.eye(3) + s * K + (1.0 - c) * (K @ K)
-    return out
-
-
 def about_nearest(have: Array, want: Array, axis: Array, limit: float) -> Array:
     """The rotation ``(..., 3, 3)`` taking unit ``have`` to unit ``want`` (``(..., 3)`` each) about the axis
     nearest ``axis (3,)``: every rotation taking one to the other turns about an axis in the plane normal to
@@ -255,13 +245,13 @@ def about_nearest(have: Array, want: Array, axis: Array, limit: float) -> Array:
     p0 = have - np.sum(have * k, axis=-1, keepdims=True) * k
     p1 = want - np.sum(want * k, axis=-1, keepdims=True) * k
     theta = np.arctan2(np.sum(k * np.cross(p0, p1), axis=-1), np.sum(p0 * p1, axis=-1))
-    D = _about(k, theta) @ np.swapaxes(turn, -1, -2)  # a turn about `want`
+    D = rotation_about(k, theta) @ np.swapaxes(turn, -1, -2)  # a turn about `want`
     sin = np.stack(
         [D[..., 2, 1] - D[..., 1, 2], D[..., 0, 2] - D[..., 2, 0], D[..., 1, 0] - D[..., 0, 1]], -1
     )
     phi = np.arctan2(0.5 * np.sum(sin * want, axis=-1), 0.5 * (np.trace(D, axis1=-2, axis2=-1) - 1.0))
     phi = np.where(ww[..., 0] < 1e-24, 0.0, np.clip(phi, -limit, limit))
-    out: Array = _about(want, phi) @ turn
+    out: Array = rotation_about(want, phi) @ turn
     return out
 
 
