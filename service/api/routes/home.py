@@ -5,17 +5,15 @@
 from __future__ import annotations
 
 import html
-import re
 from pathlib import Path
 
 from fastapi import APIRouter, Request
-from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
+from fastapi.responses import HTMLResponse, JSONResponse, Response
 
 from service import __version__
-from service.core.errors import NotFound
+from service.api.assets import asset
 
 STATIC = Path(__file__).resolve().parents[2] / "static" / "docs"
-_ASSET = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,100}$")
 _TYPES = {
     ".js": "text/javascript; charset=utf-8",
     ".css": "text/css; charset=utf-8",
@@ -91,9 +89,4 @@ async def docs() -> Response:
 
 @router.get("/docs/assets/{name}")
 async def docs_asset(name: str) -> Response:
-    path = STATIC / name
-    if not _ASSET.match(name) or path.suffix not in _TYPES or not path.is_file():
-        raise NotFound(f"no docs asset {name!r}")
-    return FileResponse(
-        path, media_type=_TYPES[path.suffix], headers={**HEADERS, "Cache-Control": "public, max-age=86400"}
-    )
+    return asset(STATIC, name, _TYPES, {**HEADERS, "Cache-Control": "public, max-age=86400"}, "docs")

@@ -5,16 +5,14 @@ OpenAPI document); the page itself talks to ``/v1`` like any other client.
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 from fastapi import APIRouter
 from fastapi.responses import FileResponse, RedirectResponse, Response
 
-from service.core.errors import NotFound
+from service.api.assets import asset
 
 STATIC = Path(__file__).resolve().parents[2] / "static" / "preview"
-_ASSET = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,100}$")
 _TYPES = {
     ".js": "text/javascript; charset=utf-8",
     ".css": "text/css; charset=utf-8",
@@ -44,8 +42,5 @@ async def page_slash() -> Response:
 
 
 @router.get("/preview/assets/{name}")
-async def asset(name: str) -> Response:
-    path = STATIC / name
-    if not _ASSET.match(name) or path.suffix not in _TYPES or not path.is_file():
-        raise NotFound(f"no preview asset {name!r}")
-    return FileResponse(path, media_type=_TYPES[path.suffix], headers=HEADERS)
+async def preview_asset(name: str) -> Response:
+    return asset(STATIC, name, _TYPES, HEADERS, "preview")
