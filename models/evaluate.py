@@ -55,7 +55,7 @@ import argparse
 import json
 import os
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -801,6 +801,24 @@ DEFINITIONS = [
 ]
 
 
+def per_target_lines(by_target: dict[str, dict[str, Any]], methods: Sequence[str]) -> list[str]:
+    """The per-target table of real-pose ``methods``: S_finger off-diag / contact F1 / keypoint err."""
+    lines = [
+        "",
+        "Per target: S_finger off-diag / contact F1 / keypoint err (σ).",
+        "",
+        "| method | " + " | ".join(REAL_POSE_TARGETS) + " |",
+        "|---|" + "---:|" * len(REAL_POSE_TARGETS),
+    ]
+    for m in methods:
+        cells = (
+            f"{r['s_finger_offdiag']:.3f} / {r['skin_f1']:.2f} / {r['keypoint_error']:.3f}"
+            for r in (by_target[x][m] for x in REAL_POSE_TARGETS)
+        )
+        lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def table_lines(
     t: dict[str, dict[str, float]], methods: tuple[str, ...], columns: list[tuple[str, str]]
 ) -> list[str]:
@@ -889,19 +907,8 @@ def real_pose_sections(rp: dict[str, Any]) -> list[str]:
             "of these poses (Notes).",
             "",
             *table_lines(t, (*REAL_METHODS, SOURCE), POSE_COLUMNS),
-            "",
-            "Per target: S_finger off-diag / contact F1 / keypoint err (σ).",
-            "",
-            "| method | " + " | ".join(REAL_POSE_TARGETS) + " |",
-            "|---|" + "---:|" * len(REAL_POSE_TARGETS),
+            *per_target_lines(rp["by_target"][group], REAL_METHODS),
         ]
-        bt = rp["by_target"][group]
-        for m in REAL_METHODS:
-            row = [bt[x][m] for x in REAL_POSE_TARGETS]
-            cells = [
-                f"{r['s_finger_offdiag']:.3f} / {r['skin_f1']:.2f} / {r['keypoint_error']:.3f}" for r in row
-            ]
-            lines.append(f"| {m} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -927,18 +934,8 @@ def landmark_lines(rp: dict[str, Any]) -> list[str]:
         "posed by its motion (what the service's own `scores` report for a landmark request).",
         "",
         *table_lines(t, rows, POSE_COLUMNS),
-        "",
-        "Per target: S_finger off-diag / contact F1 / keypoint err (σ).",
-        "",
-        "| method | " + " | ".join(REAL_POSE_TARGETS) + " |",
-        "|---|" + "---:|" * len(REAL_POSE_TARGETS),
+        *per_target_lines(bt, rows),
     ]
-    for m in rows:
-        cells = (
-            f"{r['s_finger_offdiag']:.3f} / {r['skin_f1']:.2f} / {r['keypoint_error']:.3f}"
-            for r in (bt[x][m] for x in REAL_POSE_TARGETS)
-        )
-        lines.append(f"| {m} | " + " | ".join(cells) + " |")
     tbs = (t[LANDMARK_TBS]["s_finger_offdiag"], t[TBS]["s_finger_offdiag"])
     lines += [
         "",
